@@ -1,0 +1,4 @@
+# Everything lands under the repository root unless MTP_DATA_DIR / MTP_OUTPUT_DIR say otherwise.
+root_dir: ${oc.env:MTP_ROOT,.}
+data_dir: ${oc.env:MTP_DATA_DIR,${paths.root_dir}/data}
+output_dir: ${oc.env:MTP_OUTPUT_DIR,${paths.root_dir}/outputs}

@@ -1,0 +1,9 @@
+# The paper's input: 300x300 RGB at 0.2 m/px (60 m), actor heading up.
+size: 300
+resolution: 0.2
+actor_position: [0.5, 0.75]   # (column, row) as fractions of size: 45 m ahead, 15 m behind
+history_frames: 10            # boxes per actor: now and 9 past steps, fading
+history_stride: 1
+lane_thickness: 1
+antialias: false
+channels: 3

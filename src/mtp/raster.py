@@ -1,0 +1,177 @@
+"""Actor-centric BEV rasters (the paper's input: 300x300 RGB, 0.2 m/px, heading up).
+
+:class:`RenderContext` owns the raster geometry. Pixel coordinates are ``(u, v)`` =
+(column, row), rows growing downward, pixel ``(r, c)`` centred on ``(u, v) = (c, r)``.
+The actor sits at ``(u0, v0) = actor_position * size`` with its heading pointing up
+(-v) and its left pointing left (-u)::
+
+    u = u0 - y_actor / resolution,   v = v0 - x_actor / resolution
+
+Layers draw in a fixed order onto an RGB uint8 image: drivable area, crosswalks, lane
+centerlines coloured by their direction relative to the actor, other actors' boxes with
+their history fading out, and the target actor (with its history) in its own colour.
+Drawing uses OpenCV with ``SHIFT`` fractional bits, i.e. sub-pixel vertex positions.
+"""
+from __future__ import annotations
+
+import colorsys
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from mtp.geometry import actor_from_world, box_corners, wrap_angle
+from mtp.scene import Scene
+
+SHIFT = 4  # fractional bits of OpenCV vertex coordinates: 1/16 px
+DRIVABLE_RGB = (70, 70, 70)
+CROSSWALK_RGB = (130, 130, 130)
+ACTOR_RGB = (255, 190, 0)
+TARGET_RGB = (255, 255, 255)
+LANE_HUE_BINS = 36  # relative lane direction quantised to 10 degrees
+
+
+def lane_palette(bins: int = LANE_HUE_BINS) -> np.ndarray:
+    """(bins, 3) RGB: bin b holds relative direction ``-pi + (b + 0.5) * 2pi / bins``.
+
+    Hue goes round the colour wheel with the relative direction, so lanes along the actor's
+    heading and lanes against it get opposite colours. Saturation < 1 keeps every lane
+    colour distinct from the white target actor.
+    """
+    hues = (np.arange(bins) + 0.5) / bins
+    return np.array([[round(255 * c) for c in colorsys.hsv_to_rgb(h, 0.85, 0.85)] for h in hues], np.uint8)
+
+
+class RenderContext:
+    """Raster geometry: size S (px), resolution (m/px) and where the actor sits."""
+
+    def __init__(self, size: int = 300, resolution: float = 0.2, actor_position=(0.5, 0.75)):
+        if size < 8:
+            raise ValueError(f"raster.size must be >= 8 px, got {size}")
+        if resolution <= 0:
+            raise ValueError(f"raster.resolution must be > 0 m/px, got {resolution}")
+        self.size, self.resolution = int(size), float(resolution)
+        self.u0, self.v0 = actor_position[0] * self.size, actor_position[1] * self.size
+        r = 1.0 / self.resolution
+        self.raster_from_actor = np.array([[0.0, -r, self.u0], [-r, 0.0, self.v0], [0.0, 0.0, 1.0]])
+        # Radius (m) around the actor that covers the whole image: culling bound.
+        corners = np.array([[0, 0], [self.size, 0], [0, self.size], [self.size, self.size]], float)
+        self.view_radius_m = float(np.max(np.linalg.norm(corners - [self.u0, self.v0], axis=1))) * self.resolution
+
+    def raster_from_world(self, position, heading: float) -> np.ndarray:
+        """3x3 transform from world coordinates to pixel (u, v) for an actor pose."""
+        return self.raster_from_actor @ actor_from_world(np.asarray(position, float), heading)
+
+    @property
+    def field_of_view_m(self) -> float:
+        return self.size * self.resolution
+
+
+@dataclass(frozen=True)
+class RasterConfig:
+    size: int = 300
+    resolution: float = 0.2
+    actor_position: tuple = (0.5, 0.75)
+    history_frames: int = 10      # boxes drawn per actor: now and the 9 steps before
+    history_stride: int = 1       # steps between drawn history frames
+    lane_thickness: int = 1
+    antialias: bool = False
+    channels: int = 3
+
+    def context(self) -> RenderContext:
+        return RenderContext(self.size, self.resolution, tuple(self.actor_position))
+
+
+class SceneRasterizer:
+    """Renders any ``(track, t)`` of one scene; map geometry is prepared once per scene."""
+
+    def __init__(self, scene: Scene, cfg: RasterConfig):
+        if cfg.channels != 3:
+            raise ValueError(f"raster.channels: the built-in layers draw RGB (3), got {cfg.channels}")
+        self.cfg, self.ctx, self.scene = cfg, cfg.context(), scene
+        self.line = cv2.LINE_AA if cfg.antialias else cv2.LINE_8
+        self.palette = [tuple(int(c) for c in rgb) for rgb in lane_palette()]
+        m = scene.map
+        # Lane centerlines as independent segments (Ns, 2, 2) with their world heading.
+        segs = [np.stack([ln.centerline[:-1], ln.centerline[1:]], axis=1) for ln in m.lanes.values()
+                if len(ln.centerline) >= 2]
+        self.segments = np.concatenate(segs) if segs else np.zeros((0, 2, 2))
+        d = self.segments[:, 1] - self.segments[:, 0]
+        self.seg_heading = np.arctan2(d[:, 1], d[:, 0])
+        self.seg_mid = self.segments.mean(axis=1)
+        self.seg_half = 0.5 * np.linalg.norm(d, axis=1)
+        self.drivable = self._polygons(m.drivable_areas)
+        self.crosswalks = self._polygons(m.crosswalks)
+        tr = scene.tracks
+        # Every box of every track at every step, once per scene: (N, T, 4, 2) world frame.
+        # Invalid steps hold a far-away position so they never pass the distance cull.
+        self.nearby_pos = np.where(tr.valid[..., None], tr.position, 1e9)
+        self.corners = box_corners(np.nan_to_num(tr.position), np.nan_to_num(tr.heading),
+                                   tr.size[:, None, 0], tr.size[:, None, 1])
+
+    @staticmethod
+    def _polygons(polys):
+        polys = [p for p in polys if len(p) >= 3]
+        centre = np.array([p.mean(0) for p in polys]).reshape(-1, 2)
+        radius = np.array([np.linalg.norm(p - c, axis=1).max() for p, c in zip(polys, centre)])
+        return polys, centre, radius
+
+    def _fill(self, img, polys_px, color):
+        # One call fills several polygons with the even-odd rule: right for boxes, which do
+        # not overlap within one frame, wrong for map areas, which overlap (see _area_layer).
+        if len(polys_px):
+            cv2.fillPoly(img, polys_px, color, self.line, SHIFT)
+
+    def _to_px(self, M, pts):
+        return np.round((pts @ M[:2, :2].T + M[:2, 2]) * (1 << SHIFT)).astype(np.int32)
+
+    def _area_layer(self, img, M, centre, R, polygons, color):
+        polys, pc, pr = polygons
+        near = np.flatnonzero(np.linalg.norm(pc - centre, axis=1) < R + pr) if len(polys) else []
+        for i in near:  # one call each: overlapping areas must not cancel out
+            cv2.fillPoly(img, [self._to_px(M, polys[i])], color, self.line, SHIFT)
+
+    def _lane_layer(self, img, M, centre, R, heading):
+        near = np.linalg.norm(self.seg_mid - centre, axis=1) < R + self.seg_half
+        if not near.any():
+            return
+        px = self._to_px(M, self.segments[near])
+        rel = wrap_angle(self.seg_heading[near] - heading)
+        bins = ((rel + np.pi) * (LANE_HUE_BINS / (2 * np.pi))).astype(int) % LANE_HUE_BINS
+        order = np.argsort(bins, kind="stable")
+        bins, px = bins[order], px[order]
+        cuts = np.flatnonzero(np.diff(bins)) + 1
+        for b, group in zip(bins[np.r_[0, cuts]], np.split(px, cuts)):
+            cv2.polylines(img, group, False, self.palette[b], self.cfg.lane_thickness, self.line, SHIFT)
+
+    def _actor_layers(self, img, M, centre, R, track: int, t: int):
+        tr, cfg = self.scene.tracks, self.cfg
+        frames = t - cfg.history_stride * np.arange(cfg.history_frames - 1, -1, -1)  # oldest first
+        frames = frames[frames >= 0]
+        near = np.flatnonzero(np.any(np.linalg.norm(self.nearby_pos[:, frames] - centre, axis=-1) < R + 10.0, axis=1))
+        valid = tr.valid[near][:, frames]                      # (n, F)
+        px = self._to_px(M, self.corners[near][:, frames])     # (n, F, 4, 2)
+        is_target = near == track
+        count = len(frames)
+        for k in range(count):  # newer boxes paint over older ones
+            fade = (k + 1 + cfg.history_frames - count) / cfg.history_frames
+            for sel, rgb in ((valid[:, k] & ~is_target, ACTOR_RGB), (valid[:, k] & is_target, TARGET_RGB)):
+                if sel.any():
+                    self._fill(img, px[sel, k], tuple(int(round(c * fade)) for c in rgb))
+
+    def render(self, track: int, t: int, out: np.ndarray | None = None) -> np.ndarray:
+        """(S, S, 3) uint8 RGB raster of ``track`` at step ``t``."""
+        tr = self.scene.tracks
+        if not tr.valid[track, t]:
+            raise ValueError(f"scene {self.scene.id}: track {tr.ids[track]} is not valid at step {t}")
+        centre, heading = tr.position[track, t], float(tr.heading[track, t])
+        M = self.ctx.raster_from_world(centre, heading)
+        R = self.ctx.view_radius_m
+        S = self.ctx.size
+        img = np.zeros((S, S, 3), np.uint8) if out is None else out
+        img[...] = 0
+        self._area_layer(img, M, centre, R, self.drivable, DRIVABLE_RGB)
+        self._area_layer(img, M, centre, R, self.crosswalks, CROSSWALK_RGB)
+        self._lane_layer(img, M, centre, R, heading)
+        self._actor_layers(img, M, centre, R, track, t)
+        return img

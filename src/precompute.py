@@ -1,0 +1,32 @@
+"""Render every sample once into shards: python src/precompute.py [data=av2 data.root=<dir>] [raster=cpu]"""
+import os
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+os.environ.setdefault("MTP_ROOT", str(ROOT))
+sys.path.insert(0, str(ROOT / "src"))
+
+import hydra  # noqa: E402
+from omegaconf import DictConfig  # noqa: E402
+
+from mtp.cli import clear_errors  # noqa: E402
+
+
+@hydra.main(version_base="1.3", config_path="../conf", config_name="precompute")
+@clear_errors
+def main(cfg: DictConfig) -> None:
+    from mtp.config import ensure_dataset
+    from mtp.store import read_manifest
+
+    out = ensure_dataset(cfg)
+    m = read_manifest(out)
+    print(f"dataset: {out}")
+    for split, c in m["splits"].items():
+        print(f"  {split:5s} {c['samples']:7d} samples from {c['scenes']:4d} scenes  maneuvers {c['maneuvers']}")
+    if m["bytes_per_sample"]:
+        print(f"  {m['bytes_per_sample'] / 1024:.1f} KiB per sample ({m['config']['codec']})")
+
+
+if __name__ == "__main__":
+    main()
