@@ -11,7 +11,7 @@ from omegaconf.errors import MissingMandatoryValue
 from mtp.store import ShardError
 
 log = logging.getLogger("mtp")
-USER_ERRORS = (ValueError, FileNotFoundError, ShardError, MissingMandatoryValue, InstantiationException, RuntimeError)
+USER_ERRORS = (ValueError, FileNotFoundError, ShardError, MissingMandatoryValue, InstantiationException)
 
 
 def clear_errors(fn):
@@ -22,9 +22,9 @@ def clear_errors(fn):
         try:
             return fn(*args, **kwargs)
         except USER_ERRORS as e:
-            msg = str(e).strip().splitlines()
-            # Hydra wraps errors raised in constructors; the last line is the original message.
-            print(f"error: {msg[-1] if msg else type(e).__name__}", file=sys.stderr)
+            while isinstance(e, InstantiationException) and e.__cause__ is not None:
+                e = e.__cause__  # Hydra wraps errors raised in constructors
+            print(f"error: {str(e).strip() or type(e).__name__}", file=sys.stderr)
             sys.exit(2)
 
     return wrapper

@@ -27,7 +27,7 @@ log = logging.getLogger(__name__)
 SPLITS = ("train", "val", "test")
 
 
-class ManifestMismatch(RuntimeError):
+class ManifestMismatch(ValueError):
     pass
 
 

@@ -27,7 +27,7 @@ class LaneGeom:
     id: int
     points: np.ndarray           # (P, 2)
     s: np.ndarray                # (P,) arc length at each point
-    heading: np.ndarray          # (P,) heading of the segment leaving each point
+    heading: np.ndarray          # (P,) tangent heading at each point, unwrapped along the lane
     abs_curvature: np.ndarray    # (P,) |dheading/ds|
     is_connector: bool
     node: int                    # node at the lane's end (road) or the node it crosses (connector)
@@ -43,8 +43,7 @@ class LaneGeom:
         """(x, y, heading) at arc length s (clamped to the lane)."""
         x = np.interp(s, self.s, self.points[:, 0])
         y = np.interp(s, self.s, self.points[:, 1])
-        i = min(int(np.searchsorted(self.s, s, side="right")) - 1, len(self.s) - 2)
-        return float(x), float(y), float(self.heading[max(i, 0)])
+        return float(x), float(y), float(wrap_angle(np.interp(s, self.s, self.heading)))
 
 
 @dataclass
@@ -58,10 +57,11 @@ def _lane_geom(lane_id, pts, is_connector, node, maneuver=STRAIGHT, source_lane=
     d = np.diff(pts, axis=0)
     seg = np.linalg.norm(d, axis=1)
     s = np.concatenate([[0.0], np.cumsum(seg)])
-    heading = np.arctan2(d[:, 1], d[:, 0])
-    heading = np.concatenate([heading, heading[-1:]])
-    dh = np.abs(wrap_angle(np.diff(heading)))
-    curv = np.concatenate([dh / np.maximum(seg, 1e-6), [0.0]])
+    seg_heading = np.unwrap(np.arctan2(d[:, 1], d[:, 0]))
+    # Tangent at a point: mean of the segments on either side (ends: their one segment).
+    heading = np.concatenate([seg_heading[:1], 0.5 * (seg_heading[1:] + seg_heading[:-1]), seg_heading[-1:]])
+    curv = np.abs(np.diff(heading)) / np.maximum(seg, 1e-6)
+    curv = np.concatenate([curv, curv[-1:]])
     # Smooth over neighbours so a polyline kink does not read as a sharp bend.
     curv = np.convolve(curv, np.ones(3) / 3.0, mode="same")
     return LaneGeom(lane_id, pts, s, heading, curv, is_connector, node, maneuver, source_lane=source_lane)

@@ -1,0 +1,42 @@
+import os
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+AV2_DIR = ROOT.parent / "shared" / "data" / "av2-forecasting"
+os.environ.setdefault("MTP_ROOT", str(ROOT))
+
+# Small but real: 3x3-intersection towns, 9 s scenes, 64x64 rasters with the paper's 60 m view.
+TINY_WORLD = dict(num_scenes=5, seed=3, duration_s=9.0, warmup_s=6.0, grid=(3, 3))
+TINY_RASTER = dict(size=64, resolution=60.0 / 64)
+
+
+@pytest.fixture(scope="session")
+def av2_dir() -> Path:
+    assert AV2_DIR.is_dir(), f"real AV2 test data expected at {AV2_DIR}"
+    return AV2_DIR
+
+
+@pytest.fixture(scope="session")
+def synthetic_scene():
+    from mtp.sources.synthetic import SyntheticSource
+
+    return SyntheticSource(**TINY_WORLD).load("synth-000001")
+
+
+def compose(config_name: str, overrides: list[str]):
+    from hydra import compose as hydra_compose
+    from hydra import initialize_config_dir
+
+    with initialize_config_dir(config_dir=str(ROOT / "conf"), version_base="1.3"):
+        return hydra_compose(config_name=config_name, overrides=overrides)
+
+
+def tiny_overrides(tmp_path: Path, **extra) -> list[str]:
+    w = TINY_WORLD
+    out = [f"data.source.num_scenes={w['num_scenes']}", f"data.source.seed={w['seed']}",
+           f"data.source.duration_s={w['duration_s']}", f"data.source.warmup_s={w['warmup_s']}",
+           "data.source.grid=[3,3]", f"raster.size={TINY_RASTER['size']}",
+           f"raster.resolution={TINY_RASTER['resolution']}", f"paths.data_dir={tmp_path}/data", "workers=1"]
+    return out + [f"{k}={v}" for k, v in extra.items()]

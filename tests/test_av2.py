@@ -1,0 +1,67 @@
+import shutil
+
+import numpy as np
+import pytest
+
+from mtp.samples import SampleConfig, cut_samples
+from mtp.sources.av2 import AV2FormatError, AV2Source, load_map, load_tracks
+
+TEST_SPLIT = "0a0af725-fbc3-41de-b969-3be718f694e2"
+FIXTURE = "0a1e6f0a-1817-4a98-b02e-db8c9327d151"
+
+
+def test_reads_every_scenario_with_map(av2_dir):
+    src = AV2Source(av2_dir)
+    assert len(src.scene_ids()) == 4
+    for sid in src.scene_ids():
+        scene = src.load(sid)
+        tr = scene.tracks
+        assert tr.num_steps == 110 and scene.current_step == 49
+        assert scene.focal_track is not None and tr.valid[scene.focal_track, 49]
+        assert len(scene.map.lanes) > 40 and scene.map.drivable_areas
+        assert np.isfinite(tr.position[tr.valid]).all()
+    fixture = src.load(FIXTURE)
+    assert fixture.tracks.num_tracks == 58  # as counted in SOURCE.md
+    assert any(s for s in fixture.map.lanes.values() if s.successors and s.is_intersection)
+
+
+def test_test_split_has_no_future_and_yields_no_samples(av2_dir):
+    scene = AV2Source(av2_dir).load(TEST_SPLIT)
+    assert scene.meta["has_future"] is False
+    assert not scene.tracks.valid[:, 50:].any()
+    for actors in ("focal", "scored", "all"):
+        assert len(cut_samples(scene, SampleConfig(actors=actors))["t"]) == 0
+
+
+def test_actor_selection(av2_dir):
+    scene = AV2Source(av2_dir).load("00a0ec58-1fb9-4a2b-bfd7-f4e5da7a9eff")
+    focal = cut_samples(scene, SampleConfig(actors="focal"))
+    scored = cut_samples(scene, SampleConfig(actors="scored"))
+    every = cut_samples(scene, SampleConfig(actors="all"))
+    assert list(focal["track_index"]) == [scene.focal_track]
+    assert set(focal["track_index"]) <= set(scored["track_index"]) <= set(every["track_index"])
+    assert (every["t"] == 49).all() and every["future_valid"].all()
+    # Ground truth in the actor frame: the focal actor drives forward (+x) at ~8 m/s.
+    assert focal["future"][0, 9, 0] == pytest.approx(8.0, abs=1.5) and abs(focal["future"][0, 9, 1]) < 1.0
+
+
+def test_official_layout_keeps_splits(av2_dir, tmp_path):
+    for split, sid in (("train", FIXTURE), ("test", TEST_SPLIT)):
+        shutil.copytree(av2_dir / sid, tmp_path / split / sid)
+    src = AV2Source(tmp_path)
+    assert src.official_split(FIXTURE) == "train" and src.official_split(TEST_SPLIT) == "test"
+
+
+def test_bad_files_are_named(av2_dir, tmp_path):
+    bad = tmp_path / "scenario_x.parquet"
+    bad.write_bytes(b"PAR1 not really")
+    with pytest.raises(AV2FormatError, match="scenario_x.parquet"):
+        load_tracks(bad)
+    m = tmp_path / "map.json"
+    m.write_text('{"lane_segments": {}}')
+    with pytest.raises(AV2FormatError, match="missing key 'drivable_areas'"):
+        load_map(m)
+    with pytest.raises(FileNotFoundError, match="does not exist"):
+        AV2Source(tmp_path / "nowhere")
+    with pytest.raises(FileNotFoundError, match="no AV2 scenarios"):
+        AV2Source(tmp_path)

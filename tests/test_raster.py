@@ -1,0 +1,86 @@
+import numpy as np
+import pytest
+
+from mtp.geometry import transform_points
+from mtp.raster import ACTOR_RGB, TARGET_RGB, RasterConfig, RenderContext, SceneRasterizer, lane_palette
+from mtp.samples import SampleConfig, cut_samples
+from mtp.scene import VEHICLE, LaneSegment, Scene, Tracks, VectorMap
+
+
+def test_render_context_places_points_ahead_up_and_left_left():
+    ctx = RenderContext(size=300, resolution=0.2, actor_position=(0.5, 0.75))
+    ahead = transform_points(ctx.raster_from_actor, np.array([[10.0, 0.0]]))[0]
+    left = transform_points(ctx.raster_from_actor, np.array([[0.0, 3.0]]))[0]
+    assert ahead == pytest.approx([150.0, 225.0 - 50.0])  # 10 m / 0.2 m/px = 50 px up
+    assert left[0] < 150.0 and left[1] == pytest.approx(225.0)
+    # World -> raster for an actor heading north (+y world): world +y is up in the image.
+    M = ctx.raster_from_world([100.0, 50.0], np.pi / 2)
+    assert transform_points(M, np.array([[100.0, 60.0]]))[0] == pytest.approx([150.0, 175.0])
+    assert transform_points(M, np.array([[95.0, 50.0]]))[0][0] == pytest.approx(125.0)  # west is its left
+    assert ctx.field_of_view_m == pytest.approx(60.0)
+
+
+def _two_lane_scene(history_steps=10):
+    """Actor at the origin heading +x on a lane going +x; an opposite lane at y = +4 m;
+    a second vehicle 12 m ahead moving +x at 5 m/s."""
+    xs = np.linspace(-40, 60, 51)
+    fwd = np.stack([xs, np.zeros_like(xs)], 1)
+    back = np.stack([xs[::-1], np.full_like(xs, 4.0)], 1)
+    lanes = {1: LaneSegment(1, fwd, fwd + [0, 1.75], fwd - [0, 1.75]),
+             2: LaneSegment(2, back, back + [0, 1.75], back - [0, 1.75])}
+    vmap = VectorMap(lanes, [np.array([[-40, -4], [60, -4], [60, 8], [-40, 8.0]])], [])
+    T = history_steps + 1
+    t = np.arange(T) * 0.1
+    pos = np.zeros((2, T, 2))
+    pos[0, :, 0] = (t - t[-1]) * 5.0          # actor ends at the origin
+    pos[1, :, 0] = 12.0 + (t - t[-1]) * 5.0   # other ends 12 m ahead
+    tracks = Tracks(ids=["a", "b"], object_type=[VEHICLE] * 2, position=pos, heading=np.zeros((2, T)),
+                    valid=np.ones((2, T), bool), size=np.array([[4.0, 2.0], [4.0, 2.0]]), category=np.full(2, 2))
+    return Scene("hand", "test", 0.1, vmap, tracks)
+
+
+def test_lanes_coloured_by_relative_direction_and_history_fades():
+    cfg = RasterConfig(size=300, resolution=0.2, history_frames=10)
+    scene = _two_lane_scene()
+    img = SceneRasterizer(scene, cfg).render(0, 10)
+    ctx = cfg.context()
+    pal = lane_palette()
+    # Sample the lane pixels 30 m ahead (away from the boxes).
+    u_same, v = np.round(transform_points(ctx.raster_from_actor, np.array([[30.0, 0.0]]))[0]).astype(int)
+    u_opp, _ = np.round(transform_points(ctx.raster_from_actor, np.array([[30.0, 4.0]]))[0]).astype(int)
+    same, opp = img[v, u_same], img[v, u_opp]
+    assert tuple(same) == tuple(pal[len(pal) // 2])      # relative direction 0
+    assert tuple(opp) in {tuple(pal[0]), tuple(pal[-1])}  # relative direction +-pi
+    assert not np.array_equal(same, opp)
+    # Target at the centre in full colour; the other vehicle's oldest box (0.9 s ago, 4.5 m
+    # behind its current centre) is dimmer than its current one.
+    u0, v0 = int(ctx.u0), int(ctx.v0)
+    assert tuple(img[v0, u0]) == TARGET_RGB
+    cur = np.round(transform_points(ctx.raster_from_actor, np.array([[12.0 + 1.9, 0.0]]))[0]).astype(int)
+    old = np.round(transform_points(ctx.raster_from_actor, np.array([[12.0 - 4.5 - 1.9, 0.0]]))[0]).astype(int)
+    assert tuple(img[cur[1], cur[0]]) == ACTOR_RGB
+    assert 0 < img[old[1], old[0]].sum() < img[cur[1], cur[0]].sum()
+
+
+def test_synthetic_and_av2_scenes_render(synthetic_scene, av2_dir):
+    from mtp.sources.av2 import AV2Source
+
+    cfg = RasterConfig(size=96, resolution=0.625)
+    scenes = [synthetic_scene] + [AV2Source(av2_dir).load(s) for s in ("0a1e6f0a-1817-4a98-b02e-db8c9327d151",
+                                                                        "00a0ec58-1fb9-4a2b-bfd7-f4e5da7a9eff")]
+    for scene in scenes:
+        s = cut_samples(scene, SampleConfig())
+        assert len(s["t"]) > 0, scene.id
+        img = SceneRasterizer(scene, cfg).render(int(s["track_index"][0]), int(s["t"][0]))
+        assert img.shape == (96, 96, 3) and img.dtype == np.uint8
+        assert (img == (70, 70, 70)).all(-1).mean() > 0.05, f"{scene.id}: no drivable area drawn"
+        assert (img == TARGET_RGB).all(-1).any(), f"{scene.id}: target actor missing"
+
+
+def test_render_rejects_invalid_step(av2_dir):
+    from mtp.sources.av2 import AV2Source
+
+    scene = AV2Source(av2_dir).load("0a0af725-fbc3-41de-b969-3be718f694e2")  # test split: 50 steps
+    r = SceneRasterizer(scene, RasterConfig(size=32, resolution=2.0))
+    with pytest.raises(ValueError, match="not valid at step 80"):
+        r.render(0, 80)
