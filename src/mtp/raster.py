@@ -42,6 +42,41 @@ def lane_palette(bins: int = LANE_HUE_BINS) -> np.ndarray:
     return np.array([[round(255 * c) for c in colorsys.hsv_to_rgb(h, 0.85, 0.85)] for h in hues], np.uint8)
 
 
+def _simplify(line: np.ndarray, tol_m: float) -> np.ndarray:
+    """Douglas-Peucker simplification of a (P, 2) polyline, end points kept."""
+    if len(line) <= 2:
+        return line
+    origin = line[0]
+    out = cv2.approxPolyDP((line - origin).astype(np.float32).reshape(-1, 1, 2), tol_m, False)
+    return out.reshape(-1, 2).astype(np.float64) + origin
+
+
+def _union(polys: list[np.ndarray], cell_m: float, max_cells: int = 8192) -> list[np.ndarray]:
+    """Disjoint outlines (outer boundaries and holes) of the union of ``polys``.
+
+    Map areas overlap (road rectangles and intersections, adjacent AV2 areas); drawn in
+    one even-odd fill their overlaps would cancel. The union is traced once per scene on a
+    grid of ``cell_m`` (half a raster pixel) and simplified to the same tolerance.
+    """
+    polys = [p for p in polys if len(p) >= 3]
+    if len(polys) <= 1:
+        return polys
+    lo = np.min([p.min(0) for p in polys], axis=0) - 2 * cell_m
+    hi = np.max([p.max(0) for p in polys], axis=0) + 2 * cell_m
+    cell = max(cell_m, float(np.max(hi - lo)) / max_cells)
+    shape = np.ceil((hi - lo) / cell).astype(int) + 1
+    mask = np.zeros((shape[1], shape[0]), np.uint8)
+    for p in polys:
+        cv2.fillPoly(mask, [np.round((p - lo) / cell * (1 << SHIFT)).astype(np.int32)], 255, cv2.LINE_8, SHIFT)
+    contours, _ = cv2.findContours(mask, cv2.RETR_CCOMP, cv2.CHAIN_APPROX_SIMPLE)
+    out = []
+    for c in contours:
+        c = cv2.approxPolyDP(c, 1.0, True).reshape(-1, 2)
+        if len(c) >= 3:
+            out.append(c.astype(np.float64) * cell + lo)
+    return out
+
+
 class RenderContext:
     """Raster geometry: size S (px), resolution (m/px) and where the actor sits."""
 
@@ -92,33 +127,49 @@ class SceneRasterizer:
         self.line = cv2.LINE_AA if cfg.antialias else cv2.LINE_8
         self.palette = [tuple(int(c) for c in rgb) for rgb in lane_palette()]
         m = scene.map
-        # Lane centerlines as independent segments (Ns, 2, 2) with their world heading.
-        segs = [np.stack([ln.centerline[:-1], ln.centerline[1:]], axis=1) for ln in m.lanes.values()
-                if len(ln.centerline) >= 2]
+        # Lane centerlines as independent segments (Ns, 2, 2) with their world heading,
+        # simplified to a quarter pixel: collinear points cost draw calls, not pixels.
+        tol = 0.25 * cfg.resolution
+        segs = [np.stack([c[:-1], c[1:]], axis=1) for c in (_simplify(ln.centerline, tol) for ln in m.lanes.values())
+                if len(c) >= 2]
         self.segments = np.concatenate(segs) if segs else np.zeros((0, 2, 2))
         d = self.segments[:, 1] - self.segments[:, 0]
         self.seg_heading = np.arctan2(d[:, 1], d[:, 0])
         self.seg_mid = self.segments.mean(axis=1)
         self.seg_half = 0.5 * np.linalg.norm(d, axis=1)
-        self.drivable = self._polygons(m.drivable_areas)
-        self.crosswalks = self._polygons(m.crosswalks)
+        self.drivable = self._polygons(_union(m.drivable_areas, 0.5 * cfg.resolution))
+        self.crosswalks = self._polygons(_union(m.crosswalks, 0.5 * cfg.resolution))
         tr = scene.tracks
         # Every box of every track at every step, once per scene: (N, T, 4, 2) world frame.
         # Invalid steps hold a far-away position so they never pass the distance cull.
         self.nearby_pos = np.where(tr.valid[..., None], tr.position, 1e9)
+        self.valid = tr.valid
+        # Largest distance a box edge can lie from its centre at t within the drawn history.
+        step = np.linalg.norm(np.diff(tr.position, axis=1), axis=-1)
+        fastest = float(np.nanmax(step, initial=0.0)) if step.size else 0.0
+        reach_m = fastest * cfg.history_stride * (cfg.history_frames - 1) + 0.5 * float(
+            np.linalg.norm(tr.size, axis=1).max(initial=0.0))
+        self.margin_px = reach_m / cfg.resolution + 2.0
+        self.frame_offsets = -cfg.history_stride * np.arange(cfg.history_frames - 1, -1, -1)
+        fades = (np.arange(cfg.history_frames) + 1) / cfg.history_frames  # oldest dimmest
+        self.actor_colors = [tuple(int(round(c * f)) for c in ACTOR_RGB) for f in fades]
+        self.target_colors = [tuple(int(round(c * f)) for c in TARGET_RGB) for f in fades]
         self.corners = box_corners(np.nan_to_num(tr.position), np.nan_to_num(tr.heading),
                                    tr.size[:, None, 0], tr.size[:, None, 1])
 
     @staticmethod
     def _polygons(polys):
+        """Outlines as one (P, 2) point array plus split points, with a culling circle each."""
         polys = [p for p in polys if len(p) >= 3]
+        points = np.concatenate(polys) if polys else np.zeros((0, 2))
+        splits = np.cumsum([len(p) for p in polys])[:-1]
         centre = np.array([p.mean(0) for p in polys]).reshape(-1, 2)
         radius = np.array([np.linalg.norm(p - c, axis=1).max() for p, c in zip(polys, centre)])
-        return polys, centre, radius
+        return points, splits, centre, radius
 
     def _fill(self, img, polys_px, color):
         # One call fills several polygons with the even-odd rule: right for boxes, which do
-        # not overlap within one frame, wrong for map areas, which overlap (see _area_layer).
+        # not overlap within one frame, and for the map areas once _union made them disjoint.
         if len(polys_px):
             cv2.fillPoly(img, polys_px, color, self.line, SHIFT)
 
@@ -126,10 +177,11 @@ class SceneRasterizer:
         return np.round((pts @ M[:2, :2].T + M[:2, 2]) * (1 << SHIFT)).astype(np.int32)
 
     def _area_layer(self, img, M, centre, R, polygons, color):
-        polys, pc, pr = polygons
-        near = np.flatnonzero(np.linalg.norm(pc - centre, axis=1) < R + pr) if len(polys) else []
-        for i in near:  # one call each: overlapping areas must not cancel out
-            cv2.fillPoly(img, [self._to_px(M, polys[i])], color, self.line, SHIFT)
+        points, splits, pc, pr = polygons
+        near = np.flatnonzero(np.linalg.norm(pc - centre, axis=1) < R + pr)
+        if len(near):
+            outlines = np.split(self._to_px(M, points), splits)
+            self._fill(img, [outlines[i] for i in near], color)
 
     def _lane_layer(self, img, M, centre, R, heading):
         near = np.linalg.norm(self.seg_mid - centre, axis=1) < R + self.seg_half
@@ -145,19 +197,23 @@ class SceneRasterizer:
             cv2.polylines(img, group, False, self.palette[b], self.cfg.lane_thickness, self.line, SHIFT)
 
     def _actor_layers(self, img, M, centre, R, track: int, t: int):
-        tr, cfg = self.scene.tracks, self.cfg
-        frames = t - cfg.history_stride * np.arange(cfg.history_frames - 1, -1, -1)  # oldest first
-        frames = frames[frames >= 0]
-        near = np.flatnonzero(np.any(np.linalg.norm(self.nearby_pos[:, frames] - centre, axis=-1) < R + 10.0, axis=1))
-        valid = tr.valid[near][:, frames]                      # (n, F)
+        cfg = self.cfg
+        frames = t + self.frame_offsets
+        first = int(np.searchsorted(frames, 0))  # frames before the scene starts are skipped
+        frames = frames[first:]
+        # Cull by the position at t, in pixels, with a margin no history box can exceed.
+        uv = self.nearby_pos[:, t] @ M[:2, :2].T + M[:2, 2]
+        S, m = self.ctx.size, self.margin_px
+        near = np.flatnonzero(((uv > -m) & (uv < S + m)).all(axis=1))
+        valid = self.valid[near][:, frames]                    # (n, F)
         px = self._to_px(M, self.corners[near][:, frames])     # (n, F, 4, 2)
         is_target = near == track
-        count = len(frames)
-        for k in range(count):  # newer boxes paint over older ones
-            fade = (k + 1 + cfg.history_frames - count) / cfg.history_frames
-            for sel, rgb in ((valid[:, k] & ~is_target, ACTOR_RGB), (valid[:, k] & is_target, TARGET_RGB)):
-                if sel.any():
-                    self._fill(img, px[sel, k], tuple(int(round(c * fade)) for c in rgb))
+        others = valid & ~is_target[:, None]
+        for k in range(len(frames)):  # oldest first: newer boxes paint over older ones
+            if others[:, k].any():
+                self._fill(img, px[others[:, k], k], self.actor_colors[first + k])
+        for k in np.flatnonzero(valid[is_target].any(axis=0)):
+            self._fill(img, px[is_target, k], self.target_colors[first + k])
 
     def render(self, track: int, t: int, out: np.ndarray | None = None) -> np.ndarray:
         """(S, S, 3) uint8 RGB raster of ``track`` at step ``t``."""
