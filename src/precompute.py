@@ -1,20 +1,10 @@
 """Render every sample once into shards: python src/precompute.py [data=av2 data.root=<dir>] [raster=cpu]"""
-import os
-import sys
-from pathlib import Path
+from omegaconf import DictConfig
 
-ROOT = Path(__file__).resolve().parents[1]
-os.environ.setdefault("MTP_ROOT", str(ROOT))
-sys.path.insert(0, str(ROOT / "src"))
-
-import hydra  # noqa: E402
-from omegaconf import DictConfig  # noqa: E402
-
-from mtp.cli import clear_errors  # noqa: E402
+from mtp.cli import entry
 
 
-@hydra.main(version_base="1.3", config_path="../conf", config_name="precompute")
-@clear_errors
+@entry("precompute")
 def main(cfg: DictConfig) -> None:
     from mtp.config import ensure_dataset
     from mtp.store import read_manifest

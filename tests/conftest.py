@@ -33,10 +33,11 @@ def compose(config_name: str, overrides: list[str]):
         return hydra_compose(config_name=config_name, overrides=overrides)
 
 
-def tiny_overrides(tmp_path: Path, **extra) -> list[str]:
+def tiny_overrides(tmp_path: Path, workers: bool = True, **extra) -> list[str]:
     w = TINY_WORLD
     out = [f"data.source.num_scenes={w['num_scenes']}", f"data.source.seed={w['seed']}",
            f"data.source.duration_s={w['duration_s']}", f"data.source.warmup_s={w['warmup_s']}",
            "data.source.grid=[3,3]", f"raster.size={TINY_RASTER['size']}",
-           f"raster.resolution={TINY_RASTER['resolution']}", f"paths.data_dir={tmp_path}/data", "workers=1"]
+           f"raster.resolution={TINY_RASTER['resolution']}", f"paths.data_dir={tmp_path}/data"]
+    out += ["workers=1"] if workers else []
     return out + [f"{k}={v}" for k, v in extra.items()]

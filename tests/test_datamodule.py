@@ -99,3 +99,38 @@ def test_corrupt_shard_error_names_the_file(dataset, tmp_path):
 def test_missing_dataset_is_explained(tmp_path):
     with pytest.raises(FileNotFoundError, match="precompute the dataset first"):
         MTPDataModule(str(tmp_path)).setup()
+
+
+def _ddp_worker(rank, world, shard_dir, port, result_dir):
+    import torch.distributed as dist
+
+    dist.init_process_group("gloo", init_method=f"tcp://127.0.0.1:{port}", rank=rank, world_size=world)
+    dm = MTPDataModule(shard_dir, batch_size=8, num_workers=1, persistent_workers=False)
+    dm.setup()
+    out = {split: [i for b in dm.loader(split) for i in b["index"].tolist()] for split in ("train", "test")}
+    steps = torch.tensor([len(dm.loader("train"))])
+    dist.all_reduce(steps, op=dist.ReduceOp.MAX)
+    out["max_steps"] = int(steps)
+    torch.save(out, f"{result_dir}/rank{rank}.pt")
+    dist.destroy_process_group()
+
+
+def test_ddp_ranks_read_their_own_part(dataset, tmp_path):
+    import socket
+
+    import torch.multiprocessing as tmp_mp
+
+    _, out = dataset
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    tmp_mp.spawn(_ddp_worker, args=(2, str(out), port, str(tmp_path)), nprocs=2, join=True)
+    parts = [torch.load(tmp_path / f"rank{r}.pt") for r in range(2)]
+    dm = MTPDataModule(str(out))
+    dm.setup()
+    n_train, n_test = len(dm.datasets["train"]), len(dm.datasets["test"])
+    train = [set(p["train"]) for p in parts]
+    assert not train[0] & train[1]
+    assert len(parts[0]["train"]) == len(parts[1]["train"]) == (n_train // 2 // 8) * 8  # same step count
+    assert parts[0]["max_steps"] == len(parts[0]["train"]) // 8
+    assert sorted(parts[0]["test"] + parts[1]["test"]) == list(range(n_test))         # each once

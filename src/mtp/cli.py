@@ -1,16 +1,17 @@
-"""Entry-point helpers: bad input ends in one clear line, not a deep traceback."""
+"""Entry-point helpers: Hydra wiring, and bad input ending in one clear line, not a traceback."""
 from __future__ import annotations
 
 import functools
-import logging
+import os
 import sys
+from pathlib import Path
 
 from hydra.errors import InstantiationException
 from omegaconf.errors import MissingMandatoryValue
 
 from mtp.store import ShardError
 
-log = logging.getLogger("mtp")
+REPO_ROOT = Path(__file__).resolve().parents[2]  # src/mtp/cli.py -> repository root
 USER_ERRORS = (ValueError, FileNotFoundError, ShardError, MissingMandatoryValue, InstantiationException)
 
 
@@ -28,3 +29,20 @@ def clear_errors(fn):
             sys.exit(2)
 
     return wrapper
+
+
+def entry(config_name: str):
+    """``@entry("train")`` makes a Hydra main from ``conf/<config_name>.yaml`` with clear errors.
+
+    ``MTP_ROOT`` (default: this repository) anchors ``paths`` in the configs, so runs land in
+    the repository's ``data/`` and ``outputs/`` whatever the working directory.
+    """
+    import hydra
+
+    os.environ.setdefault("MTP_ROOT", str(REPO_ROOT))
+
+    def decorate(fn):
+        return hydra.main(version_base="1.3", config_path=str(REPO_ROOT / "conf"), config_name=config_name)(
+            clear_errors(fn))
+
+    return decorate

@@ -1,0 +1,17 @@
+import cv2
+
+from conftest import compose, tiny_overrides
+
+
+def test_example_grid_has_synthetic_and_av2_panels(tmp_path, av2_dir):
+    from mtp.examples import example_grid
+    from mtp.viz import write_png
+
+    cfg = compose("render_examples", tiny_overrides(tmp_path, workers=False) + [f"av2_root={av2_dir}", "per_maneuver=1",
+                                                                 "av2_examples=2"])
+    image = example_grid(cfg)
+    path = tmp_path / "grid.png"
+    write_png(path, image)
+    back = cv2.imread(str(path))
+    # 3 synthetic maneuvers + 2 AV2 scenarios in 3 columns: 2 rows of 64 px panels upscaled 4x.
+    assert back.shape[1] == 3 * 256 + 4 * 4 and back.shape[0] == 2 * (256 + 22 + 4) + 4
