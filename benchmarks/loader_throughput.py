@@ -37,7 +37,7 @@ def main():
     n, start = 0, None
     for _ in range(a.passes):
         for batch in loader:
-            batch = dm.on_after_batch_transfer(batch, 0)  # uint8 -> float, as in training
+            batch["raster"] = batch["raster"].float().div_(255.0)  # as the model does
             if start is None:
                 start = time.perf_counter()  # after the first batch: workers are up
                 continue

@@ -41,3 +41,41 @@ def tiny_overrides(tmp_path: Path, workers: bool = True, **extra) -> list[str]:
            f"raster.resolution={TINY_RASTER['resolution']}", f"paths.data_dir={tmp_path}/data"]
     out += ["workers=1"] if workers else []
     return out + [f"{k}={v}" for k, v in extra.items()]
+
+
+@pytest.fixture(scope="session")
+def shared_data_dir(tmp_path_factory) -> Path:
+    """One tiny precomputed world for every training test."""
+    return tmp_path_factory.mktemp("shared-data")
+
+
+def train_cfg(run_dir: Path, data_dir: Path, *overrides: str, config_name: str = "train"):
+    """A composed config as Hydra's app would see it, with its run dir set."""
+    from hydra import compose as hydra_compose
+    from hydra import initialize_config_dir
+    from hydra.core.hydra_config import HydraConfig
+    from omegaconf import open_dict
+
+    base = tiny_overrides(data_dir.parent, workers=config_name == "train")
+    base = [o for o in base if not o.startswith("paths.data_dir")] + [f"paths.data_dir={data_dir}"]
+    if config_name == "train":
+        base += ["backbone=tiny_cnn", "model.head_hidden=[32]", "data.loader.batch_size=8",
+                 "data.loader.num_workers=0", "trainer.accelerator=cpu", "trainer.enable_progress_bar=false",
+                 "trainer.enable_model_summary=false"]
+    else:
+        base = [o for o in base if o.startswith("paths.")]
+    with initialize_config_dir(config_dir=str(ROOT / "conf"), version_base="1.3"):
+        cfg = hydra_compose(config_name=config_name, overrides=base + list(overrides), return_hydra_config=True)
+    with open_dict(cfg):
+        cfg.hydra.runtime.output_dir = str(run_dir)
+    run_dir.mkdir(parents=True, exist_ok=True)
+    HydraConfig.instance().set_config(cfg)
+    return cfg
+
+
+def cli(script: str, *args: str, timeout: int = 300):
+    import subprocess
+    import sys
+
+    return subprocess.run([sys.executable, str(ROOT / "src" / script), *args], capture_output=True, text=True,
+                          timeout=timeout)

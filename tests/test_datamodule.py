@@ -27,8 +27,6 @@ def test_batches_have_documented_fields(dataset):
     assert batch["future"].shape == (8, 60, 2) and batch["history"].shape == (8, 10, 2)
     assert batch["state"].dtype == torch.float32 and batch["maneuver"].dtype == torch.int64
     assert len(batch["scene_id"]) == 8 and isinstance(batch["track_id"][0], str)
-    moved = dm.on_after_batch_transfer(batch, 0)
-    assert moved["raster"].dtype == torch.float32 and 0.0 <= moved["raster"].min() and moved["raster"].max() <= 1.0
     # The stored future matches a fresh cut of the same scene.
     from mtp.config import dataset_spec
     from mtp.samples import cut_samples
@@ -89,7 +87,7 @@ def test_corrupt_shard_error_names_the_file(dataset, tmp_path):
     dm = MTPDataModule(str(copy), batch_size=4, num_workers=0)
     dm.setup()
     with pytest.raises(ShardError, match=victim.name):
-        for _ in dm.loader("train", shuffle=False):
+        for _ in dm.loader("train", training=False):
             pass
     victim.write_bytes(bytes(data[:-10]))
     with pytest.raises(ShardError, match=f"{victim.name}.*truncated"):

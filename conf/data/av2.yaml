@@ -28,4 +28,4 @@ loader:
   batch_size: 64
   num_workers: 2
   pin_memory: false
-  seed: 0
+  seed: ${oc.select:seed,0}   # shuffling; follows the run seed

@@ -4,7 +4,7 @@ name: synthetic
 source:
   _target_: mtp.sources.synthetic.SyntheticSource
   num_scenes: 200       # ~130k samples; about 2 min to precompute on 2 cores
-  seed: 0
+  seed: 0              # dataset seed: scene i depends on (seed, i)
   duration_s: 16.0      # recorded per scene (160 steps)
   warmup_s: 10.0
   grid: [4, 4]          # intersections per town
@@ -44,4 +44,4 @@ loader:
   batch_size: 64
   num_workers: 2
   pin_memory: false
-  seed: 0
+  seed: ${oc.select:seed,0}   # shuffling; follows the run seed

@@ -3,7 +3,7 @@
 A batch is a dict (``B`` batch, ``P`` history steps, ``H`` horizon, ``C, S`` raster):
 
 =================  ==================  ============================================
-raster             uint8 (B, C, S, S)  float32 in [0, 1] after transfer to the device
+raster             uint8 (B, C, S, S)  the model scales it to [0, 1] on its device
 state              float32 (B, 3)      speed m/s, acceleration m/s², heading rate rad/s
 state_imputed      bool (B,)           no valid previous step: accel/rate set to 0
 box                float32 (B, 2)      length, width (m)
@@ -63,20 +63,23 @@ class ShardDataset(Dataset):
         return shard, index - self.starts[shard]
 
     def __getitems__(self, indices) -> dict:
-        """A whole batch at once: numeric fields gathered per shard, rasters decoded."""
+        """A whole batch at once: fields gathered with one fancy index per shard, rasters decoded."""
         index = np.asarray(indices, np.int64)
         shard, row = self._locate(index)
         rasters = torch.from_numpy(np.stack([self.shards[s].raster(int(r)) for s, r in zip(shard, row)]))
         batch = {"raster": rasters, "index": torch.from_numpy(index)}
-        for key in self.shards[shard[0]].fields if len(index) else ():
-            values = [self.shards[s].fields[key][r] for s, r in zip(shard, row)]
+        if not len(index):
+            return batch
+        groups = [(s, np.flatnonzero(shard == s)) for s in np.unique(shard)]
+        for key in self.shards[shard[0]].fields:
+            parts = [self.shards[s].fields[key][row[pos]] for s, pos in groups]
+            arr = parts[0] if len(parts) == 1 else np.concatenate(parts)
+            if len(parts) > 1:  # back to the sampler's order
+                arr = arr[np.argsort(np.concatenate([pos for _, pos in groups]), kind="stable")]
             if key in STRING_FIELDS:
-                batch[key] = [str(v) for v in values]
+                batch[key] = arr.tolist()
             else:
-                arr = np.stack(values)
-                if arr.dtype in (np.int8, np.int32):
-                    arr = arr.astype(np.int64)
-                batch[key] = torch.from_numpy(arr)
+                batch[key] = torch.from_numpy(arr.astype(np.int64) if arr.dtype in (np.int8, np.int32) else arr)
         return batch
 
     def __getitem__(self, i: int) -> dict:
@@ -169,14 +172,16 @@ class MTPDataModule(L.LightningDataModule):
             return torch.distributed.get_rank(), torch.distributed.get_world_size()
         return 0, 1
 
-    def loader(self, split: str, shuffle: bool | None = None) -> DataLoader:
+    def loader(self, split: str, training: bool | None = None) -> DataLoader:
+        """Training mode (default for ``train``): shuffled, equal parts per rank, last partial
+        batch dropped. Evaluation mode (default otherwise): fixed order, every sample once."""
         if split not in self.datasets:
             self.setup()
         ds = self.datasets[split]
-        train = split == "train"
+        train = split == "train" if training is None else training
         rank, world = self._rank_world()
-        sampler = ShardBlockSampler(ds.sizes, shuffle=train if shuffle is None else shuffle, seed=self.seed,
-                                    rank=rank, world_size=world, drop_last=train)
+        sampler = ShardBlockSampler(ds.sizes, shuffle=train, seed=self.seed, rank=rank, world_size=world,
+                                    drop_last=train)
         return DataLoader(ds, batch_size=self.batch_size if train else self.eval_batch_size, sampler=sampler,
                           num_workers=self.num_workers, collate_fn=collate, pin_memory=self.pin_memory,
                           persistent_workers=self.persistent_workers, drop_last=train)
@@ -189,7 +194,3 @@ class MTPDataModule(L.LightningDataModule):
 
     def test_dataloader(self):
         return self.loader("test")
-
-    def on_after_batch_transfer(self, batch, dataloader_idx: int):
-        batch["raster"] = batch["raster"].float().div_(255.0)
-        return batch

@@ -1,0 +1,2 @@
+name: mobilenetv2_050
+pretrained: false

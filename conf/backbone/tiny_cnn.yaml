@@ -1,0 +1,2 @@
+name: tiny_cnn          # tests and quick CPU checks
+pretrained: false

@@ -1,0 +1,23 @@
+# @package _global_
+# Trains something meaningful on a 2-core CPU in about 10 minutes: the paper's 60 m view at
+# 128x128, MobileNet-v2 at width 0.5, channels_last + bf16 autocast (measured ~130 samples/s
+# here, see docs/BENCHMARKS.md), 60 scenes, 3 epochs. Deviates from the paper on purpose:
+# lr 1e-3 decayed x0.9 every 500 steps, since 2,200 steps at 1e-4 barely leave the start.
+defaults:
+  - override /raster: cpu
+  - override /backbone: mobilenetv2_050
+  - override /trainer: cpu
+data:
+  source:
+    num_scenes: 60
+  loader:
+    batch_size: 32
+    num_workers: 2
+model:
+  lr: 1.0e-3
+  lr_decay_steps: 500
+  channels_last: true
+trainer:
+  precision: bf16-mixed
+  max_epochs: 3
+  log_every_n_steps: 20

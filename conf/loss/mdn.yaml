@@ -1,0 +1,2 @@
+# Mixture density network over trajectories, full 2x2 covariance per point
+_target_: mtp.losses.MDNLoss

@@ -1,0 +1,2 @@
+# Mixture of experts: sum_m p_m ADE_m
+_target_: mtp.losses.MixtureOfExpertsLoss

@@ -1,0 +1,16 @@
+_target_: lightning.Trainer
+accelerator: auto
+devices: 1
+max_epochs: 20
+precision: 32-true            # bf16-mixed: autocast (2x faster on CPU at 300x300, measured)
+log_every_n_steps: 50
+use_distributed_sampler: false  # MTPDataModule partitions shards by rank itself
+deterministic: false
+gradient_clip_val: null
+max_steps: -1
+limit_train_batches: null
+limit_val_batches: null
+val_check_interval: null
+fast_dev_run: false
+enable_progress_bar: true
+enable_model_summary: true

@@ -1,0 +1,112 @@
+"""Build the model and trainer from a composed config; run training."""
+from __future__ import annotations
+
+import json
+import logging
+from pathlib import Path
+
+import lightning as L
+from lightning.pytorch.callbacks import LearningRateMonitor, ProgressBar
+from hydra.core.hydra_config import HydraConfig
+from hydra.utils import get_class, instantiate
+from omegaconf import DictConfig, OmegaConf, open_dict
+
+from mtp.config import build_datamodule, ensure_dataset
+from mtp.store import atomic_write_json
+
+log = logging.getLogger(__name__)
+
+
+def check_config(cfg: DictConfig) -> None:
+    """Impossible settings fail here with the field's name, before anything heavy starts."""
+    if not isinstance(cfg.modes, int) or cfg.modes < 1:
+        raise ValueError(f"modes must be an integer >= 1 (modes=1 is STP), got {cfg.modes}")
+    if not isinstance(cfg.horizon, int) or cfg.horizon < 1:
+        raise ValueError(f"horizon must be an integer >= 1, got {cfg.horizon}")
+    if cfg.data.samples.horizon != cfg.horizon:
+        raise ValueError(f"data.samples.horizon ({cfg.data.samples.horizon}) must equal horizon ({cfg.horizon})")
+    for key in ("batch_size", "num_workers"):
+        if cfg.data.loader[key] < (1 if key == "batch_size" else 0):
+            raise ValueError(f"data.loader.{key} is {cfg.data.loader[key]}")
+    if cfg.get("ckpt_path") and not Path(cfg.ckpt_path).is_file():
+        raise FileNotFoundError(f"ckpt_path: no checkpoint at '{cfg.ckpt_path}'")
+
+
+def run_config(cfg: DictConfig) -> dict:
+    """The resolved config as saved in checkpoints (without Hydra's own node)."""
+    cfg = cfg.copy()
+    with open_dict(cfg):
+        cfg.pop("hydra", None)  # present when composed with return_hydra_config; not resolvable here
+    return OmegaConf.to_container(cfg, resolve=True)
+
+
+def output_dir() -> Path:
+    return Path(HydraConfig.get().runtime.output_dir)
+
+
+def build_model(cfg: DictConfig, config: dict | None = None):
+    kwargs = OmegaConf.to_container(cfg.model, resolve=True)
+    model_cls = get_class(kwargs.pop("_target_"))
+    return model_cls(**kwargs, loss=instantiate(cfg.loss), run_config=config)
+
+
+def build_trainer(cfg: DictConfig, **overrides) -> L.Trainer:
+    loggers = [instantiate(c) for c in (cfg.get("logger") or {}).values()]
+    callbacks = [instantiate(c) for c in (cfg.get("callbacks") or {}).values()]
+    # Lightning refuses a bar callback without a bar, and an LR monitor without a logger.
+    if not cfg.trainer.get("enable_progress_bar", True):
+        callbacks = [c for c in callbacks if not isinstance(c, ProgressBar)]
+    if not loggers:
+        callbacks = [c for c in callbacks if not isinstance(c, LearningRateMonitor)]
+    return instantiate(cfg.trainer, logger=loggers or False, callbacks=callbacks, **overrides)
+
+
+class RunSummary(L.Callback):
+    """Writes ``train_metrics.json`` from rank 0 at the end of fit. It runs inside the training
+    process, so under ``ddp_spawn`` the step count and checkpoint paths are the workers' (the
+    launching process never sees them)."""
+
+    def __init__(self, path: Path, **extra):
+        self.path, self.extra = path, extra
+
+    def on_fit_end(self, trainer: L.Trainer, pl_module: L.LightningModule) -> None:
+        if not trainer.is_global_zero:
+            return
+        ckpt = trainer.checkpoint_callback
+        atomic_write_json(self.path, {
+            "metrics": {k: float(v) for k, v in trainer.callback_metrics.items()},
+            "global_step": trainer.global_step,
+            "best_checkpoint": (ckpt.best_model_path or None) if ckpt else None,
+            "last_checkpoint": (ckpt.last_model_path or None) if ckpt else None, **self.extra})
+
+
+def train(cfg: DictConfig) -> dict:
+    """Precompute if needed, fit, and write ``train_metrics.json`` into the run directory."""
+    check_config(cfg)
+    L.seed_everything(cfg.seed, workers=True)
+    shard_dir = ensure_dataset(cfg)
+    datamodule = build_datamodule(cfg, shard_dir)
+    model = build_model(cfg, run_config(cfg))
+    summary = output_dir() / "train_metrics.json"
+    summary.unlink(missing_ok=True)  # a resumed run in the same directory must not read the old one
+    trainer = build_trainer(cfg)
+    trainer.callbacks.append(RunSummary(summary, shard_dir=str(shard_dir), seed=cfg.seed))
+    trainer.fit(model, datamodule, ckpt_path=cfg.get("ckpt_path"))
+    result = json.loads(summary.read_text())
+    log.info("training done: %s", json.dumps(result["metrics"]))
+    if cfg.get("test_after_fit"):
+        result["test"] = test_checkpoint(cfg, result["best_checkpoint"] or result["last_checkpoint"])
+    return result
+
+
+def test_checkpoint(cfg: DictConfig, ckpt_path: str) -> dict:
+    """Evaluate ``ckpt_path`` on the test split exactly as ``eval.py`` would; metrics.json lands
+    in this run's directory."""
+    from mtp.evaluation import evaluate
+
+    eval_cfg = OmegaConf.create({
+        "paths": OmegaConf.to_container(cfg.paths, resolve=True), "data": None, "ckpt_path": ckpt_path,
+        "split": "test", "shard_dir": None, "accelerator": cfg.trainer.accelerator,
+        "batch_size": max(int(cfg.data.loader.batch_size), 64), "num_workers": int(cfg.data.loader.num_workers),
+        "workers": cfg.workers, "overwrite": False})
+    return evaluate(eval_cfg)["metrics"]

@@ -1,0 +1,16 @@
+"""Train a multimodal trajectory predictor: python src/train.py loss=mtp_angle modes=3 [experiment=cpu_small]"""
+from omegaconf import DictConfig
+
+from mtp.cli import entry
+
+
+@entry("train")
+def main(cfg: DictConfig) -> float | None:
+    from mtp.training import train
+
+    result = train(cfg)
+    return result["metrics"].get("val/ade")  # for Hydra sweepers that optimise a value
+
+
+if __name__ == "__main__":
+    main()

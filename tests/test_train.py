@@ -1,0 +1,123 @@
+import json
+
+import pytest
+import torch
+
+from conftest import TINY_RASTER, TINY_WORLD, cli, train_cfg
+from mtp.training import train
+
+TINY_CLI = [f"data.source.num_scenes={TINY_WORLD['num_scenes']}", f"data.source.seed={TINY_WORLD['seed']}",
+            f"data.source.duration_s={TINY_WORLD['duration_s']}", f"data.source.warmup_s={TINY_WORLD['warmup_s']}",
+            "data.source.grid=[3,3]", f"raster.size={TINY_RASTER['size']}",
+            f"raster.resolution={TINY_RASTER['resolution']}", "backbone=tiny_cnn", "model.head_hidden=[32]",
+            "data.loader.batch_size=8", "data.loader.num_workers=0", "trainer.accelerator=cpu", "workers=1",
+            "trainer.enable_progress_bar=false", "logger=none"]
+
+
+@pytest.mark.parametrize("loss,modes", [("me", 2), ("mdn", 3), ("mtp_disp", 2), ("mtp_angle", 3), ("mtp_angle", 1)])
+def test_fast_dev_run_every_loss(tmp_path, shared_data_dir, loss, modes):
+    cfg = train_cfg(tmp_path / "run", shared_data_dir, f"loss={loss}", f"modes={modes}", "trainer.fast_dev_run=true")
+    result = train(cfg)
+    assert result["global_step"] == 1
+    assert torch.isfinite(torch.tensor(result["metrics"]["train/loss"]))
+    assert (tmp_path / "run" / "train_metrics.json").exists()
+
+
+@pytest.mark.parametrize("override,message", [
+    ("modes=0", "modes must be an integer >= 1"),
+    ("backbone.name=resnet9000", "unknown backbone 'resnet9000'"),
+    ("ckpt_path=/nowhere/last.ckpt", "no checkpoint at '/nowhere/last.ckpt'"),
+])
+def test_impossible_configs_fail_clearly(tmp_path, shared_data_dir, override, message):
+    cfg = train_cfg(tmp_path / "run", shared_data_dir, override, "trainer.fast_dev_run=true")
+    with pytest.raises((ValueError, FileNotFoundError), match=message):
+        train(cfg)
+
+
+def test_raster_too_small_for_backbone(tmp_path, shared_data_dir):
+    cfg = train_cfg(tmp_path / "run", shared_data_dir, "backbone=mobilenetv2_100", "raster.size=16",
+                    "raster.resolution=3.75", "trainer.fast_dev_run=true")
+    with pytest.raises(ValueError, match="too small for backbone 'mobilenetv2_100'"):
+        train(cfg)
+
+
+def test_cli_errors_are_one_line(tmp_path):
+    r = cli("train.py", "modes=0", f"paths.output_dir={tmp_path}", f"paths.data_dir={tmp_path}/data")
+    assert r.returncode == 2 and "Traceback" not in r.stderr
+    assert r.stderr.strip().splitlines()[-1] == "error: modes must be an integer >= 1 (modes=1 is STP), got 0"
+    r = cli("train.py", "loss=nope", f"paths.output_dir={tmp_path}")
+    assert r.returncode != 0 and "Traceback" not in r.stderr and "loss/nope" in r.stderr
+
+
+def _last_ckpt(run_dir):
+    return run_dir / "checkpoints" / "last.ckpt"
+
+
+def test_resume_continues_steps_and_schedule(tmp_path, shared_data_dir):
+    common = ["trainer.limit_val_batches=2", "model.lr_decay_steps=2", "logger=none"]
+    first = train_cfg(tmp_path / "a", shared_data_dir, "trainer.max_steps=4", *common)
+    assert train(first)["global_step"] == 4
+    ckpt = _last_ckpt(tmp_path / "a")
+    resumed = train_cfg(tmp_path / "b", shared_data_dir, "trainer.max_steps=8", f"ckpt_path={ckpt}", *common)
+    assert train(resumed)["global_step"] == 8
+    state = torch.load(_last_ckpt(tmp_path / "b"), weights_only=False)
+    assert state["global_step"] == 8
+    sched = state["lr_schedulers"][0]
+    assert sched["last_epoch"] == 8                                  # the schedule did not restart
+    assert state["optimizer_states"][0]["param_groups"][0]["lr"] == pytest.approx(1e-4 * 0.9 ** 4)
+
+
+def test_same_config_same_weights_and_metrics(tmp_path, shared_data_dir):
+    outs = []
+    for name in ("x", "y"):
+        cfg = train_cfg(tmp_path / name, shared_data_dir, "trainer.max_steps=3", "trainer.limit_val_batches=2",
+                        "logger=none", "seed=7")
+        outs.append(train(cfg))
+    a, b = (torch.load(_last_ckpt(tmp_path / n), weights_only=False)["state_dict"] for n in ("x", "y"))
+    assert all(torch.equal(a[k], b[k]) for k in a)
+    assert outs[0]["metrics"] == outs[1]["metrics"]
+    saved = torch.load(_last_ckpt(tmp_path / "x"), weights_only=False)["mtp_config"]
+    assert saved["seed"] == 7 and saved["raster"]["size"] == TINY_RASTER["size"]
+
+
+def test_eval_rebuilds_from_checkpoint_and_refuses_other_rasters(tmp_path, shared_data_dir):
+    from mtp.evaluation import CheckpointMismatch, evaluate
+
+    train(train_cfg(tmp_path / "t", shared_data_dir, "trainer.max_steps=2", "trainer.limit_val_batches=1",
+                    "logger=none", "loss=mtp_disp", "modes=2"))
+    ckpt = _last_ckpt(tmp_path / "t")
+    cfg = train_cfg(tmp_path / "e", shared_data_dir, f"ckpt_path={ckpt}", "num_workers=0", config_name="eval")
+    out = evaluate(cfg)
+    m = json.loads((tmp_path / "e" / "metrics.json").read_text())
+    assert m["metrics"]["ade"] == out["metrics"]["ade"] > 0 and m["samples"] > 0
+    assert m["config"]["modes"] == 2 and m["config"]["loss"]["_target_"].endswith("MTPLoss")
+    # Shards rendered at another size than the checkpoint's are refused.
+    other = train_cfg(tmp_path / "o", shared_data_dir, "trainer.fast_dev_run=true", "raster.size=32",
+                      "raster.resolution=1.875", "data.store.dir=" + str(tmp_path / "shards32"))
+    train(other)
+    cfg = train_cfg(tmp_path / "e2", shared_data_dir, f"ckpt_path={ckpt}", f"shard_dir={tmp_path / 'shards32'}",
+                    "num_workers=0", config_name="eval")
+    with pytest.raises(CheckpointMismatch, match="raster config"):
+        evaluate(cfg)
+
+
+@pytest.mark.slow
+def test_ddp_two_processes_cpu(tmp_path):
+    r = cli("train.py", *TINY_CLI, "trainer=ddp", "trainer.devices=2", "trainer.max_steps=3",
+            "trainer.limit_val_batches=2", f"paths.data_dir={tmp_path}/data", f"hydra.run.dir={tmp_path}/run")
+    assert r.returncode == 0, r.stderr[-3000:]
+    state = torch.load(tmp_path / "run" / "checkpoints" / "last.ckpt", weights_only=False)
+    assert state["global_step"] == 3
+    assert json.loads((tmp_path / "run" / "train_metrics.json").read_text())["global_step"] == 3
+
+
+@pytest.mark.slow
+def test_multirun_with_ddp(tmp_path):
+    r = cli("train.py", "-m", *TINY_CLI, "modes=1,2", "trainer=ddp", "trainer.devices=2", "trainer.max_steps=2",
+            "trainer.limit_val_batches=1", f"paths.data_dir={tmp_path}/data", f"hydra.sweep.dir={tmp_path}/sweep")
+    assert r.returncode == 0, r.stderr[-3000:]
+    for job in ("0", "1"):
+        run = tmp_path / "sweep" / job
+        assert (run / "checkpoints" / "last.ckpt").exists()
+        saved = torch.load(run / "checkpoints" / "last.ckpt", weights_only=False)["mtp_config"]
+        assert saved["modes"] == int(job) + 1
