@@ -1,4 +1,6 @@
-"""Evaluate a checkpoint: python src/eval.py ckpt_path=<run>/checkpoints/last.ckpt [data=av2 data.root=<dir>]"""
+"""Evaluate a checkpoint or a baseline on a precomputed split:
+python src/eval.py ckpt_path=<run>/checkpoints/last.ckpt [data=av2 data.root=<dir>]
+python src/eval.py model=ukf [data=av2 data.root=<dir>]"""
 from omegaconf import DictConfig
 
 from mtp.cli import entry
@@ -7,10 +9,12 @@ from mtp.cli import entry
 @entry("eval")
 def main(cfg: DictConfig) -> None:
     from mtp.evaluation import evaluate
+    from mtp.tables import table1, table2
 
     out = evaluate(cfg)
-    for k, v in out["metrics"].items():
-        print(f"{k:20s} {v:.4f}")
+    rows = [(out["model"]["label"], out)]
+    print(f"\n{out['model']['label']} on {out['dataset']['name']} {out['split']}: {out['samples']} samples, "
+          f"{out['samples_per_second']:.0f} samples/s\n\n{table1(rows)}\n\n{table2(rows)}\n")
 
 
 if __name__ == "__main__":

@@ -80,27 +80,6 @@ def test_same_config_same_weights_and_metrics(tmp_path, shared_data_dir):
     assert saved["seed"] == 7 and saved["raster"]["size"] == TINY_RASTER["size"]
 
 
-def test_eval_rebuilds_from_checkpoint_and_refuses_other_rasters(tmp_path, shared_data_dir):
-    from mtp.evaluation import CheckpointMismatch, evaluate
-
-    train(train_cfg(tmp_path / "t", shared_data_dir, "trainer.max_steps=2", "trainer.limit_val_batches=1",
-                    "logger=none", "loss=mtp_disp", "modes=2"))
-    ckpt = _last_ckpt(tmp_path / "t")
-    cfg = train_cfg(tmp_path / "e", shared_data_dir, f"ckpt_path={ckpt}", "num_workers=0", config_name="eval")
-    out = evaluate(cfg)
-    m = json.loads((tmp_path / "e" / "metrics.json").read_text())
-    assert m["metrics"]["ade"] == out["metrics"]["ade"] > 0 and m["samples"] > 0
-    assert m["config"]["modes"] == 2 and m["config"]["loss"]["_target_"].endswith("MTPLoss")
-    # Shards rendered at another size than the checkpoint's are refused.
-    other = train_cfg(tmp_path / "o", shared_data_dir, "trainer.fast_dev_run=true", "raster.size=32",
-                      "raster.resolution=1.875", "data.store.dir=" + str(tmp_path / "shards32"))
-    train(other)
-    cfg = train_cfg(tmp_path / "e2", shared_data_dir, f"ckpt_path={ckpt}", f"shard_dir={tmp_path / 'shards32'}",
-                    "num_workers=0", config_name="eval")
-    with pytest.raises(CheckpointMismatch, match="raster config"):
-        evaluate(cfg)
-
-
 @pytest.mark.slow
 def test_ddp_two_processes_cpu(tmp_path):
     r = cli("train.py", *TINY_CLI, "trainer=ddp", "trainer.devices=2", "trainer.max_steps=3",

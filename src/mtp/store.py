@@ -81,6 +81,10 @@ def atomic_write_json(path: Path, obj) -> None:
     atomic_write_bytes(path, [json.dumps(obj, indent=1, sort_keys=True).encode()])
 
 
+def atomic_write_text(path: Path, text: str) -> None:
+    atomic_write_bytes(path, [text.encode()])
+
+
 def write_shard(path: Path, rasters: list[bytes], fields: dict[str, np.ndarray], codec: str,
                 raster_shape: tuple) -> int:
     """Write one shard; returns its size in bytes."""

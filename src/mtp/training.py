@@ -28,6 +28,9 @@ def check_config(cfg: DictConfig) -> None:
     for key in ("batch_size", "num_workers"):
         if cfg.data.loader[key] < (1 if key == "batch_size" else 0):
             raise ValueError(f"data.loader.{key} is {cfg.data.loader[key]}")
+    if str(cfg.model.get("_target_", "")).startswith("mtp.baselines"):
+        raise ValueError(f"model {cfg.model._target_} is a baseline with nothing to train; "
+                         f"evaluate it with: python src/eval.py model=<ukf|cv>")
     if cfg.get("ckpt_path") and not Path(cfg.ckpt_path).is_file():
         raise FileNotFoundError(f"ckpt_path: no checkpoint at '{cfg.ckpt_path}'")
 
@@ -100,13 +103,17 @@ def train(cfg: DictConfig) -> dict:
 
 
 def test_checkpoint(cfg: DictConfig, ckpt_path: str) -> dict:
-    """Evaluate ``ckpt_path`` on the test split exactly as ``eval.py`` would; metrics.json lands
-    in this run's directory."""
+    """Evaluate ``ckpt_path`` on the test split exactly as ``eval.py`` would (``conf/eval.yaml``'s
+    settings); metrics.json, tables.md and calibration.png land in this run's directory."""
+    from mtp.cli import REPO_ROOT
     from mtp.evaluation import evaluate
 
-    eval_cfg = OmegaConf.create({
-        "paths": OmegaConf.to_container(cfg.paths, resolve=True), "data": None, "ckpt_path": ckpt_path,
-        "split": "test", "shard_dir": None, "accelerator": cfg.trainer.accelerator,
+    eval_cfg = OmegaConf.load(REPO_ROOT / "conf" / "eval.yaml")
+    del eval_cfg["defaults"]
+    eval_cfg.merge_with({
+        "paths": OmegaConf.to_container(cfg.paths, resolve=True), "data": None, "model": None,
+        "ckpt_path": ckpt_path, "split": "test", "min_prob": cfg.model.min_prob,
+        "accelerator": "cpu" if cfg.trainer.accelerator == "cpu" else "auto",
         "batch_size": max(int(cfg.data.loader.batch_size), 64), "num_workers": int(cfg.data.loader.num_workers),
-        "workers": cfg.workers, "overwrite": False})
+        "workers": cfg.workers, "progress": bool(cfg.trainer.get("enable_progress_bar", True))})
     return evaluate(eval_cfg)["metrics"]

@@ -5,7 +5,7 @@ import lightning as L
 import torch
 from torch import nn
 
-from mtp.metrics import DisplacementErrors
+from mtp.metrics import TrajectoryMetrics
 from mtp.models.backbones import create_backbone
 from mtp.models.head import MultiModalHead
 
@@ -41,8 +41,7 @@ class TrajectoryPredictor(L.LightningModule):
                                    fan_deg=fan_deg, fan_speed=fan_speed)
         self.register_buffer("state_scale", torch.tensor(state_scale, dtype=torch.float32), persistent=False)
         self.run_config = run_config
-        self.val_errors = DisplacementErrors(horizon, min_prob)
-        self.test_errors = DisplacementErrors(horizon, min_prob)
+        self.val_metrics = TrajectoryMetrics(horizon, min_prob, modes=modes)
         if channels_last:
             self.to(memory_format=torch.channels_last)
 
@@ -65,24 +64,15 @@ class TrajectoryPredictor(L.LightningModule):
 
     def validation_step(self, batch, batch_idx):
         pred, out = self._step(batch)
-        B = len(batch["state"])
-        self.log("val/loss", out["loss"], prog_bar=True, batch_size=B, sync_dist=True)
-        self.val_errors.update(pred["traj"], pred["logits"], batch["future"], batch["future_valid"])
+        self.log("val/loss", out["loss"], prog_bar=True, batch_size=len(batch["state"]), sync_dist=True)
+        self.val_metrics.update(pred["traj"], pred["logits"], batch["future"], batch["future_valid"],
+                                batch["maneuver"])
 
     def on_validation_epoch_end(self):
-        for k, v in self.val_errors.compute().items():
+        # Full metrics and tables come from mtp.evaluation; validation logs the headline numbers.
+        for k, v in TrajectoryMetrics.summary(self.val_metrics.compute()).items():
             self.log(f"val/{k}", v, prog_bar=k == "ade")
-        self.val_errors.reset()
-
-    def test_step(self, batch, batch_idx):
-        pred, out = self._step(batch)
-        self.log("test/loss", out["loss"], batch_size=len(batch["state"]), sync_dist=True)
-        self.test_errors.update(pred["traj"], pred["logits"], batch["future"], batch["future_valid"])
-
-    def on_test_epoch_end(self):
-        for k, v in self.test_errors.compute().items():
-            self.log(f"test/{k}", v)
-        self.test_errors.reset()
+        self.val_metrics.reset()
 
     def configure_optimizers(self):
         hp = self.hparams
