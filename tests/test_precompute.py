@@ -11,7 +11,7 @@ import pytest
 from conftest import ROOT, compose, tiny_overrides
 from mtp.config import dataset_spec, ensure_dataset, shard_dir
 from mtp.precompute import ManifestMismatch, assign_splits, precompute
-from mtp.store import Shard, read_manifest
+from mtp.store import SCHEMA_VERSION, Shard, read_manifest
 
 
 def test_split_by_scene_3_1_1():
@@ -32,7 +32,7 @@ def test_precompute_manifest_and_samples(tmp_path):
     assert out == shard_dir(cfg) and out.name.startswith("synthetic-")
     m = read_manifest(out)
     assert m["complete"] and m["config_hash"] == dataset_spec(cfg).hash()
-    assert m["config"]["raster"]["size"] == 64 and m["schema_version"] == 1
+    assert m["config"]["raster"]["size"] == 64 and m["schema_version"] == SCHEMA_VERSION
     # No scene in two splits; every sample's scene belongs to its shard's split.
     seen = {}
     for entry in m["shards"]:

@@ -96,3 +96,15 @@ def test_bad_sample_config_is_rejected():
         SampleConfig(horizon=0)
     with pytest.raises(ValueError, match="actors"):
         SampleConfig(actors="everyone")
+
+
+def test_true_label_probabilities_on_the_synthetic_world(synthetic_scene):
+    s = cut_samples(synthetic_scene, SampleConfig())
+    probs, label = s["maneuver_probs"], s["maneuver"]
+    assert np.isfinite(probs).all() and np.allclose(probs.sum(1), 1.0, atol=1e-5)
+    # A labelled turn went through an intersection: the truth gave that turn a chance.
+    turns = label != STRAIGHT
+    assert turns.any() and (probs[turns, label[turns]] > 0).all()
+    # Actors that meet no intersection within the horizon go straight with certainty.
+    certain = probs[:, STRAIGHT] == 1.0
+    assert certain.any() and (label[certain] == STRAIGHT).all()

@@ -12,7 +12,7 @@ history_valid      bool (B, P)
 future             float32 (B, H, 2)   future positions, actor frame at t (m)
 future_valid       bool (B, H)
 maneuver           int64 (B,)          0 left, 1 straight, 2 right
-maneuver_probs     float32 (B, 3)      generator's true probabilities (NaN for real data)
+maneuver_probs     float32 (B, 3)      generator's true label probabilities (NaN for real data)
 heading_change     float32 (B,)        wrapped heading change over the horizon (rad)
 actor_pose         float64 (B, 3)      world x, y, heading at t
 t, track_index     int64 (B,)          step in the scene, track row in the scene

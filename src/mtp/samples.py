@@ -15,7 +15,10 @@ Static actors: dropped when the straight-line distance between the first and las
 positions in ``[t - history_steps, t + horizon]`` is below ``static_min_displacement_m``.
 
 Maneuver label (``maneuver``: 0 left, 1 straight, 2 right): the wrapped heading change from
-t to the last valid future step; beyond ±``turn_threshold_deg`` it is a turn.
+t to the last valid future step; beyond ±``turn_threshold_deg`` it is a turn. On the synthetic
+world ``maneuver_probs`` is the generator's probability of that label: the probabilities of the
+actor's next maneuver when its true path is in or enters an intersection within the horizon, else
+straight with certainty (NaN for real data).
 """
 from __future__ import annotations
 
@@ -51,6 +54,21 @@ class SampleConfig:
             raise ValueError("data.samples: history_steps, stride and state_window must be >= 1")
         if self.actors not in ("all", "scored", "focal"):
             raise ValueError(f"data.samples.actors must be one of all|scored|focal, got '{self.actors}'")
+
+
+def _true_maneuver_probs(scene: Scene, n: np.ndarray, t: int, H: int) -> np.ndarray:
+    """(K, 3) the generator's probability of each maneuver *label* over [t, t + H]: its
+    next-intersection probabilities when the actor is in, or enters, an intersection within the
+    horizon, else certainly straight. NaN for real data."""
+    if scene.maneuver_probs is None:
+        return np.full((len(n), 3), np.nan, np.float32)
+    probs = scene.maneuver_probs[n, t].astype(np.float32)
+    if scene.in_junction is None:
+        return probs
+    reaches = scene.in_junction[n, t:t + H + 1].any(axis=1)
+    straight = np.zeros(3, np.float32)
+    straight[STRAIGHT] = 1.0
+    return np.where(reaches[:, None], probs, straight)
 
 
 # Field name -> (dtype, per-sample shape as a function of the config). The store writes
@@ -154,8 +172,7 @@ def cut_samples(scene: Scene, cfg: SampleConfig) -> dict[str, np.ndarray]:
         dpsi = wrap_angle(tr.heading[n, last] - heading_t)
         thr = np.deg2rad(cfg.turn_threshold_deg)
         maneuver = np.where(dpsi > thr, LEFT, np.where(dpsi < -thr, RIGHT, STRAIGHT))
-        probs = (scene.maneuver_probs[n, t] if scene.maneuver_probs is not None
-                 else np.full((len(n), 3), np.nan, np.float32))
+        probs = _true_maneuver_probs(scene, n, t, H)
         values = {
             "track_index": n, "t": np.full(len(n), t), "actor_pose": np.column_stack([tr.position[n, t], heading_t]),
             "state": state, "state_imputed": imputed, "box": tr.size[n], "history": hist,

@@ -94,6 +94,8 @@ class Scene:
         49); None when every step may serve as "now" (synthetic world).
     maneuver_probs: (N, T, 3) float32, the generator's true probabilities of each actor's
         upcoming maneuver in (left, straight, right) order; None for real data.
+    in_junction: (N, T) bool, the true position is inside an intersection (on a connector
+        lane); None for real data.
     """
 
     id: str
@@ -104,4 +106,5 @@ class Scene:
     focal_track: int | None = None
     current_step: int | None = None
     maneuver_probs: np.ndarray | None = None
+    in_junction: np.ndarray | None = None
     meta: dict = field(default_factory=dict)

@@ -27,7 +27,7 @@ import numpy as np
 
 MAGIC = b"MTPSHRD1"
 FOOTER = struct.Struct("<QQI8s")
-SCHEMA_VERSION = 1
+SCHEMA_VERSION = 2  # 2: maneuver_probs refer to the horizon (see mtp.samples)
 CODECS = ("raw", "zlib", "png")
 
 

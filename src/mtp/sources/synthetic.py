@@ -52,7 +52,7 @@ class SyntheticSource:
         rng = np.random.default_rng([self.seed, index])
         town = build_town(rng, **self.town_kwargs)
         lead = min(TRACKER_CONVERGE_STEPS, self.warmup_steps)
-        poses, probs, sizes = simulate(town, self.traffic, rng, self.steps + lead, self.warmup_steps - lead, self.dt)
+        poses, probs, junction, sizes = simulate(town, self.traffic, rng, self.steps + lead, self.warmup_steps - lead, self.dt)
         pos, vel, head = track(poses, rng, self.dt, **self.tracker)
         n = poses.shape[0]
         tracks = Tracks(
@@ -60,4 +60,4 @@ class SyntheticSource:
             position=pos[:, lead:], heading=head[:, lead:], velocity=vel[:, lead:],
             valid=np.ones((n, self.steps), bool), size=sizes, category=np.full(n, 2))
         return Scene(id=scene_id, source=self.name, dt=self.dt, map=town.map, tracks=tracks,
-                     maneuver_probs=probs[:, lead:], meta={"true_pose": poses[:, lead:]})
+                     maneuver_probs=probs[:, lead:], in_junction=junction[:, lead:], meta={"true_pose": poses[:, lead:]})

@@ -227,18 +227,21 @@ class TrafficSim:
 
 def simulate(town: Town, cfg: TrafficConfig, rng: np.random.Generator, steps: int, warmup_steps: int,
              dt: float = 0.1):
-    """Run the traffic; return true poses (N, steps, 3), maneuver probs (N, steps, 3), sizes (N, 2)."""
+    """Run the traffic; return true poses (N, steps, 3), maneuver probs (N, steps, 3), in-junction
+    flags (N, steps) and sizes (N, 2)."""
     sim = TrafficSim(town, cfg, rng, dt)
     for _ in range(warmup_steps):
         sim.step()
     poses = np.zeros((len(sim.drivers), steps, 3))
     probs = np.zeros((len(sim.drivers), steps, 3), np.float32)
+    junction = np.zeros((len(sim.drivers), steps), bool)
     for t in range(steps):
         poses[:, t] = sim.poses()
         probs[:, t] = sim.maneuver_probs()
+        junction[:, t] = [town.lanes[d.lane].is_connector for d in sim.drivers]
         sim.step()
     sizes = np.array([(d.length, d.width) for d in sim.drivers])
-    return poses, probs, sizes
+    return poses, probs, junction, sizes
 
 
 def track(poses: np.ndarray, rng: np.random.Generator, dt: float = 0.1, pos_noise_m: float = 0.1,
