@@ -35,12 +35,14 @@ def main() -> None:
         run("train.py", *data, "trainer.max_steps=2", "trainer.limit_val_batches=1", "logger=none",
             "trainer.enable_progress_bar=false", f"hydra.run.dir={tmp}/train", *a.overrides)
         ckpt = f"{tmp}/train/checkpoints/last.ckpt"
-        print("| precision | test samples | eval.py wall s | inference + metrics samples/s |\n|---|---:|---:|---:|")
+        print("| precision | test samples | eval.py wall s | inference + metrics samples/s | ADE | FDE |\n"
+              "|---|---:|---:|---:|---:|---:|")
         for prec in a.precision:
             wall = run("eval.py", f"ckpt_path={ckpt}", "data=synthetic", *data, f"precision={prec}",
                        f"hydra.run.dir={tmp}/eval-{prec}", "progress=false")
             m = json.loads(Path(f"{tmp}/eval-{prec}/metrics.json").read_text())
-            print(f"| {prec} | {m['samples']} | {wall:.0f} | {m['samples_per_second']:.0f} |", flush=True)
+            print(f"| {prec} | {m['samples']} | {wall:.0f} | {m['samples_per_second']:.0f} | {m['metrics']['ade']:.4f} "
+                  f"| {m['metrics']['fde']:.4f} |", flush=True)
 
 
 if __name__ == "__main__":

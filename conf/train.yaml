@@ -1,5 +1,6 @@
 # python src/train.py loss=mtp_angle modes=3 [experiment=cpu_small] [trainer=ddp trainer.devices=N]
 defaults:
+  - _self_             # first, so that method= and experiment= can set modes and the rest
   - paths: default
   - hydra: default
   - data: synthetic
@@ -10,8 +11,8 @@ defaults:
   - trainer: default
   - logger: csv
   - callbacks: default
+  - method: null       # a row of the paper's Table I (loss + modes, or ukf); see sweeps/
   - experiment: null
-  - _self_
 
 task_name: train
 modes: 3        # M; modes=1 is the single-trajectory predictor (STP)

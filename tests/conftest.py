@@ -62,6 +62,8 @@ def train_cfg(run_dir: Path, data_dir: Path, *overrides: str, config_name: str =
         base += ["backbone=tiny_cnn", "model.head_hidden=[32]", "data.loader.batch_size=8",
                  "data.loader.num_workers=0", "trainer.accelerator=cpu", "trainer.enable_progress_bar=false",
                  "trainer.enable_model_summary=false"]
+        if any(o.startswith("model=") for o in overrides):  # a baseline has no head
+            base = [o for o in base if not o.startswith("model.")]
     else:
         base = [o for o in base if o.startswith("paths.")]
     with initialize_config_dir(config_dir=str(ROOT / "conf"), version_base="1.3"):

@@ -94,8 +94,15 @@ def test_eval_cli_errors(tmp_path, tiny_ckpt):
     assert r.returncode == 2 and r.stderr.strip().splitlines()[-1].startswith("error: ckpt_path=")
     r = cli("eval.py", f"paths.output_dir={tmp_path}", "model=ukf", f"ckpt_path={tiny_ckpt}")
     assert r.returncode == 2 and "not both" in r.stderr.strip().splitlines()[-1]
-    r = cli("train.py", f"paths.output_dir={tmp_path}", "model=ukf")
-    assert r.returncode == 2 and "baseline with nothing to train" in r.stderr
+
+
+def test_train_with_a_baseline_evaluates_it(tmp_path, shared_data_dir):
+    """A sweep row model=ukf: nothing to fit, evaluated on the run's test split."""
+    result = train(train_cfg(tmp_path / "u", shared_data_dir, "model=ukf", "logger=none"))
+    assert result["complete"] and result["global_step"] == 0 and result["test"]["ade"] > 0
+    m = json.loads((tmp_path / "u" / "metrics.json").read_text())
+    assert m["model"]["label"] == "UKF" and m["samples"] == m["dataset"]["split_samples"]
+    assert not (tmp_path / "u" / "checkpoints").exists()
 
 
 @pytest.mark.slow

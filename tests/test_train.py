@@ -100,3 +100,34 @@ def test_multirun_with_ddp(tmp_path):
         assert (run / "checkpoints" / "last.ckpt").exists()
         saved = torch.load(run / "checkpoints" / "last.ckpt", weights_only=False)["mtp_config"]
         assert saved["modes"] == int(job) + 1
+
+
+def test_finished_run_is_skipped_and_interrupted_run_resumes(tmp_path, shared_data_dir):
+    common = ["trainer.limit_val_batches=1", "logger=none", "test_after_fit=true"]
+    run = tmp_path / "sweep" / "job"
+    first = train(train_cfg(run, shared_data_dir, "trainer.max_steps=3", *common))
+    assert first["complete"] and first["global_step"] == 3 and "ade" in first["test"]
+    stamp = (run / "metrics.json").stat().st_mtime_ns
+    again = train(train_cfg(run, shared_data_dir, "trainer.max_steps=3", *common))   # re-launched sweep
+    assert again["global_step"] == 3 and (run / "metrics.json").stat().st_mtime_ns == stamp
+    # Another config in the same directory is not "finished": with last.ckpt there it resumes.
+    longer = train(train_cfg(run, shared_data_dir, "trainer.max_steps=5", *common))
+    assert longer["global_step"] == 5 and (run / "metrics.json").stat().st_mtime_ns != stamp
+
+
+@pytest.mark.slow
+def test_table1_sweep_runs_rows_and_a_relaunch_skips_them(tmp_path):
+    tiny = [o for o in TINY_CLI if not o.startswith("model.")]  # the UKF row has no head
+    args = ["-cd", "sweeps", "-cn", "table1_cpu", *tiny, "method=ukf,stp", "trainer.max_steps=2",
+            "trainer.max_epochs=1", "trainer.limit_val_batches=1", "data.loader.num_workers=0",
+            f"paths.output_dir={tmp_path}", f"paths.data_dir={tmp_path}/data"]
+    r = cli("train.py", *args)
+    assert r.returncode == 0, r.stderr[-3000:]
+    runs = {p.parent.name: p for p in (tmp_path / "sweeps" / "table1_cpu").glob("*/metrics.json")}
+    assert set(runs) == {"ukf", "stp"}
+    labels = {json.loads(p.read_text())["model"]["label"] for p in runs.values()}
+    assert labels == {"UKF", "STP"}
+    stamps = {k: p.stat().st_mtime_ns for k, p in runs.items()}
+    r = cli("train.py", *args)
+    assert r.returncode == 0 and (r.stdout + r.stderr).count("already holds this finished run") == 2
+    assert all(p.stat().st_mtime_ns == stamps[k] for k, p in runs.items())

@@ -1,6 +1,7 @@
 """From a composed Hydra config to the objects the entry points run."""
 from __future__ import annotations
 
+import fcntl
 import logging
 from pathlib import Path
 
@@ -38,15 +39,19 @@ def shard_dir(cfg: DictConfig) -> Path:
 
 
 def ensure_dataset(cfg: DictConfig, progress: bool = True) -> Path:
-    """Precompute the shards for ``cfg`` unless a complete set is already on disk."""
+    """Precompute the shards for ``cfg`` unless a complete set is already on disk. Runs of a
+    parallel sweep that need the same shards wait on a file lock, so the shards are made once."""
     out = shard_dir(cfg)
-    manifest = read_manifest(out)
     spec = dataset_spec(cfg)
-    if manifest is None or not manifest.get("complete") or manifest.get("config_hash") != spec.hash():
-        log.info("precomputing %s into %s", spec.name, out)
-        source = instantiate(cfg.data.source)
-        precompute(source, spec, out, workers=int(cfg.get("workers", 2)), overwrite=bool(cfg.get("overwrite", False)),
-                   progress=progress)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    with open(out.parent / f".{out.name}.lock", "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        manifest = read_manifest(out)
+        if manifest is None or not manifest.get("complete") or manifest.get("config_hash") != spec.hash():
+            log.info("precomputing %s into %s", spec.name, out)
+            source = instantiate(cfg.data.source)
+            precompute(source, spec, out, workers=int(cfg.get("workers", 2)),
+                       overwrite=bool(cfg.get("overwrite", False)), progress=progress)
     return out
 
 

@@ -50,7 +50,11 @@ class TrajectoryPredictor(L.LightningModule):
             raster = raster.float().div_(255.0)
         if self.hparams.channels_last:
             raster = raster.contiguous(memory_format=torch.channels_last)
-        return self.head(self.backbone(raster), state / self.state_scale)
+        features = self.backbone(raster)
+        # The head regresses metres out to ~100 m: keep it in fp32 even under bf16 autocast
+        # (bf16's 8-bit mantissa would round a 60 m end point by up to 0.25 m).
+        with torch.autocast(raster.device.type, enabled=False):
+            return self.head(features.float(), state.float() / self.state_scale)
 
     def _step(self, batch):
         pred = self(batch["raster"], batch["state"])

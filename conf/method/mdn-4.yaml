@@ -1,0 +1,5 @@
+# @package _global_
+# Table I row: MDN (Gaussian mixture), M = 4
+defaults:
+  - override /loss: mdn
+modes: 4

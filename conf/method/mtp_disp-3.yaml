@@ -1,0 +1,5 @@
+# @package _global_
+# Table I row: MTP with the displacement distance, M = 3
+defaults:
+  - override /loss: mtp_disp
+modes: 3

@@ -1,0 +1,6 @@
+# @package _global_
+# Table I row: the UKF baseline (the tracker's state propagated with CTRA); nothing to train,
+# train.py evaluates it on the run's test split
+defaults:
+  - override /model: ukf
+modes: 1
