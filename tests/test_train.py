@@ -131,3 +131,16 @@ def test_table1_sweep_runs_rows_and_a_relaunch_skips_them(tmp_path):
     r = cli("train.py", *args)
     assert r.returncode == 0 and (r.stdout + r.stderr).count("already holds this finished run") == 2
     assert all(p.stat().st_mtime_ns == stamps[k] for k, p in runs.items())
+
+
+@pytest.mark.slow
+def test_parallel_sweep_rows_share_one_precompute(tmp_path):
+    tiny = [o for o in TINY_CLI if not o.startswith("model.")]
+    r = cli("train.py", "-cd", "sweeps", "-cn", "table1_cpu", *tiny, "method=ukf,stp", "trainer.max_steps=2",
+            "trainer.max_epochs=1", "trainer.limit_val_batches=1", "data.loader.num_workers=0",
+            "hydra/launcher=joblib", "hydra.launcher.n_jobs=2", f"paths.output_dir={tmp_path}",
+            f"paths.data_dir={tmp_path}/data")
+    assert r.returncode == 0, r.stderr[-3000:]
+    logs = [p.read_text() for p in (tmp_path / "sweeps" / "table1_cpu").glob("*/train.log")]
+    assert len(logs) == 2 and sum(log.count("precomputing synthetic") for log in logs) == 1
+    assert len(list((tmp_path / "sweeps" / "table1_cpu").glob("*/metrics.json"))) == 2

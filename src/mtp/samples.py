@@ -17,8 +17,8 @@ positions in ``[t - history_steps, t + horizon]`` is below ``static_min_displace
 Maneuver label (``maneuver``: 0 left, 1 straight, 2 right): the wrapped heading change from
 t to the last valid future step; beyond ±``turn_threshold_deg`` it is a turn. On the synthetic
 world ``maneuver_probs`` is the generator's probability of that label: the probabilities of the
-actor's next maneuver when its true path is in or enters an intersection within the horizon, else
-straight with certainty (NaN for real data).
+actor's next maneuver when its true path leaves an intersection within the horizon, else straight
+with certainty (NaN for real data).
 """
 from __future__ import annotations
 
@@ -58,17 +58,18 @@ class SampleConfig:
 
 def _true_maneuver_probs(scene: Scene, n: np.ndarray, t: int, H: int) -> np.ndarray:
     """(K, 3) the generator's probability of each maneuver *label* over [t, t + H]: its
-    next-intersection probabilities when the actor is in, or enters, an intersection within the
-    horizon, else certainly straight. NaN for real data."""
+    next-intersection probabilities when the actor's true path leaves an intersection within the
+    horizon (so the maneuver is complete by then), else certainly straight. NaN for real data."""
     if scene.maneuver_probs is None:
         return np.full((len(n), 3), np.nan, np.float32)
     probs = scene.maneuver_probs[n, t].astype(np.float32)
     if scene.in_junction is None:
         return probs
-    reaches = scene.in_junction[n, t:t + H + 1].any(axis=1)
+    j = scene.in_junction[n, t:t + H + 1]
+    completes = (j[:, :-1] & ~j[:, 1:]).any(axis=1)
     straight = np.zeros(3, np.float32)
     straight[STRAIGHT] = 1.0
-    return np.where(reaches[:, None], probs, straight)
+    return np.where(completes[:, None], probs, straight)
 
 
 # Field name -> (dtype, per-sample shape as a function of the config). The store writes

@@ -1,0 +1,138 @@
+"""The paper's figures from a sweep's runs: calibration, the effect of M, two modes vs one.
+
+Trajectory figures run the runs' checkpoints on test samples and draw on the sample's own raster
+through the render context (ground truth green, predictions blue with their probability at the end).
+Each function takes ``rows`` from :func:`mtp.report.collect` and returns a caption.
+"""
+from __future__ import annotations
+
+from pathlib import Path
+
+import cv2
+import numpy as np
+import torch
+
+from mtp.datamodule import MTPDataModule
+from mtp.raster import RenderContext
+from mtp.samples import STRAIGHT
+from mtp.viz import draw_trajectory, grid, write_png
+
+GT_RGB, PRED_RGB = (40, 200, 60), (60, 140, 255)
+
+
+def calibration_figure(rows, path: Path) -> str:
+    from mtp.plots import plot_calibration
+
+    multi = [(label, res) for label, res, _ in rows if res["model"]["modes"] > 1] or [(r[0], r[1]) for r in rows]
+    plot_calibration(path, multi)
+    return ("Predicted mode probability against how often that mode is the best match (the model's own "
+            "distance), 10 bins; y = x is perfect calibration. Right: maneuver probabilities of the first run.")
+
+
+def _run(rows, *labels):
+    """The first run whose label is in ``labels`` (in that order of preference)."""
+    by = {label: (res, d) for label, res, d in rows}
+    for label in labels:
+        if label in by and by[label][0].get("checkpoint"):
+            return label, by[label][0]
+    raise FileNotFoundError(f"needs one of the runs {list(labels)} with a checkpoint")
+
+
+def _load(res: dict):
+    from mtp.evaluation import load_checkpoint
+    from mtp.training import build_model
+
+    ckpt, saved = load_checkpoint(res["checkpoint"])
+    model = build_model(saved, None)
+    model.load_state_dict(ckpt["state_dict"])
+    return model.eval(), saved
+
+
+def _test_split(res: dict):
+    dm = MTPDataModule(res["shard_dir"], batch_size=1, num_workers=0)
+    dm.setup()
+    return dm.datasets[res["split"]]
+
+
+def _fields(ds, *keys) -> dict[str, np.ndarray]:
+    return {k: np.concatenate([s.fields[k] for s in ds.shards]) for k in keys}
+
+
+def _at_intersection(ds) -> int:
+    """A moving actor that faces a choice: the most uncertain true maneuver (synthetic world), or
+    else the first labelled turn, or else sample 0."""
+    f = _fields(ds, "maneuver_probs", "state", "maneuver")
+    moving = f["state"][:, 0] > 3.0
+    p = f["maneuver_probs"]
+    if np.isfinite(p).all():
+        entropy = -(np.where(p > 0, p * np.log(np.clip(p, 1e-9, 1)), 0)).sum(1)
+        entropy[~moving] = -1
+        return int(np.argmax(entropy))
+    turns = np.flatnonzero((f["maneuver"] != STRAIGHT) & moving)
+    return int(turns[0]) if len(turns) else 0
+
+
+@torch.inference_mode()
+def _panel(model, saved, sample: dict, scale: int) -> np.ndarray:
+    r = saved.raster
+    ctx = RenderContext(r.size * scale, r.resolution / scale, tuple(r.actor_position))
+    img = np.ascontiguousarray(sample["raster"][:3].numpy().transpose(1, 2, 0))
+    img = cv2.resize(img, (r.size * scale, r.size * scale), interpolation=cv2.INTER_NEAREST)
+    pred = model(sample["raster"][None], sample["state"][None])
+    probs = pred["logits"].softmax(-1)[0].numpy()
+    valid = sample["future_valid"].numpy()
+    draw_trajectory(img, ctx, sample["future"].numpy()[valid], GT_RGB, thickness=2)
+    for m in np.argsort(-probs):
+        traj = pred["traj"][0, m].numpy()
+        draw_trajectory(img, ctx, traj, PRED_RGB, thickness=2, radius=2)
+        u, v = (ctx.raster_from_actor @ np.array([*traj[-1], 1.0]))[:2]
+        cv2.putText(img, f"{probs[m]:.2f}", (int(u) + 4, int(v)), cv2.FONT_HERSHEY_SIMPLEX, 0.4, (255, 255, 255), 1,
+                    cv2.LINE_AA)
+    return img
+
+
+def _scale(saved) -> int:
+    return max(1, 300 // int(saved.raster.size))
+
+
+def mode_count_figure(rows, path: Path) -> str:
+    """One intersection scene with the outputs of M = 1, 2, 3, 4 (STP and MTP-angle, else MTP-disp)."""
+    runs = [_run(rows, "STP")] + [_run(rows, f"MTP-angle M={m}", f"MTP-disp M={m}") for m in (2, 3, 4)]
+    ds = _test_split(runs[0][1])
+    i = _at_intersection(ds)
+    sample = ds[i]
+    panels, labels = [], []
+    for label, res in runs:
+        model, saved = _load(res)
+        panels.append(_panel(model, saved, sample, _scale(saved)))
+        labels.append(label)
+    write_png(path, grid(panels, labels, cols=4))
+    return (f"Test sample {i} ({sample['scene_id']}, track {sample['track_id']}, t = {int(sample['t'])}): the actor "
+            "(white) with its true 6 s future (green) and each model's modes (blue, probability at the end).")
+
+
+def multimodal_figure(rows, path: Path) -> str:
+    """The paper's first figure: a two-mode model vs a single-mode model on the same actor, at a
+    time T as it nears a turn and 3 s later."""
+    runs = [_run(rows, "MTP-angle M=2", "MTP-disp M=2"), _run(rows, "STP")]
+    ds = _test_split(runs[0][1])
+    f = _fields(ds, "scene_id", "track_index", "t", "maneuver", "maneuver_probs", "state")
+    key = {(s, int(k), int(t)): n for n, (s, k, t) in enumerate(zip(f["scene_id"], f["track_index"], f["t"]))}
+    p = f["maneuver_probs"]
+    uncertain = 1.0 - np.nan_to_num(p, nan=0.0).max(1) if np.isfinite(p).all() else np.zeros(len(p))
+    candidates = [n for n in np.argsort(-uncertain, kind="stable")
+                  if f["maneuver"][n] != STRAIGHT and f["state"][n, 0] > 3.0
+                  and (f["scene_id"][n], int(f["track_index"][n]), int(f["t"][n]) + 30) in key]
+    if not candidates:
+        raise FileNotFoundError("no turning test actor with a sample 3 s later")
+    first = int(candidates[0])
+    later = key[(f["scene_id"][first], int(f["track_index"][first]), int(f["t"][first]) + 30)]
+    panels, labels = [], []
+    for label, res in runs:
+        model, saved = _load(res)
+        for name, n in (("T", first), ("T+3s", later)):
+            panels.append(_panel(model, saved, ds[n], _scale(saved)))
+            labels.append(f"{label}, {name}")
+    write_png(path, grid(panels, labels, cols=2))
+    return (f"The same turning actor ({f['scene_id'][first]}, track index {int(f['track_index'][first])}) at T and "
+            "3 s later: the two-mode model keeps both options, the single-mode model averages them.")

@@ -1,0 +1,131 @@
+"""Collect a sweep's runs into the paper's tables (Markdown and LaTeX, with the published numbers
+beside ours) and its figures.
+
+A sweep folder holds one folder per run with the ``metrics.json`` of :func:`mtp.evaluation.evaluate`
+(``outputs/sweeps/<sweep>/<row>/``). Rows are ordered as in the paper's Table I.
+"""
+from __future__ import annotations
+
+import json
+import logging
+from pathlib import Path
+
+from mtp import paper
+from mtp.metrics import ERROR_KINDS, MANEUVERS
+from mtp.store import atomic_write_text
+from mtp.tables import HORIZONS, KIND_TITLES
+
+log = logging.getLogger(__name__)
+
+ORDER = list(paper.TABLE1)
+
+
+def collect(sweep_dir: Path) -> list[tuple[str, dict, Path]]:
+    """(label, metrics.json content, run folder) per finished run, in Table I order."""
+    sweep_dir = Path(sweep_dir)
+    if not sweep_dir.is_dir():
+        raise FileNotFoundError(f"{sweep_dir}: no such sweep folder")
+    rows = []
+    for path in sorted(sweep_dir.glob("*/metrics.json")):
+        try:
+            res = json.loads(path.read_text())
+            label = res["model"]["label"]
+        except (json.JSONDecodeError, KeyError) as e:
+            raise ValueError(f"{path}: not an evaluation metrics.json ({e})") from e
+        rows.append((label, res, path.parent))
+    if not rows:
+        raise FileNotFoundError(f"{sweep_dir}: no */metrics.json (has the sweep finished a run?)")
+    labels = [r[0] for r in rows]
+    dup = sorted({x for x in labels if labels.count(x) > 1})
+    if dup:
+        raise ValueError(f"{sweep_dir}: several runs are labelled {dup}; report one sweep at a time")
+    return sorted(rows, key=lambda r: (ORDER.index(r[0]) if r[0] in ORDER else len(ORDER), r[0]))
+
+
+def _f(x) -> str:
+    return "—" if x is None else f"{x:.2f}"
+
+
+def table1_rows(rows) -> tuple[list[str], list[list[str]]]:
+    """Header and cells: per metric our value, then the paper's."""
+    head = ["Method"]
+    for kind in ERROR_KINDS:
+        for _, h in HORIZONS:
+            head += [f"{KIND_TITLES[kind]} {h}", "paper"]
+    cells = []
+    for label, res, _ in rows:
+        err = res["errors"]["selected"]["all"]
+        pub = paper.TABLE1.get(label)
+        line = [label]
+        for k, kind in enumerate(ERROR_KINDS):
+            for j, (key, _) in enumerate(HORIZONS):
+                line += [_f(err[kind].get(key)), _f(pub[k][j]) if pub else "—"]
+        cells.append(line)
+    return head, cells
+
+
+def table2_rows(rows) -> tuple[list[str], list[list[str]]]:
+    """Header and cells for the MTP rows: displacement @6s per maneuver, ours then the paper's."""
+    mtp = [r for r in rows if r[0].startswith("MTP")] or rows
+    shares = mtp[0][1]["slices"]
+    head = ["Method"]
+    for m in MANEUVERS:
+        head += [f"{m.capitalize()} ({100 * shares[m]['share']:.1f}%)", "paper"]
+    cells = []
+    for label, res, _ in mtp:
+        err, pub = res["errors"]["selected"], paper.TABLE2.get(label)
+        line = [label]
+        for i, m in enumerate(MANEUVERS):
+            ours = err[m]["displacement"].get("at_6s") if res["slices"][m]["samples"] else None
+            line += [_f(ours), _f(pub[i]) if pub else "—"]
+        cells.append(line)
+    return head, cells
+
+
+def markdown(head, cells) -> str:
+    out = ["| " + " | ".join(head) + " |", "|" + "|".join(["---"] + ["---:"] * (len(head) - 1)) + "|"]
+    return "\n".join(out + ["| " + " | ".join(c) + " |" for c in cells])
+
+
+def latex(head, cells, caption: str) -> str:
+    cols = "l" + "r" * (len(head) - 1)
+    esc = lambda s: s.replace("%", r"\%").replace("_", r"\_")  # noqa: E731
+    body = [" & ".join(esc(h) for h in head) + r" \\", r"\hline"]
+    body += [" & ".join(esc(c) for c in line) + r" \\" for line in cells]
+    return "\n".join([r"\begin{table}[t]", r"\centering", f"\\caption{{{caption}}}", f"\\begin{{tabular}}{{{cols}}}",
+                      *body, r"\end{tabular}", r"\end{table}"])
+
+
+def write_report(sweep_dir: Path, out_dir: Path | None = None, figures: bool = True) -> Path:
+    """Write ``report.md``, ``table1.tex``, ``table2.tex`` and the figures into ``out_dir``
+    (default: the sweep folder). Returns the Markdown path."""
+    rows = collect(sweep_dir)
+    out_dir = Path(out_dir or sweep_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    t1, t2 = table1_rows(rows), table2_rows(rows)
+    first = rows[0][1]
+    atomic_write_text(out_dir / "table1.tex", latex(*t1, "Prediction errors (m): ours, then the paper's published"))
+    atomic_write_text(out_dir / "table2.tex", latex(*t2, "Displacement @6s (m) per maneuver: ours, then the paper's"))
+    lines = [f"# Report: {Path(sweep_dir).name}", "",
+             f"{len(rows)} runs on {first['dataset']['name']} {first['split']} ({first['samples']} samples). "
+             "Columns marked *paper* are the numbers Cui et al. (ICRA 2019) published for their own data "
+             "(7.8M samples of Uber ATG driving logs), transcribed from the paper; they are for orientation, not "
+             "a like-for-like comparison.", "", "## Table I — errors (m) of the paper's selected mode", "",
+             markdown(*t1), "", "## Table II — displacement @6s (m) per maneuver", "", markdown(*t2), ""]
+    if figures:
+        from mtp.figures import calibration_figure, mode_count_figure, multimodal_figure
+
+        lines += ["## Figures", ""]
+        for name, title, make in (("calibration.png", "Calibration", calibration_figure),
+                                  ("mode_count.png", "Outputs of M = 1…4 on one scene", mode_count_figure),
+                                  ("two_vs_one_mode.png", "Two modes vs one, at T and T + 3 s", multimodal_figure)):
+            try:
+                made = make(rows, out_dir / name)
+            except FileNotFoundError as e:  # a figure whose runs or checkpoints are missing is skipped, said
+                log.warning("%s skipped: %s", name, e)
+                lines += [f"*{title}: skipped — {e}*", ""]
+                continue
+            lines += [f"### {title}", "", f"![{title}]({name})", "", made, ""]
+    path = out_dir / "report.md"
+    atomic_write_text(path, "\n".join(lines))
+    return path
