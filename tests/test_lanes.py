@@ -1,0 +1,82 @@
+"""Candidate lanes for lane-following prediction on the built-in world and real AV2 maps."""
+import math
+
+import numpy as np
+import pytest
+
+from mtp.lanes import LaneConfig, candidate_paths, followed_candidate, path_turn
+from mtp.samples import LEFT, RIGHT, STRAIGHT
+
+
+def maneuver_of(turn_rad: float) -> int:
+    return LEFT if turn_rad > math.radians(30) else RIGHT if turn_rad < -math.radians(30) else STRAIGHT
+
+
+def approaching_four_way(scene):
+    """(track, step): the last step before an intersection whose three exits all have a chance."""
+    P, J = scene.maneuver_probs, scene.in_junction
+    for n in range(scene.tracks.num_tracks):
+        steps = [t for t in range(scene.tracks.num_steps - 1) if (P[n, t] > 0).all() and not J[n, t]]
+        if steps:
+            return n, steps[-1]
+    raise AssertionError("no actor approaching a 4-way intersection in the test scene")
+
+
+def test_actor_at_a_four_way_gets_left_straight_right(synthetic_scene):
+    n, t = approaching_four_way(synthetic_scene)
+    tr = synthetic_scene.tracks
+    cands = candidate_paths(synthetic_scene.map, tr.position[n, t], tr.heading[n, t], np.linalg.norm(tr.velocity[n, t]))
+    assert sorted(maneuver_of(path_turn(c.path, tr.heading[n, t])) for c in cands) == [LEFT, STRAIGHT, RIGHT]
+    assert sum(c.probability for c in cands) == pytest.approx(1.0)
+    for c in cands:   # each path starts at the actor and is long enough for the horizon
+        assert np.linalg.norm(c.path[0] - tr.position[n, t]) < 1.0
+        assert np.linalg.norm(np.diff(c.path, axis=0), axis=1).sum() >= 6.0 * 5.0
+
+
+def test_followed_lane_matches_the_maneuver_taken(synthetic_scene):
+    tr, P, J = synthetic_scene.tracks, synthetic_scene.maneuver_probs, synthetic_scene.in_junction
+    checked = 0
+    for n in range(tr.num_tracks):
+        for t in range(0, tr.num_steps - 60, 5):
+            inside = np.flatnonzero(J[n, t:t + 61])
+            if J[n, t] or len(inside) == 0 or J[n, t + 60]:
+                continue  # keep actors that go through a whole intersection within 6 s
+            taken = int(np.argmax(P[n, t + inside[0]]))          # one-hot on the connector it drives
+            cands = candidate_paths(synthetic_scene.map, tr.position[n, t], tr.heading[n, t],
+                                    np.linalg.norm(tr.velocity[n, t]))
+            k = followed_candidate(cands, tr.position[n, t + 1:t + 61])
+            assert maneuver_of(path_turn(cands[k].path, tr.heading[n, t])) == taken, (n, t)
+            checked += 1
+    assert checked >= 3
+
+
+def test_actor_off_the_lanes_has_no_candidate(synthetic_scene):
+    far = np.array([1e5, 1e5])
+    assert candidate_paths(synthetic_scene.map, far, 0.0, 10.0) == []
+    assert followed_candidate([], np.zeros((60, 2))) == -1
+
+
+def test_wrong_way_actor_is_not_associated(synthetic_scene):
+    n, t = approaching_four_way(synthetic_scene)
+    tr = synthetic_scene.tracks
+    own = {c.lanes[0] for c in candidate_paths(synthetic_scene.map, tr.position[n, t], tr.heading[n, t], 10.0)}
+    turned = candidate_paths(synthetic_scene.map, tr.position[n, t], tr.heading[n, t] + math.pi, 10.0,
+                             LaneConfig(max_offset_m=4.0))
+    assert own and not own & {c.lanes[0] for c in turned}
+
+
+def test_av2_focal_actors_get_candidates(av2_dir):
+    from mtp.sources.av2 import AV2Source
+
+    src = AV2Source(av2_dir)
+    with_candidates = 0
+    for sid in src.scene_ids():
+        scene = src.load(sid)
+        n, t = scene.focal_track, scene.current_step
+        tr = scene.tracks
+        cands = candidate_paths(scene.map, tr.position[n, t], tr.heading[n, t], np.linalg.norm(tr.velocity[n, t]))
+        if cands:
+            with_candidates += 1
+            k = followed_candidate(cands, tr.position[n, t + 1:], tr.valid[n, t + 1:])
+            assert (0 <= k < len(cands)) if tr.valid[n, t + 1:].any() else k == -1
+    assert with_candidates >= 3
