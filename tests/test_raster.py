@@ -84,3 +84,42 @@ def test_render_rejects_invalid_step(av2_dir):
     r = SceneRasterizer(scene, RasterConfig(size=32, resolution=2.0))
     with pytest.raises(ValueError, match="not valid at step 80"):
         r.render(0, 80)
+
+
+def _lane_path_world(scene, track, t, points_actor):
+    """Actor-frame points -> world frame for ``track`` at ``t``."""
+    from mtp.geometry import actor_from_world
+
+    M = np.linalg.inv(actor_from_world(scene.tracks.position[track, t], scene.tracks.heading[track, t]))
+    return transform_points(M, points_actor)
+
+
+def test_followed_lane_is_drawn_where_the_lane_is():
+    from mtp.raster import FOLLOWED_LANE_RGB
+
+    scene = _two_lane_scene()
+    # A path that goes 20 m ahead, then bends left across the other lane.
+    path_actor = np.array([[0.0, 0.0], [20.0, 0.0], [30.0, 8.0]])
+    path = _lane_path_world(scene, 0, 10, path_actor)
+    base = SceneRasterizer(scene, RasterConfig()).render(0, 10)
+    over = SceneRasterizer(scene, RasterConfig(followed_lane="overlay")).render(0, 10, lane_path=path)
+    chan = SceneRasterizer(scene, RasterConfig(followed_lane="channel", channels=4)).render(0, 10, lane_path=path)
+    ctx = RasterConfig().context()
+    on = np.round(transform_points(ctx.raster_from_actor, np.array([[25.0, 4.0], [3.0, 0.0]]))).astype(int)
+    off = np.round(transform_points(ctx.raster_from_actor, np.array([[20.0, -6.0], [40.0, 0.0]]))).astype(int)
+    for u, v in on:
+        assert tuple(over[v, u]) == FOLLOWED_LANE_RGB and chan[v, u, 3] == 255
+    for u, v in off:
+        assert tuple(over[v, u]) == tuple(base[v, u]) and chan[v, u, 3] == 0
+    assert chan.shape == (300, 300, 4) and np.array_equal(chan[..., :3], base)   # RGB untouched in channel mode
+    u0, v0 = int(ctx.u0), int(ctx.v0)
+    assert tuple(over[v0, u0]) == TARGET_RGB                                       # the actor is drawn on top
+
+
+def test_followed_lane_settings_are_checked():
+    with pytest.raises(ValueError, match="raster.channels must be 4"):
+        RasterConfig(followed_lane="channel")
+    with pytest.raises(ValueError, match="raster.followed_lane must be one of"):
+        RasterConfig(followed_lane="pink")
+    with pytest.raises(ValueError, match="needs the lane path"):
+        SceneRasterizer(_two_lane_scene(), RasterConfig(followed_lane="overlay")).render(0, 10)

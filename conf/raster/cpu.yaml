@@ -7,3 +7,5 @@ history_stride: 1
 lane_thickness: 1
 antialias: false
 channels: 3
+followed_lane: none     # lane-following rasters: none | overlay (light pink over RGB) | channel (4th channel, channels: 4)
+followed_lane_width_m: 2.0

@@ -103,7 +103,7 @@ def render_scene(scene, samples: SampleConfig, raster: RasterConfig, codec: str)
     """Samples of one scene and their encoded (C, S, S) rasters."""
     fields = cut_samples(scene, samples)
     rasterizer = SceneRasterizer(scene, raster)
-    buf = np.zeros((raster.size, raster.size, 3), np.uint8)
+    buf = np.zeros((raster.size, raster.size, raster.channels), np.uint8)
     blobs = [encode_raster(rasterizer.render(int(i), int(t), buf).transpose(2, 0, 1), codec)
              for i, t in zip(fields["track_index"], fields["t"])]
     k = len(fields["t"])

@@ -8,8 +8,10 @@ The actor sits at ``(u0, v0) = actor_position * size`` with its heading pointing
     u = u0 - y_actor / resolution,   v = v0 - x_actor / resolution
 
 Layers draw in a fixed order onto an RGB uint8 image: drivable area, crosswalks, lane
-centerlines coloured by their direction relative to the actor, other actors' boxes with
-their history fading out, and the target actor (with its history) in its own colour.
+centerlines coloured by their direction relative to the actor, for lane-following rasters the
+lane path to follow (``followed_lane``: light pink over the RGB layers, or its own 4th channel),
+other actors' boxes with their history fading out, and the target actor (with its history) in
+its own colour.
 Drawing uses OpenCV with ``SHIFT`` fractional bits, i.e. sub-pixel vertex positions.
 """
 from __future__ import annotations
@@ -28,6 +30,8 @@ DRIVABLE_RGB = (70, 70, 70)
 CROSSWALK_RGB = (130, 130, 130)
 ACTOR_RGB = (255, 190, 0)
 TARGET_RGB = (255, 255, 255)
+FOLLOWED_LANE_RGB = (255, 182, 193)  # light pink, as in the paper's lane-following figure
+FOLLOWED_LANE_MODES = ("none", "overlay", "channel")
 LANE_HUE_BINS = 36  # relative lane direction quantised to 10 degrees
 
 
@@ -112,6 +116,17 @@ class RasterConfig:
     lane_thickness: int = 1
     antialias: bool = False
     channels: int = 3
+    followed_lane: str = "none"       # none | overlay | channel (lane-following rasters)
+    followed_lane_width_m: float = 2.0
+
+    def __post_init__(self):
+        if self.followed_lane not in FOLLOWED_LANE_MODES:
+            raise ValueError(f"raster.followed_lane must be one of {'|'.join(FOLLOWED_LANE_MODES)}, "
+                             f"got '{self.followed_lane}'")
+        want = 4 if self.followed_lane == "channel" else 3
+        if self.channels != want:
+            raise ValueError(f"raster.channels must be {want} with raster.followed_lane={self.followed_lane} "
+                             f"(RGB{' + the followed lane' if want == 4 else ''}), got {self.channels}")
 
     def context(self) -> RenderContext:
         return RenderContext(self.size, self.resolution, tuple(self.actor_position))
@@ -121,8 +136,6 @@ class SceneRasterizer:
     """Renders any ``(track, t)`` of one scene; map geometry is prepared once per scene."""
 
     def __init__(self, scene: Scene, cfg: RasterConfig):
-        if cfg.channels != 3:
-            raise ValueError(f"raster.channels: the built-in layers draw RGB (3), got {cfg.channels}")
         self.cfg, self.ctx, self.scene = cfg, cfg.context(), scene
         self.line = cv2.LINE_AA if cfg.antialias else cv2.LINE_8
         self.palette = [tuple(int(c) for c in rgb) for rgb in lane_palette()]
@@ -215,8 +228,18 @@ class SceneRasterizer:
         for k in np.flatnonzero(valid[is_target].any(axis=0)):
             self._fill(img, px[is_target, k], self.target_colors[first + k])
 
-    def render(self, track: int, t: int, out: np.ndarray | None = None) -> np.ndarray:
-        """(S, S, 3) uint8 RGB raster of ``track`` at step ``t``."""
+    def _followed_lane_layer(self, img, M, path_world: np.ndarray, color) -> None:
+        width = max(int(round(self.cfg.followed_lane_width_m / self.cfg.resolution)), 1)
+        cv2.polylines(img, [self._to_px(M, path_world)], False, color, width, self.line, SHIFT)
+
+    def render(self, track: int, t: int, out: np.ndarray | None = None,
+               lane_path: np.ndarray | None = None) -> np.ndarray:
+        """(S, S, C) uint8 raster of ``track`` at step ``t``: RGB, and for lane-following rasters
+        (``raster.followed_lane``) the (K, 2) world-frame ``lane_path`` to follow drawn over it
+        (``overlay``) or as a 4th channel (``channel``)."""
+        mode = self.cfg.followed_lane
+        if mode != "none" and lane_path is None:
+            raise ValueError(f"raster.followed_lane={mode}: render() needs the lane path to follow")
         tr = self.scene.tracks
         if not tr.valid[track, t]:
             raise ValueError(f"scene {self.scene.id}: track {tr.ids[track]} is not valid at step {t}")
@@ -224,10 +247,18 @@ class SceneRasterizer:
         M = self.ctx.raster_from_world(centre, heading)
         R = self.ctx.view_radius_m
         S = self.ctx.size
-        img = np.zeros((S, S, 3), np.uint8) if out is None else out
+        full = np.zeros((S, S, self.cfg.channels), np.uint8) if out is None else out
+        # OpenCV draws on contiguous images only: RGB goes to its own buffer when there is a 4th channel.
+        img = np.zeros((S, S, 3), np.uint8) if self.cfg.channels > 3 else full
         img[...] = 0
         self._area_layer(img, M, centre, R, self.drivable, DRIVABLE_RGB)
         self._area_layer(img, M, centre, R, self.crosswalks, CROSSWALK_RGB)
         self._lane_layer(img, M, centre, R, heading)
+        if mode == "overlay":
+            self._followed_lane_layer(img, M, lane_path, FOLLOWED_LANE_RGB)
         self._actor_layers(img, M, centre, R, track, t)
-        return img
+        if mode == "channel":
+            lane = np.zeros((S, S), np.uint8)
+            self._followed_lane_layer(lane, M, lane_path, 255)
+            full[..., :3], full[..., 3] = img, lane
+        return full
