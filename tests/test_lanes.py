@@ -80,3 +80,26 @@ def test_av2_focal_actors_get_candidates(av2_dir):
             k = followed_candidate(cands, tr.position[n, t + 1:], tr.valid[n, t + 1:])
             assert (0 <= k < len(cands)) if tr.valid[n, t + 1:].any() else k == -1
     assert with_candidates >= 3
+
+
+def test_lane_following_shards_train(tmp_path, shared_data_dir):
+    """experiment=lane_following on the tiny world: the shards hold followed-lane rasters and train."""
+    from conftest import train_cfg
+    from mtp.config import shard_dir
+    from mtp.raster import FOLLOWED_LANE_RGB
+    from mtp.store import Shard, read_manifest
+    from mtp.training import train
+
+    cfg = train_cfg(tmp_path / "lf", tmp_path / "data", "experiment=lane_following", "backbone=tiny_cnn",
+                    "data.source.num_scenes=5", "trainer.fast_dev_run=true", "data.loader.num_workers=0",
+                    "trainer.precision=32-true", "logger=none")
+    assert cfg.raster.size == 64 and cfg.modes == 1          # the tiny overrides still apply
+    result = train(cfg)
+    assert result["global_step"] == 1
+    out = shard_dir(cfg)
+    manifest = read_manifest(out)
+    assert manifest["config"]["raster"]["followed_lane"] == "overlay" and manifest["config"]["lanes"]
+    shard = Shard(out / manifest["shard_files"][0])
+    assert len(shard) > 0 and (shard.fields["lane_candidates"] >= 1).all()
+    pink = np.all(shard.raster(0).transpose(1, 2, 0) == FOLLOWED_LANE_RGB, axis=-1)
+    assert pink.sum() > 20                                 # the followed lane is drawn

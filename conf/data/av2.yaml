@@ -20,6 +20,7 @@ split:
   ratios: [3, 1, 1]       # for scenarios outside official split folders
   seed: 0
   official: true          # train/ val/ test/ folders keep their split
+lanes: null             # lane-following rasters: mtp.lanes.LaneConfig settings (experiment=lane_following)
 store:
   codec: zlib
   scenes_per_shard: 64

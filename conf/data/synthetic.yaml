@@ -36,6 +36,7 @@ split:
   ratios: [3, 1, 1]     # train : val : test, by scene
   seed: 0
   official: false
+lanes: null             # lane-following rasters: mtp.lanes.LaneConfig settings (experiment=lane_following)
 store:
   codec: zlib           # raw | zlib | png (all lossless)
   scenes_per_shard: 2

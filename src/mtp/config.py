@@ -28,7 +28,8 @@ def dataset_spec(cfg: DictConfig) -> DatasetSpec:
     raster["actor_position"] = tuple(raster["actor_position"])
     return DatasetSpec(name=cfg.data.name, source=_plain(cfg.data.source), samples=SampleConfig(**samples),
                        raster=RasterConfig(**raster), split=_plain(cfg.data.split),
-                       codec=cfg.data.store.codec, scenes_per_shard=int(cfg.data.store.scenes_per_shard))
+                       codec=cfg.data.store.codec, scenes_per_shard=int(cfg.data.store.scenes_per_shard),
+                       lanes=_plain(cfg.data.lanes) if cfg.data.get("lanes") is not None else None)
 
 
 def shard_dir(cfg: DictConfig) -> Path:

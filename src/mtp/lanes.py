@@ -38,6 +38,7 @@ class LaneConfig:
     min_relative_score: float = 0.05
     spacing_m: float = 0.5
     max_depth: int = 8        # lane segments per path, a bound on the search
+    max_follow_offset_m: float = 1.5  # training label: the true future stays this close to the path
 
     def __post_init__(self):
         if self.max_candidates < 1 or self.max_offset_m <= 0 or self.spacing_m <= 0:

@@ -19,6 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
+from mtp.lanes import LaneConfig, candidate_paths, distance_to_path, followed_candidate
 from mtp.raster import RasterConfig, SceneRasterizer
 from mtp.samples import MANEUVER_NAMES, SampleConfig, cut_samples
 from mtp.store import SCHEMA_VERSION, Shard, ShardError, atomic_write_json, encode_raster, read_manifest, write_shard
@@ -42,6 +43,7 @@ class DatasetSpec:
     split: dict
     codec: str = "zlib"
     scenes_per_shard: int = 2
+    lanes: dict | None = None  # mtp.lanes.LaneConfig settings, for lane-following rasters
 
     def to_dict(self) -> dict:
         d = asdict(self)
@@ -99,13 +101,18 @@ def plan(scene_splits: dict[str, str], scenes_per_shard: int) -> list[ShardJob]:
     return jobs
 
 
-def render_scene(scene, samples: SampleConfig, raster: RasterConfig, codec: str):
-    """Samples of one scene and their encoded (C, S, S) rasters."""
+def render_scene(scene, samples: SampleConfig, raster: RasterConfig, codec: str, lanes: dict | None = None):
+    """Samples of one scene and their encoded (C, S, S) rasters. Lane-following rasters
+    (``raster.followed_lane``) keep the samples that followed a candidate lane and draw it."""
     fields = cut_samples(scene, samples)
+    paths = None
+    if raster.followed_lane != "none":
+        fields, paths = followed_lanes(scene, fields, samples.horizon, LaneConfig(**(lanes or {})))
     rasterizer = SceneRasterizer(scene, raster)
     buf = np.zeros((raster.size, raster.size, raster.channels), np.uint8)
-    blobs = [encode_raster(rasterizer.render(int(i), int(t), buf).transpose(2, 0, 1), codec)
-             for i, t in zip(fields["track_index"], fields["t"])]
+    blobs = [encode_raster(rasterizer.render(int(i), int(t), buf, None if paths is None else paths[k])
+                           .transpose(2, 0, 1), codec)
+             for k, (i, t) in enumerate(zip(fields["track_index"], fields["t"]))]
     k = len(fields["t"])
     fields["scene_id"] = np.array([scene.id] * k, dtype=f"<U{max(len(scene.id), 1)}")
     ids = [scene.tracks.ids[i] for i in fields["track_index"]]
@@ -123,14 +130,40 @@ def _run_job(args) -> dict:
         scene = source.load(sid)
         if scene.meta.get("has_future") is False:
             no_future.append(sid)
-        fields, b = render_scene(scene, spec.samples, spec.raster, spec.codec)
+        fields, b = render_scene(scene, spec.samples, spec.raster, spec.codec, spec.lanes)
         parts.append(fields)
         blobs += b
     merged = {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
     info = {"split": job.split, "scenes": list(job.scene_ids), "scenes_without_future": no_future}
     merged["info"] = np.array(json.dumps(info))
-    write_shard(Path(out_dir) / job.file, blobs, merged, spec.codec, (3, spec.raster.size, spec.raster.size))
+    write_shard(Path(out_dir) / job.file, blobs, merged, spec.codec,
+                (spec.raster.channels, spec.raster.size, spec.raster.size))
     return summarize(Path(out_dir) / job.file)
+
+
+def followed_lanes(scene, fields: dict, horizon: int, cfg: LaneConfig):
+    """Keep the samples whose actor followed one of its candidate lanes (mean distance of its true
+    future to the path at most ``cfg.max_follow_offset_m``); add ``lane_candidates`` (how many it had)
+    and ``lane_probability`` (the followed one's score). Returns the fields and the followed paths."""
+    tr = scene.tracks
+    keep, paths, counts, probs = [], [], [], []
+    for k, (i, t) in enumerate(zip(fields["track_index"], fields["t"])):
+        i, t = int(i), int(t)
+        cands = candidate_paths(scene.map, tr.position[i, t], float(tr.heading[i, t]), float(fields["state"][k, 0]), cfg)
+        future = tr.position[i, t + 1:t + 1 + horizon]
+        valid = tr.valid[i, t + 1:t + 1 + horizon]
+        j = followed_candidate(cands, future, valid)
+        if j < 0 or distance_to_path(future[valid], cands[j].path).mean() > cfg.max_follow_offset_m:
+            continue
+        keep.append(k)
+        paths.append(cands[j].path)
+        counts.append(len(cands))
+        probs.append(cands[j].probability)
+    keep = np.array(keep, np.int64)
+    out = {name: v[keep] for name, v in fields.items()}
+    out["lane_candidates"] = np.array(counts, np.int8)
+    out["lane_probability"] = np.array(probs, np.float32)
+    return out, paths
 
 
 def summarize(path: Path) -> dict:
