@@ -5,12 +5,11 @@ import subprocess
 import sys
 import time
 
-import numpy as np
 import pytest
 
 from conftest import ROOT, compose, tiny_overrides
 from mtp.config import dataset_spec, ensure_dataset, shard_dir
-from mtp.precompute import ManifestMismatch, assign_splits, precompute
+from mtp.precompute import ManifestMismatch, assign_splits
 from mtp.store import SCHEMA_VERSION, Shard, read_manifest
 
 

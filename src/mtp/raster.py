@@ -210,7 +210,6 @@ class SceneRasterizer:
             cv2.polylines(img, group, False, self.palette[b], self.cfg.lane_thickness, self.line, SHIFT)
 
     def _actor_layers(self, img, M, centre, R, track: int, t: int):
-        cfg = self.cfg
         frames = t + self.frame_offsets
         first = int(np.searchsorted(frames, 0))  # frames before the scene starts are skipped
         frames = frames[first:]
