@@ -103,3 +103,35 @@ def test_lane_following_shards_train(tmp_path, shared_data_dir):
     assert len(shard) > 0 and (shard.fields["lane_candidates"] >= 1).all()
     pink = np.all(shard.raster(0).transpose(1, 2, 0) == FOLLOWED_LANE_RGB, axis=-1)
     assert pink.sum() > 20                                 # the followed lane is drawn
+
+
+def test_lane_following_inference_one_trajectory_per_candidate(synthetic_scene):
+    import torch
+
+    from mtp.lane_following import LaneFollowingPredictor
+    from mtp.losses import MTPLoss
+    from mtp.models.module import TrajectoryPredictor
+    from mtp.raster import FOLLOWED_LANE_RGB, RasterConfig
+
+    raster = RasterConfig(size=64, resolution=60 / 64, followed_lane="overlay")
+    model = TrajectoryPredictor("tiny_cnn", 3, 64, modes=1, horizon=60, loss=MTPLoss(), head_hidden=(16,))
+    lf = LaneFollowingPredictor(model, raster)
+    n, t = approaching_four_way(synthetic_scene)
+    out = lf.predict(synthetic_scene, n, t)
+    K = len(out["candidates"])
+    assert K == 3 and out["traj"].shape == (K, 60, 2) and torch.isfinite(out["traj"]).all()
+    assert out["probs"].sum().item() == pytest.approx(1.0)
+    pink = (out["rasters"].permute(0, 2, 3, 1) == torch.tensor(FOLLOWED_LANE_RGB, dtype=torch.uint8)).all(-1)
+    assert all(p.any() for p in pink)
+    assert lf.predict(_off_lane_scene(synthetic_scene), 0, 5) is None
+    with pytest.raises(ValueError, match="followed_lane"):
+        LaneFollowingPredictor(model, RasterConfig())
+
+
+def _off_lane_scene(scene):
+    """The same scene with its first actor moved far away from every lane."""
+    import copy
+
+    moved = copy.deepcopy(scene)
+    moved.tracks.position[0] += 1e4
+    return moved

@@ -95,7 +95,7 @@ def _speed(scene: Scene, n: np.ndarray, s: int) -> np.ndarray:
     return v
 
 
-def _state(scene: Scene, n: np.ndarray, t: int, window: int):
+def actor_state(scene: Scene, n: np.ndarray, t: int, window: int):
     """(K, 3) speed, acceleration, heading-change rate at t and the (K,) imputed flag."""
     tr = scene.tracks
     speed = _speed(scene, n, t)
@@ -160,7 +160,7 @@ def cut_samples(scene: Scene, cfg: SampleConfig) -> dict[str, np.ndarray]:
         if len(n) == 0:
             continue
         heading_t = tr.heading[n, t]
-        state, imputed = _state(scene, n, t, cfg.state_window)
+        state, imputed = actor_state(scene, n, t, cfg.state_window)
         hist = np.zeros((len(n), P, 2))
         fut = np.zeros((len(n), H, 2))
         for k, (i, h) in enumerate(zip(n, heading_t)):
