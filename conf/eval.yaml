@@ -22,7 +22,7 @@ calibration_bins: 10
 accelerator: auto   # auto | cpu | cuda
 precision: auto     # auto (bf16 on CPU, 32 on CUDA) | 32 | bf16: backbone under bf16 autocast, head in fp32;
                     # on CPU 1.8x faster than 32 with the same ADE/FDE to 4 decimals (docs/BENCHMARKS.md)
-channels_last: true # memory format for the backbone at inference (same numbers, faster on CPU)
+channels_last: true # memory layout for the backbone at inference (the same model; faster on CPU)
 batch_size: 256
 num_workers: 2
 workers: 2          # precompute processes, if the shards are missing

@@ -2,7 +2,7 @@ _target_: lightning.Trainer
 accelerator: auto
 devices: 1
 max_epochs: 20
-precision: 32-true            # bf16-mixed: autocast (2x faster on CPU at 300x300, measured)
+precision: 32-true            # bf16-mixed + model.channels_last: 2.5x faster on CPU at 300x300 (docs/BENCHMARKS.md)
 log_every_n_steps: 50
 use_distributed_sampler: false  # MTPDataModule partitions shards by rank itself
 deterministic: false

@@ -160,7 +160,7 @@ def run_inference(model, loader, evaluation: Evaluation, device, precision: str,
                   progress: bool = True) -> int:
     """Batched forward passes over ``loader``; returns the number of samples seen."""
     model.eval().to(device)
-    if channels_last and hasattr(model, "hparams"):  # same numbers, 1.7x faster on CPU (measured)
+    if channels_last and hasattr(model, "hparams"):  # a memory layout, the same model; faster on CPU
         model.hparams.channels_last = True
         model.to(memory_format=torch.channels_last)
     evaluation.to(device)

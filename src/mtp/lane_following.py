@@ -12,7 +12,7 @@ from __future__ import annotations
 import numpy as np
 import torch
 
-from mtp.lanes import LaneConfig, candidate_paths
+from mtp.lanes import LaneConfig, LaneGraph, candidate_paths
 from mtp.raster import RasterConfig, SceneRasterizer
 from mtp.samples import actor_state
 from mtp.scene import Scene
@@ -26,12 +26,14 @@ class LaneFollowingPredictor:
         self.model, self.raster, self.lanes, self.window = model.eval(), raster, lanes, state_window
 
     @torch.inference_mode()
-    def predict(self, scene: Scene, track: int, t: int, rasterizer: SceneRasterizer | None = None) -> dict | None:
+    def predict(self, scene: Scene, track: int, t: int, rasterizer: SceneRasterizer | None = None,
+                graph: LaneGraph | None = None) -> dict | None:
         """``traj`` (K, H, 2) actor frame at t (metres), ``probs`` (K,), ``candidates`` (the K
-        :class:`mtp.lanes.Candidate`), ``rasters`` (K, C, S, S) uint8; None without candidates."""
+        :class:`mtp.lanes.Candidate`), ``rasters`` (K, C, S, S) uint8; None without candidates.
+        For many actors of one scene, pass its ``rasterizer`` and ``graph`` (built once)."""
         tr = scene.tracks
         state, _ = actor_state(scene, np.array([track]), t, self.window)
-        cands = candidate_paths(scene.map, tr.position[track, t], float(tr.heading[track, t]), float(state[0, 0]),
+        cands = candidate_paths(graph or LaneGraph(scene.map), tr.position[track, t], float(tr.heading[track, t]), float(state[0, 0]),
                                 self.lanes)
         if not cands:
             return None

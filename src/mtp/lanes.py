@@ -16,11 +16,11 @@ All geometry in the world frame, metres, radians.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
-from mtp.geometry import polyline_length, resample_polyline, wrap_angle
+from mtp.geometry import polyline_length, wrap_angle
 from mtp.scene import VectorMap
 
 
@@ -36,53 +36,70 @@ class LaneConfig:
     horizon_s: float = 6.0
     max_candidates: int = 6
     min_relative_score: float = 0.05
-    spacing_m: float = 0.5
     max_depth: int = 8        # lane segments per path, a bound on the search
     max_follow_offset_m: float = 1.5  # training label: the true future stays this close to the path
 
     def __post_init__(self):
-        if self.max_candidates < 1 or self.max_offset_m <= 0 or self.spacing_m <= 0:
-            raise ValueError("lanes: max_candidates >= 1, max_offset_m > 0 and spacing_m > 0 are required")
+        if self.max_candidates < 1 or self.max_offset_m <= 0:
+            raise ValueError("lanes: max_candidates >= 1 and max_offset_m > 0 are required")
 
 
 @dataclass
 class Candidate:
     """One lane path the actor may follow: ``lanes`` (segment ids in order), ``path`` (K, 2)
-    world-frame polyline starting at the actor's projection on the first lane, ``probability``."""
+    world-frame polyline (the lanes' centerline points) starting at the actor's projection on the
+    first lane, ``probability``."""
 
     lanes: tuple[int, ...]
     path: np.ndarray
     score: float
     probability: float = 0.0
-    meta: dict = field(default_factory=dict)
 
 
-def _project(line: np.ndarray, point: np.ndarray):
-    """Nearest point of a polyline: (distance, segment index, fraction along it, direction)."""
-    a, b = line[:-1], line[1:]
+def _nearest_on_segments(points: np.ndarray, a: np.ndarray, b: np.ndarray):
+    """(P, 2) points and (S, 2) segment ends -> (P, S) distances and (P, S, 2) nearest points."""
     ab = b - a
     L2 = np.maximum((ab * ab).sum(1), 1e-12)
-    u = np.clip(((point - a) * ab).sum(1) / L2, 0.0, 1.0)
-    nearest = a + u[:, None] * ab
-    d = np.linalg.norm(nearest - point, axis=1)
-    i = int(np.argmin(d))
-    return float(d[i]), i, float(u[i]), math.atan2(ab[i, 1], ab[i, 0]), nearest[i]
+    u = np.clip(((points[:, None] - a[None]) * ab[None]).sum(-1) / L2, 0.0, 1.0)
+    nearest = a[None] + u[..., None] * ab[None]
+    return np.linalg.norm(nearest - points[:, None], axis=-1), nearest
 
 
-def associate(lanes_map: VectorMap, position, heading: float, cfg: LaneConfig = LaneConfig()) -> list[tuple]:
-    """[(lane id, score, segment index, start point)] of the lanes the actor may be on, best first."""
-    position = np.asarray(position, float)
-    out = []
-    for lid, lane in lanes_map.lanes.items():
-        line = lane.centerline
-        if len(line) < 2 or np.min(np.abs(line - position).max(1)) > cfg.max_offset_m + 50.0:
-            continue  # cheap reject before projecting
-        dist, i, _, direction, nearest = _project(line, position)
-        angle = abs(wrap_angle(direction - heading))
-        if dist <= cfg.max_offset_m and angle <= math.radians(cfg.max_angle_deg):
-            score = math.exp(-0.5 * (dist / cfg.offset_scale_m) ** 2) * \
-                math.exp(-0.5 * (angle / math.radians(cfg.angle_scale_deg)) ** 2)
-            out.append((lid, score, i, nearest))
+class LaneGraph:
+    """A map's lane centerlines as one array of segments, built once per scene, so associating an
+    actor is one vectorised projection instead of a loop over the lanes."""
+
+    def __init__(self, lanes_map: VectorMap):
+        self.map = lanes_map
+        lines = [(lid, lane.centerline) for lid, lane in lanes_map.lanes.items() if len(lane.centerline) >= 2]
+        self.seg_a = np.concatenate([c[:-1] for _, c in lines]) if lines else np.zeros((0, 2))
+        self.seg_b = np.concatenate([c[1:] for _, c in lines]) if lines else np.zeros((0, 2))
+        self.seg_lane = np.concatenate([np.full(len(c) - 1, lid) for lid, c in lines]) if lines else np.zeros(0, int)
+        self.seg_index = np.concatenate([np.arange(len(c) - 1) for _, c in lines]) if lines else np.zeros(0, int)
+        d = self.seg_b - self.seg_a
+        self.seg_heading = np.arctan2(d[:, 1], d[:, 0])
+
+
+def _graph(lanes) -> LaneGraph:
+    return lanes if isinstance(lanes, LaneGraph) else LaneGraph(lanes)
+
+
+def associate(lanes: LaneGraph | VectorMap, position, heading: float, cfg: LaneConfig = LaneConfig()) -> list[tuple]:
+    """[(lane id, score, segment index, start point)] of the lanes the actor may be on, best first:
+    per lane its nearest centerline point, kept within ``max_offset_m`` and ``max_angle_deg``."""
+    g = _graph(lanes)
+    if not len(g.seg_a):
+        return []
+    dist, nearest = _nearest_on_segments(np.asarray(position, float)[None], g.seg_a, g.seg_b)
+    dist, nearest = dist[0], nearest[0]
+    order = np.lexsort((dist, g.seg_lane))                       # by lane, nearest segment first
+    first = order[np.r_[True, g.seg_lane[order][1:] != g.seg_lane[order][:-1]]]
+    angle = np.abs(wrap_angle(g.seg_heading[first] - heading))
+    ok = (dist[first] <= cfg.max_offset_m) & (angle <= math.radians(cfg.max_angle_deg))
+    first, angle = first[ok], angle[ok]
+    score = np.exp(-0.5 * (dist[first] / cfg.offset_scale_m) ** 2) * \
+        np.exp(-0.5 * (angle / math.radians(cfg.angle_scale_deg)) ** 2)
+    out = [(int(g.seg_lane[i]), float(sc), int(g.seg_index[i]), nearest[i]) for i, sc in zip(first, score)]
     return sorted(out, key=lambda x: -x[1])
 
 
@@ -104,17 +121,18 @@ def _expand(lanes_map: VectorMap, start: tuple, need_m: float, cfg: LaneConfig) 
     return paths
 
 
-def candidate_paths(lanes_map: VectorMap, position, heading: float, speed: float,
+def candidate_paths(lanes: LaneGraph | VectorMap, position, heading: float, speed: float,
                     cfg: LaneConfig = LaneConfig()) -> list[Candidate]:
-    """The scored candidate lane paths of one actor (empty when it is on no lane)."""
+    """The scored candidate lane paths of one actor (empty when it is on no lane). Pass a
+    :class:`LaneGraph` when asking for many actors of one scene."""
+    g = _graph(lanes)
     need = cfg.horizon_s * max(float(speed), cfg.min_speed_mps) * cfg.length_factor + cfg.margin_m
     found: dict[tuple, Candidate] = {}
-    for lid, score, i, point in associate(lanes_map, position, heading, cfg):
-        branches = _expand(lanes_map, (lid, i, point), need, cfg)
+    for lid, score, i, point in associate(g, position, heading, cfg):
+        branches = _expand(g.map, (lid, i, point), need, cfg)
         for ids, line in branches:
             if ids not in found:  # two associated lanes can lead onto the same path: keep the first
-                path = resample_polyline(line, cfg.spacing_m)
-                found[ids] = Candidate(ids, path, score / len(branches))
+                found[ids] = Candidate(ids, line, score / len(branches))
     cands = sorted(found.values(), key=lambda c: -c.score)
     if not cands:
         return []
@@ -138,21 +156,17 @@ def path_turn(path: np.ndarray, heading: float, length_m: float | None = None) -
     return float(wrap_angle(math.atan2(d[1], d[0]) - heading))
 
 
-def distance_to_path(points: np.ndarray, line: np.ndarray) -> np.ndarray:
-    """(P,) distance from each of (P, 2) points to the (K, 2) polyline."""
-    a, b = line[:-1], line[1:]
-    ab = b - a
-    L2 = np.maximum((ab * ab).sum(1), 1e-12)
-    u = np.clip(((points[:, None] - a[None]) * ab[None]).sum(-1) / L2, 0.0, 1.0)          # (P, K-1)
-    nearest = a[None] + u[..., None] * ab[None]
-    return np.linalg.norm(nearest - points[:, None], axis=-1).min(axis=1)
+def follow_costs(cands: list[Candidate], future_world: np.ndarray, valid: np.ndarray | None = None) -> np.ndarray:
+    """(K,) mean distance (m) from the actor's valid ground-truth future points (world frame) to
+    each candidate path; empty without candidates or without a valid future point."""
+    pts = future_world if valid is None else future_world[np.asarray(valid, bool)]
+    if not cands or len(pts) == 0:
+        return np.zeros(0)
+    return np.array([_nearest_on_segments(pts, c.path[:-1], c.path[1:])[0].min(axis=1).mean() for c in cands])
 
 
 def followed_candidate(cands: list[Candidate], future_world: np.ndarray, valid: np.ndarray | None = None) -> int:
-    """Index of the candidate the actor actually followed: the smallest mean distance from its
-    (valid) ground-truth future points (world frame) to the candidate path; -1 without candidates
-    or without a valid future point."""
-    pts = future_world if valid is None else future_world[np.asarray(valid, bool)]
-    if not cands or len(pts) == 0:
-        return -1
-    return int(np.argmin([distance_to_path(pts, c.path).mean() for c in cands]))
+    """Index of the candidate the actor actually followed (the smallest :func:`follow_costs`); -1
+    without candidates or without a valid future point."""
+    costs = follow_costs(cands, future_world, valid)
+    return int(np.argmin(costs)) if len(costs) else -1

@@ -19,7 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
-from mtp.lanes import LaneConfig, candidate_paths, distance_to_path, followed_candidate
+from mtp.lanes import LaneConfig, LaneGraph, candidate_paths, follow_costs
 from mtp.raster import RasterConfig, SceneRasterizer
 from mtp.samples import MANEUVER_NAMES, SampleConfig, cut_samples
 from mtp.store import SCHEMA_VERSION, Shard, ShardError, atomic_write_json, encode_raster, read_manifest, write_shard
@@ -145,16 +145,15 @@ def followed_lanes(scene, fields: dict, horizon: int, cfg: LaneConfig):
     """Keep the samples whose actor followed one of its candidate lanes (mean distance of its true
     future to the path at most ``cfg.max_follow_offset_m``); add ``lane_candidates`` (how many it had)
     and ``lane_probability`` (the followed one's score). Returns the fields and the followed paths."""
-    tr = scene.tracks
+    tr, graph = scene.tracks, LaneGraph(scene.map)
     keep, paths, counts, probs = [], [], [], []
     for k, (i, t) in enumerate(zip(fields["track_index"], fields["t"])):
         i, t = int(i), int(t)
-        cands = candidate_paths(scene.map, tr.position[i, t], float(tr.heading[i, t]), float(fields["state"][k, 0]), cfg)
-        future = tr.position[i, t + 1:t + 1 + horizon]
-        valid = tr.valid[i, t + 1:t + 1 + horizon]
-        j = followed_candidate(cands, future, valid)
-        if j < 0 or distance_to_path(future[valid], cands[j].path).mean() > cfg.max_follow_offset_m:
+        cands = candidate_paths(graph, tr.position[i, t], float(tr.heading[i, t]), float(fields["state"][k, 0]), cfg)
+        costs = follow_costs(cands, tr.position[i, t + 1:t + 1 + horizon], tr.valid[i, t + 1:t + 1 + horizon])
+        if not len(costs) or costs.min() > cfg.max_follow_offset_m:
             continue
+        j = int(np.argmin(costs))
         keep.append(k)
         paths.append(cands[j].path)
         counts.append(len(cands))

@@ -11,9 +11,8 @@ import logging
 from pathlib import Path
 
 from mtp import paper
-from mtp.metrics import ERROR_KINDS, MANEUVERS
 from mtp.store import atomic_write_text
-from mtp.tables import HORIZONS, KIND_TITLES
+from mtp.tables import markdown, table1_cells, table2_cells
 
 log = logging.getLogger(__name__)
 
@@ -42,51 +41,6 @@ def collect(sweep_dir: Path) -> list[tuple[str, dict, Path]]:
     return sorted(rows, key=lambda r: (ORDER.index(r[0]) if r[0] in ORDER else len(ORDER), r[0]))
 
 
-def _f(x) -> str:
-    return "—" if x is None else f"{x:.2f}"
-
-
-def table1_rows(rows) -> tuple[list[str], list[list[str]]]:
-    """Header and cells: per metric our value, then the paper's."""
-    head = ["Method"]
-    for kind in ERROR_KINDS:
-        for _, h in HORIZONS:
-            head += [f"{KIND_TITLES[kind]} {h}", "paper"]
-    cells = []
-    for label, res, _ in rows:
-        err = res["errors"]["selected"]["all"]
-        pub = paper.TABLE1.get(label)
-        line = [label]
-        for k, kind in enumerate(ERROR_KINDS):
-            for j, (key, _) in enumerate(HORIZONS):
-                line += [_f(err[kind].get(key)), _f(pub[k][j]) if pub else "—"]
-        cells.append(line)
-    return head, cells
-
-
-def table2_rows(rows) -> tuple[list[str], list[list[str]]]:
-    """Header and cells for the MTP rows: displacement @6s per maneuver, ours then the paper's."""
-    mtp = [r for r in rows if r[0].startswith("MTP")] or rows
-    shares = mtp[0][1]["slices"]
-    head = ["Method"]
-    for m in MANEUVERS:
-        head += [f"{m.capitalize()} ({100 * shares[m]['share']:.1f}%)", "paper"]
-    cells = []
-    for label, res, _ in mtp:
-        err, pub = res["errors"]["selected"], paper.TABLE2.get(label)
-        line = [label]
-        for i, m in enumerate(MANEUVERS):
-            ours = err[m]["displacement"].get("at_6s") if res["slices"][m]["samples"] else None
-            line += [_f(ours), _f(pub[i]) if pub else "—"]
-        cells.append(line)
-    return head, cells
-
-
-def markdown(head, cells) -> str:
-    out = ["| " + " | ".join(head) + " |", "|" + "|".join(["---"] + ["---:"] * (len(head) - 1)) + "|"]
-    return "\n".join(out + ["| " + " | ".join(c) + " |" for c in cells])
-
-
 def latex(head, cells, caption: str) -> str:
     cols = "l" + "r" * (len(head) - 1)
     esc = lambda s: s.replace("%", r"\%").replace("_", r"\_")  # noqa: E731
@@ -102,7 +56,9 @@ def write_report(sweep_dir: Path, out_dir: Path | None = None, figures: bool = T
     rows = collect(sweep_dir)
     out_dir = Path(out_dir or sweep_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
-    t1, t2 = table1_rows(rows), table2_rows(rows)
+    plain = [(label, res) for label, res, _ in rows]
+    mtp = [r for r in plain if r[0].startswith("MTP")] or plain   # Table II: the MTP rows
+    t1, t2 = table1_cells(plain, paper.TABLE1), table2_cells(mtp, paper.TABLE2)
     first = rows[0][1]
     atomic_write_text(out_dir / "table1.tex", latex(*t1, "Prediction errors (m): ours, then the paper's published"))
     atomic_write_text(out_dir / "table2.tex", latex(*t2, "Displacement @6s (m) per maneuver: ours, then the paper's"))

@@ -31,29 +31,59 @@ def _fmt(x) -> str:
     return "—" if x is None else f"{x:.2f}"
 
 
-def _row(cells) -> str:
-    return "| " + " | ".join(cells) + " |"
+def table1_cells(rows: list[tuple[str, dict]], published: dict | None = None,
+                 selection: str = "selected") -> tuple[list[str], list[list[str]]]:
+    """Header and cells, one row per (label, result): every error kind at @1s, @6s and averaged
+    over the horizon (m). With ``published`` (label -> 3 kinds x 3 horizons, see
+    :mod:`mtp.paper`) each of our cells is followed by the published one."""
+    head = ["Method"]
+    for kind in ERROR_KINDS:
+        for _, h in HORIZONS:
+            head += [f"{KIND_TITLES[kind]} {h}"] + (["paper"] if published is not None else [])
+    cells = []
+    for label, res in rows:
+        err, pub = res["errors"][selection]["all"], (published or {}).get(label)
+        line = [label]
+        for k, kind in enumerate(ERROR_KINDS):
+            for j, (key, _) in enumerate(HORIZONS):
+                line += [_fmt(err[kind].get(key))] + ([_fmt(pub[k][j] if pub else None)] if published is not None else [])
+        cells.append(line)
+    return head, cells
+
+
+def table2_cells(rows: list[tuple[str, dict]], published: dict | None = None,
+                 selection: str = "selected") -> tuple[list[str], list[list[str]]]:
+    """Header and cells, one row per (label, result): displacement @6s (m) per maneuver slice and
+    overall; the header gives each slice's share of the samples (of the first result). With
+    ``published`` (label -> left, straight, right) each slice is followed by the published value."""
+    slices = rows[0][1]["slices"] if rows else {}
+    head = ["Method"]
+    for m in MANEUVERS:
+        head += [f"{m.capitalize()} ({100 * slices[m]['share']:.1f}%)" if slices else m]
+        head += ["paper"] if published is not None else []
+    head.append("All")
+    cells = []
+    for label, res in rows:
+        err, pub = res["errors"][selection], (published or {}).get(label)
+        line = [label]
+        for i, m in enumerate(MANEUVERS):
+            line += [_fmt(err[m]["displacement"].get("at_6s")) if res["slices"][m]["samples"] else "—"]
+            line += [_fmt(pub[i] if pub else None)] if published is not None else []
+        cells.append(line + [_fmt(err["all"]["displacement"].get("at_6s"))])
+    return head, cells
+
+
+def markdown(head: list[str], cells: list[list[str]]) -> str:
+    row = lambda c: "| " + " | ".join(c) + " |"  # noqa: E731
+    rule = "|" + "|".join(["---"] + ["---:"] * (len(head) - 1)) + "|"
+    return "\n".join([row(head), rule] + [row(c) for c in cells])
 
 
 def table1(rows: list[tuple[str, dict]], selection: str = "selected") -> str:
-    """One row per (label, result): every error kind at @1s, @6s and averaged over the horizon (m)."""
-    head = ["Method"] + [f"{KIND_TITLES[k]} {h}" for k in ERROR_KINDS for _, h in HORIZONS]
-    lines = [_row(head), _row(["---"] + ["---:"] * (len(head) - 1))]
-    for label, res in rows:
-        err = res["errors"][selection]["all"]
-        lines.append(_row([label] + [_fmt(err[k].get(key)) for k in ERROR_KINDS for key, _ in HORIZONS]))
-    return "\n".join(lines)
+    """Table I as Markdown (see :func:`table1_cells`)."""
+    return markdown(*table1_cells(rows, selection=selection))
 
 
 def table2(rows: list[tuple[str, dict]], selection: str = "selected") -> str:
-    """One row per (label, result): displacement @6s (m) per maneuver slice and overall; the
-    header gives each slice's share of the samples (of the first result)."""
-    slices = rows[0][1]["slices"] if rows else {}
-    head = ["Method"] + [f"{m.capitalize()} ({100 * slices[m]['share']:.1f}%)" if slices else m for m in MANEUVERS]
-    head.append("All")
-    lines = [_row(head), _row(["---"] + ["---:"] * (len(head) - 1))]
-    for label, res in rows:
-        err = res["errors"][selection]
-        cells = [_fmt(err[m]["displacement"].get("at_6s")) if res["slices"][m]["samples"] else "—" for m in MANEUVERS]
-        lines.append(_row([label] + cells + [_fmt(err["all"]["displacement"].get("at_6s"))]))
-    return "\n".join(lines)
+    """Table II as Markdown (see :func:`table2_cells`)."""
+    return markdown(*table2_cells(rows, selection=selection))

@@ -52,7 +52,7 @@ class TrajectoryPredictor(L.LightningModule):
             raster = raster.contiguous(memory_format=torch.channels_last)
         features = self.backbone(raster)
         # The head regresses metres out to ~100 m: keep it in fp32 even under bf16 autocast
-        # (bf16's 8-bit mantissa would round a 60 m end point by up to 0.25 m).
+        # (bf16 keeps 8 significant bits: a 60 m end point would land on a 0.25 m grid).
         with torch.autocast(raster.device.type, enabled=False):
             return self.head(features.float(), state.float() / self.state_scale)
 
