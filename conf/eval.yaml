@@ -14,6 +14,8 @@ task_name: eval
 ckpt_path: null
 split: test         # train | val | test
 shard_dir: null     # evaluate on this precomputed folder (its raster config must match the checkpoint's)
+lane_fallback: cv   # lane-following checkpoints: who predicts actors without a candidate lane,
+                    # cv | ukf | <MTP checkpoint trained on the LF raster setup without the lane layer>
 horizon: 60         # baselines (a checkpoint keeps its own)
 seed: 0
 min_prob: 0.2       # the paper's mode filter: modes below it are not scored

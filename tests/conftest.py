@@ -75,6 +75,21 @@ def train_cfg(run_dir: Path, data_dir: Path, *overrides: str, config_name: str =
     return cfg
 
 
+@pytest.fixture(scope="session")
+def tiny_ckpt(tmp_path_factory, shared_data_dir) -> Path:
+    """An MTP-disp M=2 checkpoint after 2 steps on the tiny world."""
+    from mtp.training import train
+
+    run = tmp_path_factory.mktemp("ckpt")
+    train(train_cfg(run, shared_data_dir, "trainer.max_steps=2", "trainer.limit_val_batches=1", "logger=none",
+                    "loss=mtp_disp", "modes=2"))
+    return run / "checkpoints" / "last.ckpt"
+
+
+def eval_cfg(run_dir: Path, data_dir: Path, *overrides: str):
+    return train_cfg(run_dir, data_dir, "num_workers=0", "progress=false", *overrides, config_name="eval")
+
+
 def cli(script: str, *args: str, timeout: int = 300):
     import subprocess
     import sys

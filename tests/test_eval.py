@@ -4,24 +4,8 @@ import json
 import pytest
 import torch
 
-from conftest import TINY_RASTER, cli, tiny_overrides, train_cfg
+from conftest import TINY_RASTER, cli, eval_cfg, tiny_overrides, train_cfg
 from mtp.training import train
-
-
-def _last_ckpt(run_dir):
-    return run_dir / "checkpoints" / "last.ckpt"
-
-
-@pytest.fixture(scope="module")
-def tiny_ckpt(tmp_path_factory, shared_data_dir):
-    run = tmp_path_factory.mktemp("ckpt")
-    train(train_cfg(run, shared_data_dir, "trainer.max_steps=2", "trainer.limit_val_batches=1", "logger=none",
-                    "loss=mtp_disp", "modes=2"))
-    return _last_ckpt(run)
-
-
-def eval_cfg(run_dir, data_dir, *overrides):
-    return train_cfg(run_dir, data_dir, "num_workers=0", "progress=false", *overrides, config_name="eval")
 
 
 def tiny_data(data_dir):

@@ -82,20 +82,25 @@ def test_av2_focal_actors_get_candidates(av2_dir):
     assert with_candidates >= 3
 
 
-def test_lane_following_shards_train(tmp_path, shared_data_dir):
-    """experiment=lane_following on the tiny world: the shards hold followed-lane rasters and train."""
-    from conftest import train_cfg
+def test_lane_following_trains_and_evaluates_as_a_table_row(tmp_path, shared_data_dir, tiny_ckpt):
+    """experiment=lane_following on the tiny world: the shards hold followed-lane rasters, it trains,
+    and eval.py scores it on the plain test split every row uses, one mode per candidate lane and
+    an MTP checkpoint for the actors without a candidate."""
+    import json
+
+    from conftest import eval_cfg, train_cfg
     from mtp.config import shard_dir
+    from mtp.evaluation import evaluate
     from mtp.raster import FOLLOWED_LANE_RGB
     from mtp.store import Shard, read_manifest
     from mtp.training import train
 
-    cfg = train_cfg(tmp_path / "lf", tmp_path / "data", "experiment=lane_following", "backbone=tiny_cnn",
-                    "data.source.num_scenes=5", "trainer.fast_dev_run=true", "data.loader.num_workers=0",
-                    "trainer.precision=32-true", "logger=none")
+    cfg = train_cfg(tmp_path / "lf", shared_data_dir, "experiment=lane_following", "backbone=tiny_cnn",
+                    "data.source.num_scenes=5", "trainer.max_steps=2", "trainer.limit_val_batches=1",
+                    "data.loader.num_workers=0", "trainer.precision=32-true", "logger=none")
     assert cfg.raster.size == 64 and cfg.modes == 1          # the tiny overrides still apply
     result = train(cfg)
-    assert result["global_step"] == 1
+    assert result["global_step"] == 2
     out = shard_dir(cfg)
     manifest = read_manifest(out)
     assert manifest["config"]["raster"]["followed_lane"] == "overlay" and manifest["config"]["lanes"]
@@ -103,6 +108,72 @@ def test_lane_following_shards_train(tmp_path, shared_data_dir):
     assert len(shard) > 0 and (shard.fields["lane_candidates"] >= 1).all()
     pink = np.all(shard.raster(0).transpose(1, 2, 0) == FOLLOWED_LANE_RGB, axis=-1)
     assert pink.sum() > 20                                 # the followed lane is drawn
+
+    evaluate(eval_cfg(tmp_path / "e", shared_data_dir, f"ckpt_path={result['last_checkpoint']}",
+                      f"lane_fallback={tiny_ckpt}"))
+    m = json.loads((tmp_path / "e" / "metrics.json").read_text())
+    plain = read_manifest(m["shard_dir"])
+    assert plain["config"]["raster"]["followed_lane"] == "none" and plain["config"]["lanes"] is None
+    assert m["samples"] == plain["splits"]["test"]["samples"] > 0
+    assert m["model"]["label"] == "LF" and m["model"]["fallback"] == "MTP-disp M=2" and m["model"]["modes"] == 6
+    lf = m["lane_following"]
+    assert lf["with_candidates"] > 0 and lf["with_candidates"] + lf["without_candidates"] == m["samples"]
+    # one calibration entry per real mode: a candidate lane, or one of the fallback's two modes
+    assert sum(m["calibration"]["modes"]["count"]) == lf["candidates"] + 2 * lf["without_candidates"]
+    assert "| LF |" in (tmp_path / "e" / "tables.md").read_text()
+
+    from mtp.report import write_report   # the LF row in the report, and the paper's LF figure
+    md = write_report(tmp_path, tmp_path / "report").read_text()
+    assert f"{lf['with_candidates']} of {m['samples']} test samples had a candidate lane" in md
+    assert "| LF |" in md.split("## Table II")[1]
+    assert (tmp_path / "report" / "lane_following.png").read_bytes()[:4] == b"\x89PNG"
+
+
+def test_lane_following_model_places_lane_and_fallback_modes():
+    """Candidates fill the first modes with the lane log probabilities; an actor without one gets
+    the fallback's modes; unused modes have probability 0 and repeat the most probable trajectory."""
+    import torch
+
+    from mtp.baselines import ConstantVelocity
+    from mtp.lane_following import LaneFollowingModel
+    from mtp.raster import RasterConfig
+
+    class Marker(torch.nn.Module):  # trajectory = (raster's first pixel, 0) at every step
+        def forward(self, raster, state):
+            x = raster[:, 0, 0, 0].float()
+            return {"traj": torch.stack([x, torch.zeros_like(x)], -1)[:, None, None].expand(-1, 1, 4, 2),
+                    "logits": torch.zeros(len(x), 1)}
+
+    model = LaneFollowingModel(Marker(), ConstantVelocity(horizon=4), RasterConfig(size=8, followed_lane="overlay"),
+                               LaneConfig(max_candidates=3))
+    lane_rasters = torch.zeros(3, 3, 3, 8, 8, dtype=torch.uint8)
+    for b in range(3):
+        for k in range(3):
+            lane_rasters[b, k, 0, 0, 0] = 10 * b + k + 1
+    lane_logits = torch.log(torch.tensor([[0.7, 0.3, 0.0], [0.0, 0.0, 0.0], [0.2, 0.5, 0.3]]))
+    state = torch.tensor([[5.0, 0.0, 0.0]] * 3)
+    out = model(torch.zeros(3, 3, 8, 8, dtype=torch.uint8), state, lane_rasters, lane_logits)
+    assert out["traj"].shape == (3, 3, 4, 2) and model.modes == 3
+    assert out["traj"][0, :2, 0, 0].tolist() == [1.0, 2.0] and out["traj"][0, 2, 0, 0] == 1.0   # pad = best mode
+    assert torch.allclose(out["logits"][0, :2].softmax(0), torch.tensor([0.7, 0.3]))
+    assert out["logits"][0, 2] == -math.inf and out["mode_valid"].tolist()[0] == [True, True, False]
+    assert out["mode_valid"].tolist()[1] == [True, False, False]                  # no candidate: CV's mode
+    assert torch.allclose(out["traj"][1, 0, :, 0], torch.tensor([0.5, 1.0, 1.5, 2.0]))
+    assert out["traj"][2, :, 0, 0].tolist() == [21.0, 22.0, 23.0]
+    assert model.counts == {"with_candidates": 2, "without_candidates": 1, "candidates": 5}
+
+
+def test_lane_fallback_must_match_the_plain_rasters(tiny_ckpt):
+    from omegaconf import OmegaConf
+
+    from mtp.evaluation import CheckpointMismatch, build_fallback, load_checkpoint
+
+    saved = load_checkpoint(tiny_ckpt)[1]
+    assert build_fallback(str(tiny_ckpt), saved)[1] == "MTP-disp M=2"
+    saved.raster.size = 128
+    with pytest.raises(CheckpointMismatch, match="lane_fallback"):
+        build_fallback(str(tiny_ckpt), saved)
+    assert build_fallback("cv", OmegaConf.create({"horizon": 60}))[1] == "CV"
 
 
 def test_lane_following_inference_one_trajectory_per_candidate(synthetic_scene):

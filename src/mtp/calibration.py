@@ -51,13 +51,18 @@ class ModeCalibration(Metric):
         for name in ("count", "conf_sum", "hit_sum"):
             self.add_state(name, torch.zeros(bins, dtype=torch.float64), dist_reduce_fx="sum")
 
-    def update(self, traj: torch.Tensor, logits: torch.Tensor, future: torch.Tensor, mask: torch.Tensor) -> None:
+    def update(self, traj: torch.Tensor, logits: torch.Tensor, future: torch.Tensor, mask: torch.Tensor,
+               mode_valid: torch.Tensor | None = None) -> None:
+        """``mode_valid`` (B, M): modes that exist (a lane-following prediction has as many as the
+        actor has candidate lanes); the others are not counted."""
         probs = logits.float().softmax(dim=1)
         best = self.distance(traj.float(), future.float(), mask.bool())                 # (B,)
         hit = torch.nn.functional.one_hot(best, probs.shape[1]).to(torch.float64)      # (B, M)
+        weight = torch.ones_like(probs, dtype=torch.float64) if mode_valid is None else mode_valid.to(torch.float64)
         idx = _bin(probs, self.bins).flatten()
-        p = probs.to(torch.float64).flatten()
-        self.count.index_add_(0, idx, torch.ones_like(p))
+        p = probs.to(torch.float64).flatten() * weight.flatten()
+        hit = hit * weight
+        self.count.index_add_(0, idx, weight.flatten())
         self.conf_sum.index_add_(0, idx, p)
         self.hit_sum.index_add_(0, idx, hit.flatten())
 

@@ -14,12 +14,14 @@ import time
 from pathlib import Path
 
 import torch
-from hydra.utils import get_class
+from hydra.utils import get_class, instantiate
 from omegaconf import DictConfig, OmegaConf
 from tqdm import tqdm
 
 from mtp.calibration import ManeuverCalibration, ModeCalibration
 from mtp.config import build_datamodule, dataset_spec, ensure_dataset
+from mtp.lane_following import LaneFollowingModel
+from mtp.lanes import LaneConfig
 from mtp.losses import DisplacementDistance
 from mtp.metrics import TrajectoryMetrics
 from mtp.store import atomic_write_json, atomic_write_text, read_manifest
@@ -108,9 +110,47 @@ def build_evaluated(cfg: DictConfig):
     run = eval_config(cfg, saved)
     model = build_model(run, OmegaConf.to_container(saved))
     model.load_state_dict(ckpt["state_dict"])
-    return model, run, {"kind": "checkpoint", "target": saved.model._target_, "modes": int(saved.modes),
-                        "loss": saved.loss._target_, "label": model_label(OmegaConf.to_container(saved)),
-                        "global_step": ckpt.get("global_step")}
+    info = {"kind": "checkpoint", "target": saved.model._target_, "modes": int(saved.modes),
+            "loss": saved.loss._target_, "label": model_label(OmegaConf.to_container(saved)),
+            "global_step": ckpt.get("global_step")}
+    if saved.raster.get("followed_lane", "none") != "none":
+        return _lane_following(cfg, model, saved, run, info)
+    return model, run, info
+
+
+def _lane_following(cfg: DictConfig, model, saved: DictConfig, run: DictConfig, info: dict):
+    """An LF checkpoint is scored on the plain test split every other row uses (its raster without
+    the lane layer), with candidate rasters rendered per sample and ``lane_fallback`` predicting the
+    actors that have no candidate lane."""
+    lane_raster = dataset_spec(saved).raster
+    lanes = LaneConfig(**OmegaConf.to_container(saved.data.lanes or {}, resolve=True))
+    run.raster.followed_lane = "none"
+    run.data.lanes = None
+    fallback, fallback_label = build_fallback(str(cfg.get("lane_fallback") or "cv"), run)
+    wrapper = LaneFollowingModel(model, fallback, lane_raster, lanes)
+    info.update(kind="lane_following", modes=wrapper.modes, fallback=fallback_label,
+                max_candidates=lanes.max_candidates)
+    return wrapper, run, info
+
+
+def build_fallback(spec: str, run: DictConfig) -> tuple[torch.nn.Module, str]:
+    """The model for actors without a candidate lane: ``cv`` / ``ukf`` (a baseline) or an MTP
+    checkpoint trained on the same raster setup as ``run`` (the LF raster without its lane layer)."""
+    from mtp.cli import REPO_ROOT
+
+    if spec in ("cv", "ukf"):
+        node = OmegaConf.load(REPO_ROOT / "conf" / "model" / f"{spec}.yaml")
+        del node["defaults"]
+        node.horizon = int(run.horizon)
+        return build_baseline(node), spec.upper()
+    ckpt, saved = load_checkpoint(spec)
+    want, have = OmegaConf.to_container(run.raster, resolve=True), OmegaConf.to_container(saved.raster, resolve=True)
+    if have != want or int(saved.horizon) != int(run.horizon):
+        raise CheckpointMismatch(f"lane_fallback: '{spec}' was trained with raster {have} and horizon {saved.horizon}; "
+                                 f"the lane-following model's plain rasters are {want} with horizon {run.horizon}")
+    model = build_model(saved, None)
+    model.load_state_dict(ckpt["state_dict"])
+    return model, model_label(OmegaConf.to_container(saved))
 
 
 def _device(accelerator: str) -> torch.device:
@@ -142,7 +182,7 @@ class Evaluation:
         traj, logits = pred["traj"].float(), pred["logits"].float()
         future, mask = batch["future"], batch["future_valid"]
         self.trajectory.update(traj, logits, future, mask, batch["maneuver"])
-        self.modes.update(traj, logits, future, mask)
+        self.modes.update(traj, logits, future, mask, pred.get("mode_valid"))
         self.maneuvers.update(traj, logits, batch["maneuver"], batch["maneuver_probs"])
 
     def compute(self) -> dict:
@@ -160,9 +200,11 @@ def run_inference(model, loader, evaluation: Evaluation, device, precision: str,
                   progress: bool = True) -> int:
     """Batched forward passes over ``loader``; returns the number of samples seen."""
     model.eval().to(device)
-    if channels_last and hasattr(model, "hparams"):  # a memory layout, the same model; faster on CPU
-        model.hparams.channels_last = True
-        model.to(memory_format=torch.channels_last)
+    if channels_last:  # a memory layout, the same model; faster on CPU
+        for m in model.modules():
+            if "channels_last" in getattr(m, "hparams", {}):
+                m.hparams.channels_last = True
+                m.to(memory_format=torch.channels_last)
     evaluation.to(device)
     if precision == "auto":
         precision = "bf16" if device.type == "cpu" else "32"
@@ -170,11 +212,12 @@ def run_inference(model, loader, evaluation: Evaluation, device, precision: str,
         raise ValueError(f"precision must be auto, 32 or bf16, got '{precision}'")
     autocast = (torch.autocast(device.type, dtype=torch.bfloat16) if precision == "bf16"
                 else contextlib.nullcontext())
+    extra = getattr(model, "extra_inputs", ())   # batch fields a model takes besides raster and state
     seen = 0
     for batch in tqdm(loader, desc="evaluate", unit="batch", disable=not progress, dynamic_ncols=True):
         batch = _to(batch, device)
         with autocast:
-            pred = model(batch["raster"], batch["state"])
+            pred = model(batch["raster"], batch["state"], *(batch[k] for k in extra))
         evaluation.update(pred, batch)
         seen += len(batch["state"])
     return seen
@@ -186,9 +229,13 @@ def evaluate(cfg: DictConfig) -> dict:
         raise ValueError(f"split must be train, val or test, got '{cfg.split}'")
     model, run, info = build_evaluated(cfg)
     shard_dir = Path(run.data.store.dir) if cfg.get("shard_dir") else ensure_dataset(run)
-    manifest = check_shards(shard_dir, run, check_raster=info["kind"] == "checkpoint")
+    manifest = check_shards(shard_dir, run, check_raster=info["kind"] != "baseline")
     datamodule = build_datamodule(run, shard_dir)
     datamodule.setup()
+    if info["kind"] == "lane_following":
+        datamodule.datasets[cfg.split] = model.dataset(datamodule.datasets[cfg.split], instantiate(run.data.source))
+        # every sample brings up to K candidate rasters: keep the rasters per batch near batch_size
+        datamodule.eval_batch_size = max(1, int(cfg.batch_size) // info["max_candidates"])
     n = len(datamodule.datasets[cfg.split])
     if n == 0:
         raise ValueError(f"{shard_dir}: the {cfg.split} split has no samples")
@@ -208,6 +255,10 @@ def evaluate(cfg: DictConfig) -> dict:
            **result, "min_prob": float(cfg.min_prob), "seconds": round(seconds, 2),
            "samples_per_second": round(seen / max(seconds, 1e-9), 1),
            "config": OmegaConf.to_container(run, resolve=True)}
+    if info["kind"] == "lane_following":
+        out["lane_following"] = {**model.counts, "fallback": info["fallback"]}
+        log.info("LF: %d samples with a candidate lane, %d predicted by the fallback (%s)",
+                 model.counts["with_candidates"], model.counts["without_candidates"], info["fallback"])
     write_outputs(output_dir(), out)
     log.info("%s %s: %s", info["label"], cfg.split, out["metrics"])
     return out

@@ -1,4 +1,5 @@
-"""The paper's figures from a sweep's runs: calibration, the effect of M, two modes vs one.
+"""The paper's figures from a sweep's runs: calibration, the effect of M, two modes vs one, and
+lane following (one actor, two candidate lanes).
 
 Trajectory figures run the runs' checkpoints on test samples and draw on the sample's own raster
 through the render context (ground truth green, predictions blue with their probability at the end).
@@ -14,6 +15,7 @@ import torch
 
 from mtp.datamodule import MTPDataModule
 from mtp.raster import RenderContext
+from mtp.lanes import path_turn
 from mtp.samples import STRAIGHT
 from mtp.viz import draw_trajectory, grid, write_png
 
@@ -72,23 +74,27 @@ def _at_intersection(ds) -> int:
     return int(turns[0]) if len(turns) else 0
 
 
-@torch.inference_mode()
-def _panel(model, saved, sample: dict, scale: int) -> np.ndarray:
-    r = saved.raster
+def _draw(raster: torch.Tensor, r, scale: int, future: np.ndarray, trajs: np.ndarray, probs: np.ndarray) -> np.ndarray:
+    """(C, S, S) raster upscaled ``scale`` times with the true future (green) and the (M, H, 2)
+    actor-frame modes (blue, probability at the end) drawn through the render context."""
     ctx = RenderContext(r.size * scale, r.resolution / scale, tuple(r.actor_position))
-    img = np.ascontiguousarray(sample["raster"][:3].numpy().transpose(1, 2, 0))
+    img = np.ascontiguousarray(raster[:3].numpy().transpose(1, 2, 0))
     img = cv2.resize(img, (r.size * scale, r.size * scale), interpolation=cv2.INTER_NEAREST)
-    pred = model(sample["raster"][None], sample["state"][None])
-    probs = pred["logits"].softmax(-1)[0].numpy()
-    valid = sample["future_valid"].numpy()
-    draw_trajectory(img, ctx, sample["future"].numpy()[valid], GT_RGB, thickness=2)
+    draw_trajectory(img, ctx, future, GT_RGB, thickness=2)
     for m in np.argsort(-probs):
-        traj = pred["traj"][0, m].numpy()
-        draw_trajectory(img, ctx, traj, PRED_RGB, thickness=2, radius=2)
-        u, v = (ctx.raster_from_actor @ np.array([*traj[-1], 1.0]))[:2]
+        draw_trajectory(img, ctx, trajs[m], PRED_RGB, thickness=2, radius=2)
+        u, v = (ctx.raster_from_actor @ np.array([*trajs[m][-1], 1.0]))[:2]
         cv2.putText(img, f"{probs[m]:.2f}", (int(u) + 4, int(v)), cv2.FONT_HERSHEY_SIMPLEX, 0.4, (255, 255, 255), 1,
                     cv2.LINE_AA)
     return img
+
+
+@torch.inference_mode()
+def _panel(model, saved, sample: dict, scale: int) -> np.ndarray:
+    pred = model(sample["raster"][None], sample["state"][None])
+    future = sample["future"].numpy()[sample["future_valid"].numpy()]
+    return _draw(sample["raster"], saved.raster, scale, future, pred["traj"][0].numpy(),
+                 pred["logits"].softmax(-1)[0].numpy())
 
 
 def _scale(saved) -> int:
@@ -136,3 +142,56 @@ def multimodal_figure(rows, path: Path) -> str:
     write_png(path, grid(panels, labels, cols=2))
     return (f"The same turning actor ({f['scene_id'][first]}, track index {int(f['track_index'][first])}) at T and "
             "3 s later: the two-mode model keeps both options, the single-mode model averages them.")
+
+
+def _straight_and_left(cands, heading: float):
+    """Indices of a straight and a left-turn candidate (by the path's end direction), or None."""
+    turns = np.degrees([path_turn(c.path, heading) for c in cands])
+    straight, left = np.flatnonzero(np.abs(turns) < 15), np.flatnonzero(turns > 60)
+    return (int(straight[0]), int(left[0])) if len(straight) and len(left) else None
+
+
+def lane_following_figure(rows, path: Path) -> str:
+    """The paper's LF figure: one actor rendered with two of its candidate lanes (straight and left
+    turn, drawn light pink) and the LF model's trajectory for each."""
+    from hydra.utils import instantiate
+
+    from mtp.config import dataset_spec
+    from mtp.lane_following import LaneFollowingPredictor
+    from mtp.lanes import LaneConfig
+
+    _, res = _run(rows, "LF")
+    model, saved = _load(res)
+    raster = dataset_spec(saved).raster
+    lanes = LaneConfig(**saved.data.lanes)
+    predictor = LaneFollowingPredictor(model, raster, lanes, int(saved.data.samples.state_window))
+    source = instantiate(res["config"]["data"]["source"])
+    ds = _test_split(res)
+    f = _fields(ds, "scene_id", "track_index", "t", "maneuver_probs", "state", "maneuver")
+    p = np.nan_to_num(f["maneuver_probs"], nan=0.0)
+    order = np.argsort(-(1.0 - p.max(1)), kind="stable")          # most uncertain maneuver first
+    scene = None
+    for n in order:
+        if f["state"][n, 0] < 3.0:
+            continue
+        if scene is None or scene.id != f["scene_id"][n]:
+            scene = source.load(str(f["scene_id"][n]))
+        i, t = int(f["track_index"][n]), int(f["t"][n])
+        out = predictor.predict(scene, i, t)
+        pick = out and _straight_and_left(out["candidates"], float(scene.tracks.heading[i, t]))
+        if pick:
+            break
+    else:
+        raise FileNotFoundError("no moving test actor with both a straight and a left-turn candidate lane")
+    sample = ds[int(n)]
+    future = sample["future"].numpy()[sample["future_valid"].numpy()]
+    scale = _scale(saved)
+    panels, labels = [], []
+    for k, name in zip(pick, ("straight", "left turn")):
+        panels.append(_draw(out["rasters"][k], raster, scale, future, out["traj"][k:k + 1].numpy(),
+                            out["probs"][k:k + 1].numpy()))
+        labels.append(f"{name} lane (p = {float(out['probs'][k]):.2f})")
+    write_png(path, grid(panels, labels, cols=2))
+    return (f"{f['scene_id'][n]}, track {sample['track_id']}, t = {t}: the same actor rendered with two of its "
+            f"{len(out['candidates'])} candidate lanes (light pink) and the LF model's trajectory for each (blue; "
+            "the number is the lane's probability); green is what it did.")

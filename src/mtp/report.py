@@ -41,6 +41,20 @@ def collect(sweep_dir: Path) -> list[tuple[str, dict, Path]]:
     return sorted(rows, key=lambda r: (ORDER.index(r[0]) if r[0] in ORDER else len(ORDER), r[0]))
 
 
+def _lf_notes(rows) -> list[str]:
+    """A line per lane-following row: how many actors had a candidate lane, and who predicted the rest."""
+    out = []
+    for label, res in rows:
+        lf = res.get("lane_following")
+        if lf:
+            n = lf["with_candidates"] + lf["without_candidates"]
+            out += [f"*{label}*: {lf['with_candidates']} of {n} test samples had a candidate lane "
+                    f"({lf['candidates'] / max(lf['with_candidates'], 1):.2f} candidates on average, one mode each, "
+                    f"lane scores as probabilities); the other {lf['without_candidates']} were predicted by "
+                    f"{res['model']['fallback']}.", ""]
+    return out
+
+
 def latex(head, cells, caption: str) -> str:
     cols = "l" + "r" * (len(head) - 1)
     esc = lambda s: s.replace("%", r"\%").replace("_", r"\_")  # noqa: E731
@@ -57,7 +71,7 @@ def write_report(sweep_dir: Path, out_dir: Path | None = None, figures: bool = T
     out_dir = Path(out_dir or sweep_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     plain = [(label, res) for label, res, _ in rows]
-    mtp = [r for r in plain if r[0].startswith("MTP")] or plain   # Table II: the MTP rows
+    mtp = [r for r in plain if r[0].startswith(("MTP", "LF"))] or plain   # Table II: the MTP and LF rows
     t1, t2 = table1_cells(plain, paper.TABLE1), table2_cells(mtp, paper.TABLE2)
     first = rows[0][1]
     atomic_write_text(out_dir / "table1.tex", latex(*t1, "Prediction errors (m): ours, then the paper's published"))
@@ -67,14 +81,16 @@ def write_report(sweep_dir: Path, out_dir: Path | None = None, figures: bool = T
              "Columns marked *paper* are the numbers Cui et al. (ICRA 2019) published for their own data "
              "(7.8M samples of Uber ATG driving logs), transcribed from the paper; they are for orientation, not "
              "a like-for-like comparison.", "", "## Table I — errors (m) of the paper's selected mode", "",
-             markdown(*t1), "", "## Table II — displacement @6s (m) per maneuver", "", markdown(*t2), ""]
+             markdown(*t1), "", *_lf_notes(plain), "## Table II — displacement @6s (m) per maneuver", "", markdown(*t2), ""]
     if figures:
-        from mtp.figures import calibration_figure, mode_count_figure, multimodal_figure
+        from mtp.figures import calibration_figure, lane_following_figure, mode_count_figure, multimodal_figure
 
         lines += ["## Figures", ""]
         for name, title, make in (("calibration.png", "Calibration", calibration_figure),
                                   ("mode_count.png", "Outputs of M = 1…4 on one scene", mode_count_figure),
-                                  ("two_vs_one_mode.png", "Two modes vs one, at T and T + 3 s", multimodal_figure)):
+                                  ("two_vs_one_mode.png", "Two modes vs one, at T and T + 3 s", multimodal_figure),
+                                  ("lane_following.png", "Lane following: one actor, two candidate lanes",
+                                   lane_following_figure)):
             try:
                 made = make(rows, out_dir / name)
             except FileNotFoundError as e:  # a figure whose runs or checkpoints are missing is skipped, said

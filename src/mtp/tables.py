@@ -10,7 +10,10 @@ HORIZONS = (("at_1s", "@1s"), ("at_6s", "@6s"), ("average", "Avg"))
 
 
 def model_label(config: dict) -> str:
-    """A table row name from a run config: ``UKF``, ``CV``, ``STP``, ``ME M=3``, ``MTP-angle M=3``…"""
+    """A table row name from a run config: ``UKF``, ``CV``, ``STP``, ``ME M=3``, ``MTP-angle M=3``…,
+    ``LF`` for a lane-following model (rasters with the followed lane drawn)."""
+    if (config.get("raster") or {}).get("followed_lane", "none") != "none":
+        return "LF"
     target = (config.get("model") or {}).get("_target_", "")
     if target.endswith("ConstantVelocity"):
         return "CV"
