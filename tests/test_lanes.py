@@ -82,7 +82,7 @@ def test_av2_focal_actors_get_candidates(av2_dir):
     assert with_candidates >= 3
 
 
-def test_lane_following_trains_and_evaluates_as_a_table_row(tmp_path, shared_data_dir, tiny_ckpt):
+def test_lane_following_trains_and_evaluates_as_a_table_row(tmp_path, shared_data_dir, tiny_ckpt, av2_dir):
     """experiment=lane_following on the tiny world: the shards hold followed-lane rasters, it trains,
     and eval.py scores it on the plain test split every row uses, one mode per candidate lane and
     an MTP checkpoint for the actors without a candidate."""
@@ -121,6 +121,13 @@ def test_lane_following_trains_and_evaluates_as_a_table_row(tmp_path, shared_dat
     # one calibration entry per real mode: a candidate lane, or one of the fallback's two modes
     assert sum(m["calibration"]["modes"]["count"]) == lf["candidates"] + 2 * lf["without_candidates"]
     assert "| LF |" in (tmp_path / "e" / "tables.md").read_text()
+
+    # the same checkpoint on real AV2 maps (their lanes have successors); the fallback is CV here
+    av2 = evaluate(eval_cfg(tmp_path / "real" / "av2", shared_data_dir, f"ckpt_path={result['last_checkpoint']}", "data=av2",
+                            f"data.root={av2_dir}", "split=train"))
+    assert av2["dataset"]["name"] == "av2" and av2["model"]["fallback"] == "CV"
+    assert av2["lane_following"]["with_candidates"] > 0
+    assert av2["lane_following"]["with_candidates"] + av2["lane_following"]["without_candidates"] == av2["samples"]
 
     from mtp.report import write_report   # the LF row in the report, and the paper's LF figure
     md = write_report(tmp_path, tmp_path / "report").read_text()

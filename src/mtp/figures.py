@@ -12,10 +12,11 @@ from pathlib import Path
 import cv2
 import numpy as np
 import torch
+from hydra.utils import instantiate
 
 from mtp.datamodule import MTPDataModule
+from mtp.lanes import LaneConfig, LaneGraph, candidate_paths, path_turn
 from mtp.raster import RenderContext
-from mtp.lanes import path_turn
 from mtp.samples import STRAIGHT
 from mtp.viz import draw_trajectory, grid, write_png
 
@@ -60,18 +61,25 @@ def _fields(ds, *keys) -> dict[str, np.ndarray]:
     return {k: np.concatenate([s.fields[k] for s in ds.shards]) for k in keys}
 
 
-def _at_intersection(ds) -> int:
-    """A moving actor that faces a choice: the most uncertain true maneuver (synthetic world), or
-    else the first labelled turn, or else sample 0."""
-    f = _fields(ds, "maneuver_probs", "state", "maneuver")
-    moving = f["state"][:, 0] > 3.0
-    p = f["maneuver_probs"]
-    if np.isfinite(p).all():
-        entropy = -(np.where(p > 0, p * np.log(np.clip(p, 1e-9, 1)), 0)).sum(1)
-        entropy[~moving] = -1
-        return int(np.argmax(entropy))
-    turns = np.flatnonzero((f["maneuver"] != STRAIGHT) & moving)
-    return int(turns[0]) if len(turns) else 0
+def _turn_choice(ds, res: dict, lanes=None, within_m: float = 30.0):
+    """(sample index, candidate lanes, (straight, left) candidate indices) of the first moving test
+    actor whose candidate lanes split into a straight one and a left turn within ``within_m``
+    metres (so the choice is inside the raster); None if there is none."""
+    lanes = lanes or LaneConfig()
+    f = _fields(ds, "scene_id", "track_index", "t", "state")
+    source, scene, graph = instantiate(res["config"]["data"]["source"]), None, None
+    for n in np.flatnonzero(f["state"][:, 0] > 3.0):
+        if scene is None or scene.id != f["scene_id"][n]:
+            scene = source.load(str(f["scene_id"][n]))
+            graph = LaneGraph(scene.map)
+        i, t = int(f["track_index"][n]), int(f["t"][n])
+        heading = float(scene.tracks.heading[i, t])
+        cands = candidate_paths(graph, scene.tracks.position[i, t], heading, float(f["state"][n, 0]), lanes)
+        turns = np.degrees([path_turn(c.path, heading, within_m) for c in cands])
+        straight, left = np.flatnonzero(np.abs(turns) < 15), np.flatnonzero(turns > 60)
+        if len(straight) and len(left):
+            return int(n), cands, (int(straight[0]), int(left[0]))
+    return None
 
 
 def _draw(raster: torch.Tensor, r, scale: int, future: np.ndarray, trajs: np.ndarray, probs: np.ndarray) -> np.ndarray:
@@ -105,7 +113,10 @@ def mode_count_figure(rows, path: Path) -> str:
     """One intersection scene with the outputs of M = 1, 2, 3, 4 (STP and MTP-angle, else MTP-disp)."""
     runs = [_run(rows, "STP")] + [_run(rows, f"MTP-angle M={m}", f"MTP-disp M={m}") for m in (2, 3, 4)]
     ds = _test_split(runs[0][1])
-    i = _at_intersection(ds)
+    choice = _turn_choice(ds, runs[0][1])
+    if choice is None:
+        raise FileNotFoundError("no moving test actor with a straight and a left-turn lane ahead")
+    i = choice[0]
     sample = ds[i]
     panels, labels = [], []
     for label, res in runs:
@@ -144,46 +155,24 @@ def multimodal_figure(rows, path: Path) -> str:
             "3 s later: the two-mode model keeps both options, the single-mode model averages them.")
 
 
-def _straight_and_left(cands, heading: float):
-    """Indices of a straight and a left-turn candidate (by the path's end direction), or None."""
-    turns = np.degrees([path_turn(c.path, heading) for c in cands])
-    straight, left = np.flatnonzero(np.abs(turns) < 15), np.flatnonzero(turns > 60)
-    return (int(straight[0]), int(left[0])) if len(straight) and len(left) else None
-
-
 def lane_following_figure(rows, path: Path) -> str:
     """The paper's LF figure: one actor rendered with two of its candidate lanes (straight and left
     turn, drawn light pink) and the LF model's trajectory for each."""
-    from hydra.utils import instantiate
-
     from mtp.config import dataset_spec
     from mtp.lane_following import LaneFollowingPredictor
-    from mtp.lanes import LaneConfig
 
     _, res = _run(rows, "LF")
     model, saved = _load(res)
-    raster = dataset_spec(saved).raster
-    lanes = LaneConfig(**saved.data.lanes)
-    predictor = LaneFollowingPredictor(model, raster, lanes, int(saved.data.samples.state_window))
-    source = instantiate(res["config"]["data"]["source"])
+    raster, lanes = dataset_spec(saved).raster, LaneConfig(**saved.data.lanes)
     ds = _test_split(res)
-    f = _fields(ds, "scene_id", "track_index", "t", "maneuver_probs", "state", "maneuver")
-    p = np.nan_to_num(f["maneuver_probs"], nan=0.0)
-    order = np.argsort(-(1.0 - p.max(1)), kind="stable")          # most uncertain maneuver first
-    scene = None
-    for n in order:
-        if f["state"][n, 0] < 3.0:
-            continue
-        if scene is None or scene.id != f["scene_id"][n]:
-            scene = source.load(str(f["scene_id"][n]))
-        i, t = int(f["track_index"][n]), int(f["t"][n])
-        out = predictor.predict(scene, i, t)
-        pick = out and _straight_and_left(out["candidates"], float(scene.tracks.heading[i, t]))
-        if pick:
-            break
-    else:
-        raise FileNotFoundError("no moving test actor with both a straight and a left-turn candidate lane")
-    sample = ds[int(n)]
+    choice = _turn_choice(ds, res, lanes)
+    if choice is None:
+        raise FileNotFoundError("no moving test actor with a straight and a left-turn candidate lane ahead")
+    n, _, pick = choice
+    sample = ds[n]
+    scene = instantiate(res["config"]["data"]["source"]).load(sample["scene_id"])
+    out = LaneFollowingPredictor(model, raster, lanes, int(saved.data.samples.state_window)).predict(
+        scene, int(sample["track_index"]), int(sample["t"]))
     future = sample["future"].numpy()[sample["future_valid"].numpy()]
     scale = _scale(saved)
     panels, labels = [], []
@@ -192,6 +181,6 @@ def lane_following_figure(rows, path: Path) -> str:
                             out["probs"][k:k + 1].numpy()))
         labels.append(f"{name} lane (p = {float(out['probs'][k]):.2f})")
     write_png(path, grid(panels, labels, cols=2))
-    return (f"{f['scene_id'][n]}, track {sample['track_id']}, t = {t}: the same actor rendered with two of its "
-            f"{len(out['candidates'])} candidate lanes (light pink) and the LF model's trajectory for each (blue; "
-            "the number is the lane's probability); green is what it did.")
+    return (f"{sample['scene_id']}, track {sample['track_id']}, t = {int(sample['t'])}: the same actor rendered with "
+            f"two of its {len(out['candidates'])} candidate lanes (light pink) and the LF model's trajectory for each "
+            "(blue; the number is the lane's probability); green is what it did.")
