@@ -136,6 +136,22 @@ def test_lane_following_trains_and_evaluates_as_a_table_row(tmp_path, shared_dat
     assert (tmp_path / "report" / "lane_following.png").read_bytes()[:4] == b"\x89PNG"
 
 
+def test_lane_following_in_its_own_channel_evaluates_on_rgb_shards(tmp_path, shared_data_dir):
+    """raster.followed_lane=channel: trained on 4-channel rasters, scored on the plain RGB shards."""
+    from conftest import eval_cfg, train_cfg
+    from mtp.evaluation import evaluate
+    from mtp.store import read_manifest
+    from mtp.training import train
+
+    result = train(train_cfg(tmp_path / "lf", shared_data_dir, "experiment=lane_following", "backbone=tiny_cnn",
+                             "raster.followed_lane=channel", "raster.channels=4", "data.source.num_scenes=5",
+                             "trainer.max_steps=1", "trainer.limit_val_batches=1", "data.loader.num_workers=0",
+                             "trainer.precision=32-true", "logger=none"))
+    out = evaluate(eval_cfg(tmp_path / "e", shared_data_dir, f"ckpt_path={result['last_checkpoint']}"))
+    assert read_manifest(out["shard_dir"])["config"]["raster"]["channels"] == 3
+    assert out["model"]["label"] == "LF" and out["lane_following"]["with_candidates"] > 0
+
+
 def test_lane_following_model_places_lane_and_fallback_modes():
     """Candidates fill the first modes with the lane log probabilities; an actor without one gets
     the fallback's modes; unused modes have probability 0 and repeat the most probable trajectory."""

@@ -124,7 +124,7 @@ def _lane_following(cfg: DictConfig, model, saved: DictConfig, run: DictConfig, 
     actors that have no candidate lane."""
     lane_raster = dataset_spec(saved).raster
     lanes = LaneConfig(**OmegaConf.to_container(saved.data.lanes or {}, resolve=True))
-    run.raster.followed_lane = "none"
+    run.raster.followed_lane, run.raster.channels = "none", 3   # RGB; channel mode drew the lane as a 4th
     run.data.lanes = None
     fallback, fallback_label = build_fallback(str(cfg.get("lane_fallback") or "cv"), run)
     wrapper = LaneFollowingModel(model, fallback, lane_raster, lanes)
