@@ -181,6 +181,8 @@ def lane_following_figure(rows, path: Path) -> str:
                             out["probs"][k:k + 1].numpy()))
         labels.append(f"{name} lane (p = {float(out['probs'][k]):.2f})")
     write_png(path, grid(panels, labels, cols=2))
+    k = len(out["candidates"])
+    which = "its two" if k == 2 else f"two of its {k}"
     return (f"{sample['scene_id']}, track {sample['track_id']}, t = {int(sample['t'])}: the same actor rendered with "
-            f"two of its {len(out['candidates'])} candidate lanes (light pink) and the LF model's trajectory for each "
+            f"{which} candidate lanes (light pink) and the LF model's trajectory for each "
             "(blue; the number is the lane's probability); green is what it did.")
