@@ -62,9 +62,9 @@ def _fields(ds, *keys) -> dict[str, np.ndarray]:
 
 
 def _turn_choice(ds, res: dict, lanes=None, within_m: float = 30.0):
-    """(sample index, candidate lanes, (straight, left) candidate indices) of the first moving test
-    actor whose candidate lanes split into a straight one and a left turn within ``within_m``
-    metres (so the choice is inside the raster); None if there is none."""
+    """(sample index, its scene, (straight, left) candidate indices) of the first moving test actor
+    whose candidate lanes split into a straight one and a left turn within ``within_m`` metres (so
+    the choice is inside the raster); None if there is none."""
     lanes = lanes or LaneConfig()
     f = _fields(ds, "scene_id", "track_index", "t", "state")
     source, scene, graph = instantiate(res["config"]["data"]["source"]), None, None
@@ -78,7 +78,7 @@ def _turn_choice(ds, res: dict, lanes=None, within_m: float = 30.0):
         turns = np.degrees([path_turn(c.path, heading, within_m) for c in cands])
         straight, left = np.flatnonzero(np.abs(turns) < 15), np.flatnonzero(turns > 60)
         if len(straight) and len(left):
-            return int(n), cands, (int(straight[0]), int(left[0]))
+            return int(n), scene, (int(straight[0]), int(left[0]))
     return None
 
 
@@ -168,9 +168,8 @@ def lane_following_figure(rows, path: Path) -> str:
     choice = _turn_choice(ds, res, lanes)
     if choice is None:
         raise FileNotFoundError("no moving test actor with a straight and a left-turn candidate lane ahead")
-    n, _, pick = choice
+    n, scene, pick = choice
     sample = ds[n]
-    scene = instantiate(res["config"]["data"]["source"]).load(sample["scene_id"])
     out = LaneFollowingPredictor(model, raster, lanes, int(saved.data.samples.state_window)).predict(
         scene, int(sample["track_index"]), int(sample["t"]))
     future = sample["future"].numpy()[sample["future_valid"].numpy()]

@@ -33,8 +33,9 @@ def candidate_rasters(rasterizer: SceneRasterizer, graph: LaneGraph, track: int,
     cands = candidate_paths(graph, tr.position[track, t], float(tr.heading[track, t]), speed, cfg)
     C, S = rasterizer.cfg.channels, rasterizer.cfg.size
     rasters = np.zeros((len(cands), C, S, S), np.uint8)
+    buf = np.zeros((S, S, C), np.uint8)   # one drawing buffer for all candidates
     for k, c in enumerate(cands):
-        rasters[k] = rasterizer.render(track, t, lane_path=c.path).transpose(2, 0, 1)
+        rasters[k] = rasterizer.render(track, t, buf, lane_path=c.path).transpose(2, 0, 1)
     return cands, rasters
 
 
@@ -141,30 +142,27 @@ class LaneFollowingModel(nn.Module):
     def forward(self, raster, state, lane_rasters, lane_logits) -> dict[str, torch.Tensor]:
         B, K = lane_logits.shape
         has = torch.isfinite(lane_logits)                                    # (B, K)
-        on_lane = has.any(dim=1)
-        H = None
-        parts = {}
+        off_lane = ~has.any(dim=1)
+        lane = fb = None
         if has.any():
             flat_state = state[:, None].expand(B, K, state.shape[-1])[has]
-            parts["lane"] = self.lane_model(lane_rasters[has], flat_state)["traj"][:, 0].float()   # (N, H, 2)
-            H = parts["lane"].shape[1]
-        if (~on_lane).any():
-            parts["fallback"] = self.fallback(raster[~on_lane], state[~on_lane])
-            H = parts["fallback"]["traj"].shape[2]
+            lane = self.lane_model(lane_rasters[has], flat_state)["traj"][:, 0].float()   # (N, H, 2)
+        if off_lane.any():
+            fb = self.fallback(raster[off_lane], state[off_lane])
+        H = (lane if lane is not None else fb["traj"]).shape[-2]
         traj = state.new_zeros(B, self.modes, H, 2, dtype=torch.float32)
         logits = torch.full((B, self.modes), float("-inf"), device=state.device)
-        if "lane" in parts:
-            traj[:, :K][has] = parts["lane"]
+        if lane is not None:
+            traj[:, :K][has] = lane
             logits[:, :K][has] = lane_logits[has].float()
-        if "fallback" in parts:
-            fb = parts["fallback"]
+        if fb is not None:
             m = fb["logits"].shape[1]
-            traj[~on_lane, :m] = fb["traj"].float()
-            logits[~on_lane, :m] = fb["logits"].float()
+            traj[off_lane, :m] = fb["traj"].float()
+            logits[off_lane, :m] = fb["logits"].float()
         valid = torch.isfinite(logits)
         best = traj[torch.arange(B, device=traj.device), logits.argmax(dim=1)]          # (B, H, 2)
         traj = torch.where(valid[..., None, None], traj, best[:, None])
-        self.counts["with_candidates"] += int(on_lane.sum())
-        self.counts["without_candidates"] += int((~on_lane).sum())
+        self.counts["with_candidates"] += int((~off_lane).sum())
+        self.counts["without_candidates"] += int(off_lane.sum())
         self.counts["candidates"] += int(has.sum())
         return {"traj": traj, "logits": logits, "mode_valid": valid}
