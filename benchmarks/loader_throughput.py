@@ -17,7 +17,7 @@ os.environ.setdefault("MTP_ROOT", str(ROOT))
 
 from hydra import compose, initialize_config_dir  # noqa: E402
 
-from mtp.config import build_datamodule, ensure_dataset  # noqa: E402
+from mtp.run.builders import build_datamodule, ensure_dataset  # noqa: E402
 
 
 def main():

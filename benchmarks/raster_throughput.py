@@ -15,11 +15,11 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from mtp.raster import RasterConfig, SceneRasterizer
-from mtp.samples import SampleConfig, cut_samples
-from mtp.scene import VEHICLE, Scene, Tracks
-from mtp.sources.synthetic import SyntheticSource
-from mtp.sources.town import build_town
+from mtp.data.raster import RasterConfig, SceneRasterizer
+from mtp.data.samples import SampleConfig, cut_samples
+from mtp.data.scene import VEHICLE, Scene, Tracks
+from mtp.data.sources.synthetic import SyntheticSource
+from mtp.data.sources.town import build_town
 
 AV2 = Path(__file__).resolve().parents[2] / "shared" / "data" / "av2-forecasting"
 
@@ -80,7 +80,7 @@ def main():
     default = SyntheticSource(num_scenes=2, seed=0)
     bench("synthetic default", [default.load(s) for s in default.scene_ids()], cfg, a.seconds)
     if AV2.is_dir():
-        from mtp.sources.av2 import AV2Source
+        from mtp.data.sources.av2 import AV2Source
 
         src = AV2Source(AV2)
         scenes = [src.load(s) for s in src.scene_ids()]

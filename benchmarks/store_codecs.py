@@ -12,11 +12,11 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from mtp.precompute import render_scene
-from mtp.raster import RasterConfig
-from mtp.samples import SampleConfig
-from mtp.sources.synthetic import SyntheticSource
-from mtp.store import CODECS, decode_raster, encode_raster
+from mtp.data.precompute import render_scene
+from mtp.data.raster import RasterConfig
+from mtp.data.samples import SampleConfig
+from mtp.data.sources.synthetic import SyntheticSource
+from mtp.data.store import CODECS, decode_raster, encode_raster
 
 AV2 = Path(__file__).resolve().parents[2] / "shared" / "data" / "av2-forecasting"
 
@@ -53,7 +53,7 @@ def main():
     src = SyntheticSource(num_scenes=1, seed=0)
     bench("synthetic", rasters_of([src.load(s) for s in src.scene_ids()], cfg))
     if AV2.is_dir():
-        from mtp.sources.av2 import AV2Source
+        from mtp.data.sources.av2 import AV2Source
 
         av2 = AV2Source(AV2)
         scenes = [av2.load(s) for s in av2.scene_ids()]

@@ -21,8 +21,8 @@ from hydra import compose, initialize_config_dir  # noqa: E402
 from hydra.core.hydra_config import HydraConfig  # noqa: E402
 from torch.utils.data import DataLoader  # noqa: E402
 
-from mtp.config import build_datamodule, ensure_dataset  # noqa: E402
-from mtp.training import build_model  # noqa: E402
+from mtp.run.builders import build_datamodule, ensure_dataset  # noqa: E402
+from mtp.run.train import build_model  # noqa: E402
 
 
 class Timer(L.Callback):

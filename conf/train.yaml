@@ -1,6 +1,6 @@
 # python src/train.py loss=mtp_angle modes=3 [experiment=cpu_small] [trainer=ddp trainer.devices=N]
 defaults:
-  - _self_             # first, so that method= and experiment= can set modes and the rest
+  - _self_             # first, so that method= and experiment= can set modes, label and the rest
   - paths: default
   - hydra: default
   - data: synthetic
@@ -8,16 +8,25 @@ defaults:
   - backbone: mobilenetv2_100
   - model: default
   - loss: mtp_angle
+  - metrics: default   # validation and test_after_fit
+  - evaluation: default
+  - baseline: null     # ukf | cv: nothing to fit, evaluated on the test split (method=ukf)
   - trainer: default
   - logger: csv
   - callbacks: default
-  - method: null       # a row of the paper's Table I (loss + modes, or ukf); see sweeps/
+  - method: null       # a row of the paper's Table I (loss + modes + label, or ukf); see sweeps/
   - experiment: null
+  - debug: null       # tiny: the tests' preset (tiny world, 64 px rasters, tiny backbone, CPU), applied last
 
 task_name: train
 modes: 3        # M; modes=1 is the single-trajectory predictor (STP)
 horizon: 60     # H: future steps at 10 Hz (6 s)
 seed: 0         # model init, shuffling, dropout; recorded in the run config and checkpoint
+label: ${loss.label} M=${modes}   # the row name in tables and figures (method/*.yaml set the paper's)
+report:         # how the run shows up in a sweep report (src/report.py)
+  order: 100    # rows sorted by it, then by label (method/*.yaml: the paper's Table I order)
+  table2: true  # a row of Table II (per-maneuver displacement)
+  figures: 1    # preference for the trajectory figures: per M the highest wins; 0 never
 workers: 2      # precompute processes, if the shards are missing
 overwrite: false
 ckpt_path: null # resume: path to a last.ckpt

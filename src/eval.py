@@ -1,6 +1,6 @@
 """Evaluate a checkpoint or a baseline on a precomputed split:
 python src/eval.py ckpt_path=<run>/checkpoints/last.ckpt [data=av2 data.root=<dir>]
-python src/eval.py model=ukf [data=av2 data.root=<dir>]"""
+python src/eval.py baseline=ukf [data=av2 data.root=<dir>]"""
 from omegaconf import DictConfig
 
 from mtp.cli import entry
@@ -8,8 +8,8 @@ from mtp.cli import entry
 
 @entry("eval")
 def main(cfg: DictConfig) -> None:
-    from mtp.evaluation import evaluate
-    from mtp.tables import table1, table2
+    from mtp.evaluation.tables import table1, table2
+    from mtp.run.evaluate import evaluate
 
     out = evaluate(cfg)
     rows = [(out["model"]["label"], out)]

@@ -6,8 +6,8 @@ from mtp.cli import entry
 
 @entry("render_examples")
 def main(cfg: DictConfig) -> None:
-    from mtp.examples import example_grid
-    from mtp.viz import write_png
+    from mtp.reporting.examples import example_grid
+    from mtp.reporting.viz import write_png
 
     write_png(cfg.out, example_grid(cfg))
     print(f"wrote {cfg.out}")

@@ -8,7 +8,7 @@ from mtp.cli import clear_errors
 
 @clear_errors
 def main() -> None:
-    from mtp.report import write_report
+    from mtp.reporting.report import write_report
 
     p = argparse.ArgumentParser(description=__doc__)
     p.add_argument("sweep_dir", help="a folder of runs, each with a metrics.json (e.g. outputs/sweeps/table1_cpu)")

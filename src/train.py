@@ -6,7 +6,7 @@ from mtp.cli import entry
 
 @entry("train")
 def main(cfg: DictConfig) -> float | None:
-    from mtp.training import train
+    from mtp.run.train import train
 
     result = train(cfg)
     return result["metrics"].get("val/ade")  # for Hydra sweepers that optimise a value

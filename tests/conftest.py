@@ -1,31 +1,53 @@
+"""Fixtures compose configs the way users do: ``debug=tiny`` (the tiny world, 64 px rasters, a
+tiny backbone, CPU) for training, ``data=debug raster=debug`` for the configs without experiments.
+
+Real sample data (Argoverse 2, Waymo, nuScenes files) is found at ``$MTP_SAMPLE_DATA``
+(default: ``../shared/data`` beside the repository). Where it is absent the tests that read it are
+skipped with a line saying where it goes, unless ``MTP_REQUIRE_SAMPLE_DATA=1`` (CI) makes that a failure.
+"""
 import os
+import subprocess
+import sys
 from pathlib import Path
 
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
-AV2_DIR = ROOT.parent / "shared" / "data" / "av2-forecasting"
+SAMPLE_DATA = Path(os.environ.get("MTP_SAMPLE_DATA", ROOT.parent / "shared" / "data"))
 os.environ.setdefault("MTP_ROOT", str(ROOT))
 
-# Small but real: 3x3-intersection towns, 9 s scenes, 64x64 rasters with the paper's 60 m view.
-TINY_WORLD = dict(num_scenes=5, seed=3, duration_s=9.0, warmup_s=6.0, grid=(3, 3))
-TINY_RASTER = dict(size=64, resolution=60.0 / 64)
+DEBUG = ["data=debug", "raster=debug"]      # the debug preset's world and raster, for precompute / eval / render
+DEBUG_RASTER = {"size": 64, "resolution": 0.9375}   # conf/raster/debug.yaml, for assertions
+# conf/data/debug.yaml's world, for tests that build the source directly
+DEBUG_WORLD = dict(num_scenes=5, seed=3, duration_s=9.0, warmup_s=6.0, grid=(3, 3))
+
+
+def sample_data(name: str) -> Path:
+    """``$MTP_SAMPLE_DATA/<name>``; skips (or, under ``MTP_REQUIRE_SAMPLE_DATA=1``, fails) without it."""
+    path = SAMPLE_DATA / name
+    if not path.is_dir():
+        msg = (f"real sample data {name}/ not found in {SAMPLE_DATA} (put ../shared/data beside the repository "
+               f"or set MTP_SAMPLE_DATA to the folder that holds {name}/)")
+        if os.environ.get("MTP_REQUIRE_SAMPLE_DATA") == "1":
+            pytest.fail(msg)
+        pytest.skip(msg)
+    return path
 
 
 @pytest.fixture(scope="session")
 def av2_dir() -> Path:
-    assert AV2_DIR.is_dir(), f"real AV2 test data expected at {AV2_DIR}"
-    return AV2_DIR
+    return sample_data("av2-forecasting")
 
 
 @pytest.fixture(scope="session")
 def synthetic_scene():
-    from mtp.sources.synthetic import SyntheticSource
+    from mtp.data.sources.synthetic import SyntheticSource
 
-    return SyntheticSource(**TINY_WORLD).load("synth-000001")
+    return SyntheticSource(**DEBUG_WORLD).load("synth-000001")
 
 
 def compose(config_name: str, overrides: list[str]):
+    """A config composed as Hydra's app would (``paths.run_dir`` must be given where it is read)."""
     from hydra import compose as hydra_compose
     from hydra import initialize_config_dir
 
@@ -33,14 +55,10 @@ def compose(config_name: str, overrides: list[str]):
         return hydra_compose(config_name=config_name, overrides=overrides)
 
 
-def tiny_overrides(tmp_path: Path, workers: bool = True, **extra) -> list[str]:
-    w = TINY_WORLD
-    out = [f"data.source.num_scenes={w['num_scenes']}", f"data.source.seed={w['seed']}",
-           f"data.source.duration_s={w['duration_s']}", f"data.source.warmup_s={w['warmup_s']}",
-           "data.source.grid=[3,3]", f"raster.size={TINY_RASTER['size']}",
-           f"raster.resolution={TINY_RASTER['resolution']}", f"paths.data_dir={tmp_path}/data"]
-    out += ["workers=1"] if workers else []
-    return out + [f"{k}={v}" for k, v in extra.items()]
+def debug_overrides(tmp_path: Path, workers: bool = True, **extra) -> list[str]:
+    """For precompute / render_examples: the debug world and raster, shards under ``tmp_path/data``."""
+    return DEBUG + [f"paths.data_dir={tmp_path}/data"] + (["workers=1"] if workers else []) + [
+        f"{k}={v}" for k, v in extra.items()]
 
 
 @pytest.fixture(scope="session")
@@ -49,36 +67,24 @@ def shared_data_dir(tmp_path_factory) -> Path:
     return tmp_path_factory.mktemp("shared-data")
 
 
-def train_cfg(run_dir: Path, data_dir: Path, *overrides: str, config_name: str = "train"):
-    """A composed config as Hydra's app would see it, with its run dir set."""
-    from hydra import compose as hydra_compose
-    from hydra import initialize_config_dir
-    from hydra.core.hydra_config import HydraConfig
-    from omegaconf import open_dict
-
-    base = tiny_overrides(data_dir.parent, workers=config_name == "train")
-    base = [o for o in base if not o.startswith("paths.data_dir")] + [f"paths.data_dir={data_dir}"]
-    if config_name == "train":
-        base += ["backbone=tiny_cnn", "model.head_hidden=[32]", "data.loader.batch_size=8",
-                 "data.loader.num_workers=0", "trainer.accelerator=cpu", "trainer.enable_progress_bar=false",
-                 "trainer.enable_model_summary=false"]
-        if any(o.startswith("model=") for o in overrides):  # a baseline has no head
-            base = [o for o in base if not o.startswith("model.")]
-    else:
-        base = [o for o in base if o.startswith("paths.")]
-    with initialize_config_dir(config_dir=str(ROOT / "conf"), version_base="1.3"):
-        cfg = hydra_compose(config_name=config_name, overrides=base + list(overrides), return_hydra_config=True)
-    with open_dict(cfg):
-        cfg.hydra.runtime.output_dir = str(run_dir)
+def train_cfg(run_dir: Path, data_dir: Path, *overrides: str):
+    """``train.yaml`` with ``debug=tiny``, run dir ``run_dir`` and shards under ``data_dir``."""
     run_dir.mkdir(parents=True, exist_ok=True)
-    HydraConfig.instance().set_config(cfg)
-    return cfg
+    return compose("train", ["debug=tiny", f"paths.data_dir={data_dir}", f"paths.run_dir={run_dir}",
+                             *overrides])
+
+
+def eval_cfg(run_dir: Path, data_dir: Path, *overrides: str):
+    """``eval.yaml`` with one loader process and no progress bar (add ``*DEBUG`` for a baseline)."""
+    run_dir.mkdir(parents=True, exist_ok=True)
+    return compose("eval", [f"paths.data_dir={data_dir}", f"paths.run_dir={run_dir}", "evaluation.num_workers=0",
+                            "evaluation.progress=false", "workers=1", *overrides])
 
 
 @pytest.fixture(scope="session")
 def tiny_ckpt(tmp_path_factory, shared_data_dir) -> Path:
     """An MTP-disp M=2 checkpoint after 2 steps on the tiny world."""
-    from mtp.training import train
+    from mtp.run.train import train
 
     run = tmp_path_factory.mktemp("ckpt")
     train(train_cfg(run, shared_data_dir, "trainer.max_steps=2", "trainer.limit_val_batches=1", "logger=none",
@@ -86,13 +92,25 @@ def tiny_ckpt(tmp_path_factory, shared_data_dir) -> Path:
     return run / "checkpoints" / "last.ckpt"
 
 
-def eval_cfg(run_dir: Path, data_dir: Path, *overrides: str):
-    return train_cfg(run_dir, data_dir, "num_workers=0", "progress=false", *overrides, config_name="eval")
+def tiny_model(modes: int, horizon: int, loss, hidden=(32,), raster_size: int = 16, **head):
+    """A TrajectoryPredictor built in Python (no config): tiny_cnn backbone, Adam 1e-4."""
+    from functools import partial
+
+    import torch
+
+    from mtp.models.backbones import create_backbone
+    from mtp.models.head import MultiModalHead
+    from mtp.models.module import TrajectoryPredictor
+
+    return TrajectoryPredictor(create_backbone("tiny_cnn"),
+                               partial(MultiModalHead, modes=modes, horizon=horizon, hidden=tuple(hidden), **head),
+                               loss, optimizer=partial(torch.optim.Adam, lr=1e-4), raster_size=raster_size)
+
+
+# Command-line runs of the entry points use the same preset.
+DEBUG_CLI = ["debug=tiny", "logger=none"]
 
 
 def cli(script: str, *args: str, timeout: int = 300):
-    import subprocess
-    import sys
-
     return subprocess.run([sys.executable, str(ROOT / "src" / script), *args], capture_output=True, text=True,
                           timeout=timeout)

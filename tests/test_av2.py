@@ -3,8 +3,8 @@ import shutil
 import numpy as np
 import pytest
 
-from mtp.samples import SampleConfig, cut_samples
-from mtp.sources.av2 import AV2FormatError, AV2Source, load_map, load_tracks
+from mtp.data.samples import SampleConfig, cut_samples
+from mtp.data.sources.av2 import AV2FormatError, AV2Source, load_map, load_tracks
 
 TEST_SPLIT = "0a0af725-fbc3-41de-b969-3be718f694e2"
 FIXTURE = "0a1e6f0a-1817-4a98-b02e-db8c9327d151"

@@ -3,7 +3,7 @@ import math
 import pytest
 import torch
 
-from mtp.baselines import CTRA, ConstantVelocity
+from mtp.models.baselines import CTRA, ConstantVelocity
 
 H = 60
 

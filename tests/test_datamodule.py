@@ -4,16 +4,16 @@ import numpy as np
 import pytest
 import torch
 
-from conftest import compose, tiny_overrides
-from mtp.config import build_datamodule, ensure_dataset
-from mtp.datamodule import MTPDataModule, ShardBlockSampler
-from mtp.store import ShardError
+from conftest import compose, debug_overrides
+from mtp.run.builders import build_datamodule, ensure_dataset
+from mtp.data.datamodule import MTPDataModule, ShardBlockSampler
+from mtp.data.store import ShardError
 
 
 @pytest.fixture(scope="module")
 def dataset(tmp_path_factory):
     tmp = tmp_path_factory.mktemp("dm")
-    cfg = compose("precompute", tiny_overrides(tmp, **{"data.store.scenes_per_shard": 1}))
+    cfg = compose("precompute", debug_overrides(tmp, **{"data.store.scenes_per_shard": 1}))
     return cfg, ensure_dataset(cfg, progress=False)
 
 
@@ -28,8 +28,8 @@ def test_batches_have_documented_fields(dataset):
     assert batch["state"].dtype == torch.float32 and batch["maneuver"].dtype == torch.int64
     assert len(batch["scene_id"]) == 8 and isinstance(batch["track_id"][0], str)
     # The stored future matches a fresh cut of the same scene.
-    from mtp.config import dataset_spec
-    from mtp.samples import cut_samples
+    from mtp.run.builders import dataset_spec
+    from mtp.data.samples import cut_samples
 
     spec = dataset_spec(cfg)
     from hydra.utils import instantiate

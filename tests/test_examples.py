@@ -1,13 +1,13 @@
 import cv2
 
-from conftest import compose, tiny_overrides
+from conftest import compose, debug_overrides
 
 
 def test_example_grid_has_synthetic_and_av2_panels(tmp_path, av2_dir):
-    from mtp.examples import example_grid
-    from mtp.viz import write_png
+    from mtp.reporting.examples import example_grid
+    from mtp.reporting.viz import write_png
 
-    cfg = compose("render_examples", tiny_overrides(tmp_path, workers=False) + [f"av2_root={av2_dir}", "per_maneuver=1",
+    cfg = compose("render_examples", debug_overrides(tmp_path, workers=False) + [f"av2_root={av2_dir}", "per_maneuver=1",
                                                                  "av2_examples=2"])
     image = example_grid(cfg)
     path = tmp_path / "grid.png"

@@ -4,8 +4,8 @@ import math
 import numpy as np
 import pytest
 
-from mtp.lanes import LaneConfig, candidate_paths, followed_candidate, path_turn
-from mtp.samples import LEFT, RIGHT, STRAIGHT
+from mtp.data.lanes import LaneConfig, candidate_paths, followed_candidate, path_turn
+from mtp.data.samples import LEFT, RIGHT, STRAIGHT
 
 
 def maneuver_of(turn_rad: float) -> int:
@@ -66,7 +66,7 @@ def test_wrong_way_actor_is_not_associated(synthetic_scene):
 
 
 def test_av2_focal_actors_get_candidates(av2_dir):
-    from mtp.sources.av2 import AV2Source
+    from mtp.data.sources.av2 import AV2Source
 
     src = AV2Source(av2_dir)
     with_candidates = 0
@@ -89,16 +89,15 @@ def test_lane_following_trains_and_evaluates_as_a_table_row(tmp_path, shared_dat
     import json
 
     from conftest import eval_cfg, train_cfg
-    from mtp.config import shard_dir
-    from mtp.evaluation import evaluate
-    from mtp.raster import FOLLOWED_LANE_RGB
-    from mtp.store import Shard, read_manifest
-    from mtp.training import train
+    from mtp.data.raster import FOLLOWED_LANE_RGB
+    from mtp.data.store import Shard, read_manifest
+    from mtp.run.builders import shard_dir
+    from mtp.run.evaluate import evaluate
+    from mtp.run.train import train
 
-    cfg = train_cfg(tmp_path / "lf", shared_data_dir, "experiment=lane_following", "backbone=tiny_cnn",
-                    "data.source.num_scenes=5", "trainer.max_steps=2", "trainer.limit_val_batches=1",
-                    "data.loader.num_workers=0", "trainer.precision=32-true", "logger=none")
-    assert cfg.raster.size == 64 and cfg.modes == 1          # the tiny overrides still apply
+    cfg = train_cfg(tmp_path / "lf", shared_data_dir, "experiment=lane_following", "trainer.max_steps=2",
+                    "trainer.limit_val_batches=1", "logger=none")
+    assert cfg.raster.size == 64 and cfg.modes == 1 and cfg.data.source.num_scenes == 5   # debug=tiny applies last
     result = train(cfg)
     assert result["global_step"] == 2
     out = shard_dir(cfg)
@@ -110,7 +109,7 @@ def test_lane_following_trains_and_evaluates_as_a_table_row(tmp_path, shared_dat
     assert pink.sum() > 20                                 # the followed lane is drawn
 
     evaluate(eval_cfg(tmp_path / "e", shared_data_dir, f"ckpt_path={result['last_checkpoint']}",
-                      f"lane_fallback={tiny_ckpt}"))
+                      f"evaluation.lane_fallback={tiny_ckpt}"))
     m = json.loads((tmp_path / "e" / "metrics.json").read_text())
     plain = read_manifest(m["shard_dir"])
     assert plain["config"]["raster"]["followed_lane"] == "none" and plain["config"]["lanes"] is None
@@ -119,7 +118,7 @@ def test_lane_following_trains_and_evaluates_as_a_table_row(tmp_path, shared_dat
     lf = m["lane_following"]
     assert lf["with_candidates"] > 0 and lf["with_candidates"] + lf["without_candidates"] == m["samples"]
     # one calibration entry per real mode: a candidate lane, or one of the fallback's two modes
-    assert sum(m["calibration"]["modes"]["count"]) == lf["candidates"] + 2 * lf["without_candidates"]
+    assert sum(m["results"]["mode_calibration"]["count"]) == lf["candidates"] + 2 * lf["without_candidates"]
     assert "| LF |" in (tmp_path / "e" / "tables.md").read_text()
 
     # the same checkpoint on real AV2 maps (their lanes have successors); the fallback is CV here
@@ -129,7 +128,7 @@ def test_lane_following_trains_and_evaluates_as_a_table_row(tmp_path, shared_dat
     assert av2["lane_following"]["with_candidates"] > 0
     assert av2["lane_following"]["with_candidates"] + av2["lane_following"]["without_candidates"] == av2["samples"]
 
-    from mtp.report import write_report   # the LF row in the report, and the paper's LF figure
+    from mtp.reporting.report import write_report   # the LF row in the report, and the paper's LF figure
     md = write_report(tmp_path, tmp_path / "report").read_text()
     assert f"{lf['with_candidates']} of {m['samples']} test samples had a candidate lane" in md
     assert "| LF |" in md.split("## Table II")[1]
@@ -139,14 +138,13 @@ def test_lane_following_trains_and_evaluates_as_a_table_row(tmp_path, shared_dat
 def test_lane_following_in_its_own_channel_evaluates_on_rgb_shards(tmp_path, shared_data_dir):
     """raster.followed_lane=channel: trained on 4-channel rasters, scored on the plain RGB shards."""
     from conftest import eval_cfg, train_cfg
-    from mtp.evaluation import evaluate
-    from mtp.store import read_manifest
-    from mtp.training import train
+    from mtp.data.store import read_manifest
+    from mtp.run.evaluate import evaluate
+    from mtp.run.train import train
 
-    result = train(train_cfg(tmp_path / "lf", shared_data_dir, "experiment=lane_following", "backbone=tiny_cnn",
-                             "raster.followed_lane=channel", "raster.channels=4", "data.source.num_scenes=5",
-                             "trainer.max_steps=1", "trainer.limit_val_batches=1", "data.loader.num_workers=0",
-                             "trainer.precision=32-true", "logger=none"))
+    result = train(train_cfg(tmp_path / "lf", shared_data_dir, "experiment=lane_following",
+                             "raster.followed_lane=channel", "raster.channels=4", "trainer.max_steps=1",
+                             "trainer.limit_val_batches=1", "logger=none"))
     out = evaluate(eval_cfg(tmp_path / "e", shared_data_dir, f"ckpt_path={result['last_checkpoint']}"))
     assert read_manifest(out["shard_dir"])["config"]["raster"]["channels"] == 3
     assert out["model"]["label"] == "LF" and out["lane_following"]["with_candidates"] > 0
@@ -157,9 +155,9 @@ def test_lane_following_model_places_lane_and_fallback_modes():
     the fallback's modes; unused modes have probability 0 and repeat the most probable trajectory."""
     import torch
 
-    from mtp.baselines import ConstantVelocity
-    from mtp.lane_following import LaneFollowingModel
-    from mtp.raster import RasterConfig
+    from mtp.models.baselines import ConstantVelocity
+    from mtp.models.lane_following import LaneFollowingModel
+    from mtp.data.raster import RasterConfig
 
     class Marker(torch.nn.Module):  # trajectory = (raster's first pixel, 0) at every step
         def forward(self, raster, state):
@@ -189,7 +187,7 @@ def test_lane_following_model_places_lane_and_fallback_modes():
 def test_lane_fallback_must_match_the_plain_rasters(tiny_ckpt):
     from omegaconf import OmegaConf
 
-    from mtp.evaluation import CheckpointMismatch, build_fallback, load_checkpoint
+    from mtp.run.builders import CheckpointMismatch, build_fallback, load_checkpoint
 
     saved = load_checkpoint(tiny_ckpt)[1]
     assert build_fallback(str(tiny_ckpt), saved)[1] == "MTP-disp M=2"
@@ -202,13 +200,13 @@ def test_lane_fallback_must_match_the_plain_rasters(tiny_ckpt):
 def test_lane_following_inference_one_trajectory_per_candidate(synthetic_scene):
     import torch
 
-    from mtp.lane_following import LaneFollowingPredictor
-    from mtp.losses import MTPLoss
-    from mtp.models.module import TrajectoryPredictor
-    from mtp.raster import FOLLOWED_LANE_RGB, RasterConfig
+    from mtp.models.lane_following import LaneFollowingPredictor
+    from conftest import tiny_model
+    from mtp.data.raster import FOLLOWED_LANE_RGB, RasterConfig
+    from mtp.models.losses import MTPLoss
 
     raster = RasterConfig(size=64, resolution=60 / 64, followed_lane="overlay")
-    model = TrajectoryPredictor("tiny_cnn", 3, 64, modes=1, horizon=60, loss=MTPLoss(), head_hidden=(16,))
+    model = tiny_model(modes=1, horizon=60, loss=MTPLoss(), hidden=(16,), raster_size=64)
     lf = LaneFollowingPredictor(model, raster)
     n, t = approaching_four_way(synthetic_scene)
     out = lf.predict(synthetic_scene, n, t)

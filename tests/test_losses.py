@@ -6,8 +6,9 @@ import math
 import pytest
 import torch
 
-from mtp.losses import (AngleDistance, DisplacementDistance, MDNLoss, MixtureOfExpertsLoss, MTPLoss, ade_per_mode,
-                        endpoint_angle)
+from mtp.geometry import ade_per_mode, endpoint_angle
+from mtp.metrics.distance import AngleDistance, DisplacementDistance
+from mtp.models.losses import MDNLoss, MixtureOfExpertsLoss, MTPLoss
 
 
 def _traj_with_last(point, H=12):

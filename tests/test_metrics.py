@@ -4,9 +4,9 @@ import math
 import pytest
 import torch
 
-from mtp.calibration import ManeuverCalibration, ModeCalibration, trajectory_maneuver
-from mtp.losses import AngleDistance, DisplacementDistance
-from mtp.metrics import TrajectoryMetrics, path_directions, select_mode, track_errors
+from mtp.metrics.calibration import ManeuverCalibration, ModeCalibration, trajectory_maneuver
+from mtp.metrics.distance import AngleDistance, DisplacementDistance
+from mtp.metrics.trajectory import TrajectoryMetrics, path_directions, select_mode, track_errors
 
 H = 60
 
@@ -22,7 +22,7 @@ def logits_of(*probs):
 
 
 def run(traj, probs, future, mask=None, maneuver=1, **kw):
-    m = TrajectoryMetrics(future.shape[1], modes=traj.shape[1], **kw)
+    m = TrajectoryMetrics(future.shape[1], **kw)
     mask = torch.ones(future.shape[:2], dtype=torch.bool) if mask is None else mask
     m.update(traj, logits_of(*probs) if not isinstance(probs, torch.Tensor) else probs, future, mask,
              torch.tensor([maneuver] * len(future)))
@@ -120,7 +120,7 @@ def test_maneuver_slices_and_shares():
     future = straight().expand(4, H, 2)
     offsets = torch.tensor([1.0, 2.0, 3.0, 4.0])
     pred = (future + torch.stack([torch.zeros(4), offsets], -1)[:, None])[:, None]
-    m = TrajectoryMetrics(H, modes=1)
+    m = TrajectoryMetrics(H)
     m.update(pred, torch.zeros(4, 1), future, torch.ones(4, H, dtype=torch.bool), torch.tensor([0, 1, 1, 2]))
     res = m.compute()
     sel = res["errors"]["selected"]
@@ -138,7 +138,7 @@ def test_states_add_up_over_batches():
     future = torch.randn(10, H, 2, generator=g).cumsum(1)
     mask = torch.rand(10, H, generator=g) > 0.2
     man = torch.randint(0, 3, (10,), generator=g)
-    whole, parts = TrajectoryMetrics(H, modes=3), TrajectoryMetrics(H, modes=3)
+    whole, parts = TrajectoryMetrics(H), TrajectoryMetrics(H)
     whole.update(traj, logits, future, mask, man)
     for s in (slice(0, 3), slice(3, 10)):
         parts.update(traj[s], logits[s], future[s], mask[s], man[s])

@@ -2,8 +2,9 @@
 import pytest
 import torch
 
-from mtp.losses import AngleDistance, DisplacementDistance, MixtureOfExpertsLoss, MTPLoss
-from mtp.models.module import TrajectoryPredictor
+from conftest import tiny_model
+from mtp.metrics.distance import AngleDistance, DisplacementDistance
+from mtp.models.losses import MixtureOfExpertsLoss, MTPLoss
 
 
 def _futures(H=20):
@@ -16,7 +17,7 @@ def _fit(loss, seed, steps=300, **model_kwargs):
     """Fit a batch of identical inputs, half with the left future and half with the right one;
     return the distances of the nearest mode end to each future's end and the probabilities."""
     torch.manual_seed(seed)
-    model = TrajectoryPredictor("tiny_cnn", 3, 16, modes=2, horizon=20, loss=loss, head_hidden=(64,), **model_kwargs)
+    model = tiny_model(modes=2, horizon=20, loss=loss, hidden=(64,), raster_size=16, **model_kwargs)
     left, right = _futures()
     B = 32
     raster = torch.zeros(B, 3, 16, 16, dtype=torch.uint8)

@@ -7,10 +7,10 @@ import time
 
 import pytest
 
-from conftest import ROOT, compose, tiny_overrides
-from mtp.config import dataset_spec, ensure_dataset, shard_dir
-from mtp.precompute import ManifestMismatch, assign_splits
-from mtp.store import SCHEMA_VERSION, Shard, read_manifest
+from conftest import ROOT, compose, debug_overrides
+from mtp.run.builders import dataset_spec, ensure_dataset, shard_dir
+from mtp.data.precompute import ManifestMismatch, assign_splits
+from mtp.data.store import SCHEMA_VERSION, Shard, read_manifest
 
 
 def test_split_by_scene_3_1_1():
@@ -26,7 +26,7 @@ def test_split_by_scene_3_1_1():
 
 
 def test_precompute_manifest_and_samples(tmp_path):
-    cfg = compose("precompute", tiny_overrides(tmp_path))
+    cfg = compose("precompute", debug_overrides(tmp_path))
     out = ensure_dataset(cfg, progress=False)
     assert out == shard_dir(cfg) and out.name.startswith("synthetic-")
     m = read_manifest(out)
@@ -47,17 +47,17 @@ def test_precompute_manifest_and_samples(tmp_path):
 
 
 def test_loader_settings_do_not_change_the_dataset(tmp_path):
-    a = compose("precompute", tiny_overrides(tmp_path))
-    b = compose("precompute", tiny_overrides(tmp_path, **{"data.loader.batch_size": 7, "workers": 2}))
-    c = compose("precompute", tiny_overrides(tmp_path, **{"raster.size": 32}))
+    a = compose("precompute", debug_overrides(tmp_path))
+    b = compose("precompute", debug_overrides(tmp_path, **{"data.loader.batch_size": 7, "workers": 2}))
+    c = compose("precompute", debug_overrides(tmp_path, **{"raster.size": 32}))
     assert dataset_spec(a).hash() == dataset_spec(b).hash() != dataset_spec(c).hash()
 
 
 def test_manifest_of_another_config_is_refused(tmp_path):
     out = tmp_path / "fixed"
-    a = compose("precompute", tiny_overrides(tmp_path, **{"data.store.dir": out, "data.source.num_scenes": 2}))
+    a = compose("precompute", debug_overrides(tmp_path, **{"data.store.dir": out, "data.source.num_scenes": 2}))
     ensure_dataset(a, progress=False)
-    b = compose("precompute", tiny_overrides(tmp_path, **{"data.store.dir": out, "data.source.num_scenes": 3}))
+    b = compose("precompute", debug_overrides(tmp_path, **{"data.store.dir": out, "data.source.num_scenes": 3}))
     with pytest.raises(ManifestMismatch, match="another config"):
         ensure_dataset(b, progress=False)
     b.overwrite = True
@@ -66,7 +66,7 @@ def test_manifest_of_another_config_is_refused(tmp_path):
 
 
 def _run_precompute(out, extra=()):
-    cmd = [sys.executable, str(ROOT / "src" / "precompute.py"), *tiny_overrides(out.parent),
+    cmd = [sys.executable, str(ROOT / "src" / "precompute.py"), *debug_overrides(out.parent),
            f"data.store.dir={out}", "data.store.scenes_per_shard=1", "data.source.num_scenes=6",
            f"hydra.run.dir={out.parent}/hydra-{out.name}", *extra]
     return subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)

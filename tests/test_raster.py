@@ -2,9 +2,9 @@ import numpy as np
 import pytest
 
 from mtp.geometry import transform_points
-from mtp.raster import ACTOR_RGB, TARGET_RGB, RasterConfig, RenderContext, SceneRasterizer, lane_palette
-from mtp.samples import SampleConfig, cut_samples
-from mtp.scene import VEHICLE, LaneSegment, Scene, Tracks, VectorMap
+from mtp.data.raster import ACTOR_RGB, TARGET_RGB, RasterConfig, RenderContext, SceneRasterizer, lane_palette
+from mtp.data.samples import SampleConfig, cut_samples
+from mtp.data.scene import VEHICLE, LaneSegment, Scene, Tracks, VectorMap
 
 
 def test_render_context_places_points_ahead_up_and_left_left():
@@ -63,7 +63,7 @@ def test_lanes_coloured_by_relative_direction_and_history_fades():
 
 
 def test_synthetic_and_av2_scenes_render(synthetic_scene, av2_dir):
-    from mtp.sources.av2 import AV2Source
+    from mtp.data.sources.av2 import AV2Source
 
     cfg = RasterConfig(size=96, resolution=0.625)
     scenes = [synthetic_scene] + [AV2Source(av2_dir).load(s) for s in ("0a1e6f0a-1817-4a98-b02e-db8c9327d151",
@@ -78,7 +78,7 @@ def test_synthetic_and_av2_scenes_render(synthetic_scene, av2_dir):
 
 
 def test_render_rejects_invalid_step(av2_dir):
-    from mtp.sources.av2 import AV2Source
+    from mtp.data.sources.av2 import AV2Source
 
     scene = AV2Source(av2_dir).load("0a0af725-fbc3-41de-b969-3be718f694e2")  # test split: 50 steps
     r = SceneRasterizer(scene, RasterConfig(size=32, resolution=2.0))
@@ -95,7 +95,7 @@ def _lane_path_world(scene, track, t, points_actor):
 
 
 def test_followed_lane_is_drawn_where_the_lane_is():
-    from mtp.raster import FOLLOWED_LANE_RGB
+    from mtp.data.raster import FOLLOWED_LANE_RGB
 
     scene = _two_lane_scene()
     # A path that goes 20 m ahead, then bends left across the other lane.

@@ -3,8 +3,7 @@ import json
 
 import pytest
 
-from conftest import cli
-from test_train import TINY_CLI
+from conftest import DEBUG_CLI, cli
 
 ROWS = "ukf,stp,mtp_angle-2,mtp_angle-3,mtp_angle-4,me-2"
 
@@ -12,8 +11,7 @@ ROWS = "ukf,stp,mtp_angle-2,mtp_angle-3,mtp_angle-4,me-2"
 @pytest.fixture(scope="module")
 def sweep(tmp_path_factory):
     out = tmp_path_factory.mktemp("sweep")
-    tiny = [o for o in TINY_CLI if not o.startswith("model.")]
-    r = cli("train.py", "-cd", "sweeps", "-cn", "table1_cpu", *tiny, f"method={ROWS}", "trainer.max_steps=2",
+    r = cli("train.py", "-cd", "sweeps", "-cn", "table1_cpu", *DEBUG_CLI, f"method={ROWS}", "trainer.max_steps=2",
             "trainer.max_epochs=1", "trainer.limit_val_batches=1", "data.loader.num_workers=0",
             f"paths.output_dir={out}", f"paths.data_dir={out}/data", timeout=600)
     assert r.returncode == 0, r.stderr[-3000:]
@@ -29,7 +27,7 @@ def test_report_tables_and_figures(sweep, tmp_path):
     rows = [line.split("|")[1].strip() for line in table1.splitlines() if line.startswith("| ")][1:]
     assert rows == ["UKF", "STP", "ME M=2", "MTP-angle M=2", "MTP-angle M=3", "MTP-angle M=4"]  # the paper's order
     ukf = next(line for line in table1.splitlines() if line.startswith("| UKF"))
-    ours = json.loads((sweep / "ukf" / "metrics.json").read_text())["errors"]["selected"]["all"]
+    ours = json.loads((sweep / "ukf" / "metrics.json").read_text())["results"]["trajectory"]["errors"]["selected"]["all"]
     assert f"| {ours['displacement']['at_6s']:.2f} | 10.58 |" in ukf   # ours, then the paper's
     assert "| 4.10 |" in md.split("## Table II")[1]                     # the paper's MTP-angle M=3 left turn
     assert r"\begin{tabular}" in (tmp_path / "table1.tex").read_text()

@@ -1,8 +1,8 @@
 import numpy as np
 import pytest
 
-from mtp.samples import LEFT, RIGHT, STRAIGHT, SampleConfig, cut_samples
-from mtp.scene import VEHICLE, Scene, Tracks, VectorMap
+from mtp.data.samples import LEFT, RIGHT, STRAIGHT, SampleConfig, cut_samples
+from mtp.data.scene import VEHICLE, Scene, Tracks, VectorMap
 
 
 def _scene(pos, heading, valid=None, velocity=None):

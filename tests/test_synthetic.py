@@ -1,10 +1,11 @@
 import numpy as np
 
-from mtp.sources.synthetic import SyntheticSource
-from mtp.sources.town import LEFT, RIGHT, STRAIGHT, build_town
-from mtp.sources.traffic import TrafficConfig, TrafficSim
+from mtp.data.sources.synthetic import SyntheticSource
+from mtp.data.scene import LEFT, RIGHT, STRAIGHT
+from mtp.data.sources.town import build_town
+from mtp.data.sources.traffic import TrafficConfig, TrafficSim
 
-from conftest import TINY_WORLD
+from conftest import DEBUG_WORLD
 
 
 def test_town_has_four_way_and_t_intersections_with_all_connector_kinds():
@@ -25,9 +26,9 @@ def test_town_has_four_way_and_t_intersections_with_all_connector_kinds():
 
 
 def test_scene_is_deterministic_from_seed():
-    a = SyntheticSource(**TINY_WORLD).load("synth-000002")
-    b = SyntheticSource(**TINY_WORLD).load("synth-000002")
-    c = SyntheticSource(**{**TINY_WORLD, "seed": 99}).load("synth-000002")
+    a = SyntheticSource(**DEBUG_WORLD).load("synth-000002")
+    b = SyntheticSource(**DEBUG_WORLD).load("synth-000002")
+    c = SyntheticSource(**{**DEBUG_WORLD, "seed": 99}).load("synth-000002")
     np.testing.assert_array_equal(a.tracks.position, b.tracks.position)
     np.testing.assert_array_equal(a.maneuver_probs, b.maneuver_probs)
     assert a.tracks.position.shape != c.tracks.position.shape or not np.allclose(a.tracks.position, c.tracks.position)

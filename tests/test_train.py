@@ -3,15 +3,8 @@ import json
 import pytest
 import torch
 
-from conftest import TINY_RASTER, TINY_WORLD, cli, train_cfg
-from mtp.training import train
-
-TINY_CLI = [f"data.source.num_scenes={TINY_WORLD['num_scenes']}", f"data.source.seed={TINY_WORLD['seed']}",
-            f"data.source.duration_s={TINY_WORLD['duration_s']}", f"data.source.warmup_s={TINY_WORLD['warmup_s']}",
-            "data.source.grid=[3,3]", f"raster.size={TINY_RASTER['size']}",
-            f"raster.resolution={TINY_RASTER['resolution']}", "backbone=tiny_cnn", "model.head_hidden=[32]",
-            "data.loader.batch_size=8", "data.loader.num_workers=0", "trainer.accelerator=cpu", "workers=1",
-            "trainer.enable_progress_bar=false", "logger=none"]
+from conftest import DEBUG_CLI, DEBUG_RASTER, cli, train_cfg
+from mtp.run.train import train
 
 
 @pytest.mark.parametrize("loss,modes", [("me", 2), ("mdn", 3), ("mtp_disp", 2), ("mtp_angle", 3), ("mtp_angle", 1)])
@@ -54,7 +47,7 @@ def _last_ckpt(run_dir):
 
 
 def test_resume_continues_steps_and_schedule(tmp_path, shared_data_dir):
-    common = ["trainer.limit_val_batches=2", "model.lr_decay_steps=2", "logger=none"]
+    common = ["trainer.limit_val_batches=2", "model.scheduler.step_size=2", "logger=none"]
     first = train_cfg(tmp_path / "a", shared_data_dir, "trainer.max_steps=4", *common)
     assert train(first)["global_step"] == 4
     ckpt = _last_ckpt(tmp_path / "a")
@@ -77,12 +70,12 @@ def test_same_config_same_weights_and_metrics(tmp_path, shared_data_dir):
     assert all(torch.equal(a[k], b[k]) for k in a)
     assert outs[0]["metrics"] == outs[1]["metrics"]
     saved = torch.load(_last_ckpt(tmp_path / "x"), weights_only=False)["mtp_config"]
-    assert saved["seed"] == 7 and saved["raster"]["size"] == TINY_RASTER["size"]
+    assert saved["seed"] == 7 and saved["raster"]["size"] == DEBUG_RASTER["size"]
 
 
 @pytest.mark.slow
 def test_ddp_two_processes_cpu(tmp_path):
-    r = cli("train.py", *TINY_CLI, "trainer=ddp", "trainer.devices=2", "trainer.max_steps=3",
+    r = cli("train.py", *DEBUG_CLI, "trainer=ddp", "trainer.devices=2", "trainer.max_steps=3",
             "trainer.limit_val_batches=2", f"paths.data_dir={tmp_path}/data", f"hydra.run.dir={tmp_path}/run")
     assert r.returncode == 0, r.stderr[-3000:]
     state = torch.load(tmp_path / "run" / "checkpoints" / "last.ckpt", weights_only=False)
@@ -92,7 +85,7 @@ def test_ddp_two_processes_cpu(tmp_path):
 
 @pytest.mark.slow
 def test_multirun_with_ddp(tmp_path):
-    r = cli("train.py", "-m", *TINY_CLI, "modes=1,2", "trainer=ddp", "trainer.devices=2", "trainer.max_steps=2",
+    r = cli("train.py", "-m", *DEBUG_CLI, "modes=1,2", "trainer=ddp", "trainer.devices=2", "trainer.max_steps=2",
             "trainer.limit_val_batches=1", f"paths.data_dir={tmp_path}/data", f"hydra.sweep.dir={tmp_path}/sweep")
     assert r.returncode == 0, r.stderr[-3000:]
     for job in ("0", "1"):
@@ -117,8 +110,7 @@ def test_finished_run_is_skipped_and_interrupted_run_resumes(tmp_path, shared_da
 
 @pytest.mark.slow
 def test_table1_sweep_runs_rows_and_a_relaunch_skips_them(tmp_path):
-    tiny = [o for o in TINY_CLI if not o.startswith("model.")]  # the UKF row has no head
-    args = ["-cd", "sweeps", "-cn", "table1_cpu", *tiny, "method=ukf,stp", "trainer.max_steps=2",
+    args = ["-cd", "sweeps", "-cn", "table1_cpu", *DEBUG_CLI, "method=ukf,stp", "trainer.max_steps=2",
             "trainer.max_epochs=1", "trainer.limit_val_batches=1", "data.loader.num_workers=0",
             f"paths.output_dir={tmp_path}", f"paths.data_dir={tmp_path}/data"]
     r = cli("train.py", *args)
@@ -135,8 +127,7 @@ def test_table1_sweep_runs_rows_and_a_relaunch_skips_them(tmp_path):
 
 @pytest.mark.slow
 def test_parallel_sweep_rows_share_one_precompute(tmp_path):
-    tiny = [o for o in TINY_CLI if not o.startswith("model.")]
-    r = cli("train.py", "-cd", "sweeps", "-cn", "table1_cpu", *tiny, "method=ukf,stp", "trainer.max_steps=2",
+    r = cli("train.py", "-cd", "sweeps", "-cn", "table1_cpu", *DEBUG_CLI, "method=ukf,stp", "trainer.max_steps=2",
             "trainer.max_epochs=1", "trainer.limit_val_batches=1", "data.loader.num_workers=0",
             "hydra/launcher=joblib", "hydra.launcher.n_jobs=2", f"paths.output_dir={tmp_path}",
             f"paths.data_dir={tmp_path}/data")

@@ -1,6 +1,6 @@
 checkpoint:
   _target_: lightning.pytorch.callbacks.ModelCheckpoint
-  dirpath: ${hydra:runtime.output_dir}/checkpoints
+  dirpath: ${paths.run_dir}/checkpoints
   filename: "epoch{epoch:03d}-step{step:07d}"   # no metric names: they contain "/"
   auto_insert_metric_name: false
   monitor: val/ade

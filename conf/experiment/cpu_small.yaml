@@ -14,8 +14,10 @@ data:
     batch_size: 32
     num_workers: 2
 model:
-  lr: 1.0e-3
-  lr_decay_steps: 500
+  optimizer:
+    lr: 1.0e-3
+  scheduler:
+    step_size: 500
   channels_last: true
 trainer:
   precision: bf16-mixed

@@ -1,5 +1,5 @@
 csv:
   _target_: lightning.pytorch.loggers.CSVLogger
-  save_dir: ${hydra:runtime.output_dir}
+  save_dir: ${paths.run_dir}
   name: ""
   version: ""

@@ -1,6 +1,6 @@
 # needs `pip install tensorboard`
 tensorboard:
   _target_: lightning.pytorch.loggers.TensorBoardLogger
-  save_dir: ${hydra:runtime.output_dir}
+  save_dir: ${paths.run_dir}
   name: tensorboard
   version: ""

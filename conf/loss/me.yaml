@@ -1,2 +1,3 @@
 # Mixture of experts: sum_m p_m ADE_m
-_target_: mtp.losses.MixtureOfExpertsLoss
+_target_: mtp.models.losses.MixtureOfExpertsLoss
+label: ME                       # table rows: "ME M=<modes>"

@@ -1,5 +1,5 @@
-# MTP with the displacement distance
-_target_: mtp.losses.MTPLoss
-alpha: 1.0
-distance:
-  _target_: mtp.losses.DisplacementDistance
+# MTP with the displacement distance: loss/mtp with loss/distance=displacement
+defaults:
+  - mtp
+  - override distance: displacement
+  - _self_

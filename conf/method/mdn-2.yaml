@@ -3,3 +3,5 @@
 defaults:
   - override /loss: mdn
 modes: 2
+label: MDN M=2
+report: {order: 5, table2: false, figures: 0}

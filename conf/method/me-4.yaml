@@ -3,3 +3,5 @@
 defaults:
   - override /loss: me
 modes: 4
+label: ME M=4
+report: {order: 4, table2: false, figures: 0}

@@ -3,3 +3,5 @@
 defaults:
   - override /loss: mtp_angle
 modes: 2
+label: MTP-angle M=2
+report: {order: 11, table2: true, figures: 2}

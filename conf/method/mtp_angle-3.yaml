@@ -3,3 +3,5 @@
 defaults:
   - override /loss: mtp_angle
 modes: 3
+label: MTP-angle M=3
+report: {order: 12, table2: true, figures: 2}

@@ -3,3 +3,5 @@
 defaults:
   - override /loss: mtp_angle
 modes: 4
+label: MTP-angle M=4
+report: {order: 13, table2: true, figures: 2}

@@ -3,3 +3,5 @@
 defaults:
   - override /loss: mtp_disp
 modes: 2
+label: MTP-disp M=2
+report: {order: 8, table2: true, figures: 1}

@@ -3,3 +3,5 @@
 defaults:
   - override /loss: mtp_disp
 modes: 3
+label: MTP-disp M=3
+report: {order: 9, table2: true, figures: 1}

@@ -3,3 +3,5 @@
 defaults:
   - override /loss: mtp_disp
 modes: 4
+label: MTP-disp M=4
+report: {order: 10, table2: true, figures: 1}

@@ -4,3 +4,5 @@
 defaults:
   - override /loss: mtp_disp
 modes: 1
+label: STP
+report: {order: 1, table2: false, figures: 2}

@@ -1,17 +1,28 @@
+# The LightningModule, built by instantiate(cfg.model): backbone and loss come from their groups,
+# the head, optimizer and scheduler are partials the module completes.
 _target_: mtp.models.module.TrajectoryPredictor
-backbone: ${backbone.name}
-pretrained: ${backbone.pretrained}
-in_chans: ${raster.channels}
+_convert_: all                  # plain lists and dicts (checkpoints stay loadable with weights_only)
+backbone: ${backbone}
+head:
+  _target_: mtp.models.head.MultiModalHead
+  _partial_: true               # the module adds in_features (the backbone's pooled width), state_dim, covariance
+  modes: ${modes}
+  horizon: ${horizon}
+  hidden: [512]
+  dropout: 0.0
+  fan_deg: 30.0                 # modes start as straight lines spread over +-30 deg ...
+  fan_speed: 5.0                # ... at 5 m/s (0, 0: plain init); see docs/TRAINING.md
+loss: ${loss}
+optimizer:                      # the paper: Adam 1e-4, x0.9 every 20k iterations
+  _target_: torch.optim.Adam
+  _partial_: true
+  lr: 1.0e-4
+scheduler:                      # stepped every optimizer step
+  _target_: torch.optim.lr_scheduler.StepLR
+  _partial_: true
+  step_size: 20000
+  gamma: 0.9
+metrics: ${metrics}             # validation metrics: the evaluation's own
 raster_size: ${raster.size}
-modes: ${modes}
-horizon: ${horizon}
-head_hidden: [512]
-dropout: 0.0
 state_scale: [10.0, 2.0, 0.5]   # speed m/s, acceleration m/s², heading rate rad/s -> order 1
-lr: 1.0e-4                      # the paper: Adam 1e-4, x0.9 every 20k iterations
-lr_decay: 0.9
-lr_decay_steps: 20000
-min_prob: 0.2                   # the paper's mode filter in validation metrics
 channels_last: false
-fan_deg: 30.0                   # modes start as straight lines spread over +-30 deg ...
-fan_speed: 5.0                  # ... at 5 m/s (0, 0: plain init); see docs/TRAINING.md

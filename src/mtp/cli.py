@@ -1,4 +1,7 @@
-"""Entry-point helpers: Hydra wiring, and bad input ending in one clear line, not a traceback."""
+"""Entry-point helpers: Hydra wiring, and bad input ending in one clear line, not a traceback.
+
+The only module that reads Hydra's global state: :func:`entry` copies the run directory Hydra
+chose into ``cfg.paths.run_dir``, and everything below reads it from there."""
 from __future__ import annotations
 
 import functools
@@ -9,7 +12,7 @@ from pathlib import Path
 from hydra.errors import InstantiationException
 from omegaconf.errors import MissingMandatoryValue
 
-from mtp.store import ShardError
+from mtp.data.store import ShardError
 
 REPO_ROOT = Path(__file__).resolve().parents[2]  # src/mtp/cli.py -> repository root
 USER_ERRORS = (ValueError, FileNotFoundError, ShardError, MissingMandatoryValue, InstantiationException)
@@ -32,17 +35,27 @@ def clear_errors(fn):
 
 
 def entry(config_name: str):
-    """``@entry("train")`` makes a Hydra main from ``conf/<config_name>.yaml`` with clear errors.
+    """``@entry("train")`` makes a Hydra main from ``conf/<config_name>.yaml`` with clear errors;
+    the decorated function gets the composed config with ``paths.run_dir`` set to Hydra's run
+    (or multirun job) directory.
 
     ``MTP_ROOT`` (default: this repository) anchors ``paths`` in the configs, so runs land in
     the repository's ``data/`` and ``outputs/`` whatever the working directory.
     """
     import hydra
+    from hydra.core.hydra_config import HydraConfig
+    from omegaconf import open_dict
 
     os.environ.setdefault("MTP_ROOT", str(REPO_ROOT))
 
     def decorate(fn):
+        @functools.wraps(fn)
+        def main(cfg):
+            with open_dict(cfg):
+                cfg.paths.run_dir = HydraConfig.get().runtime.output_dir
+            return fn(cfg)
+
         return hydra.main(version_base="1.3", config_path=str(REPO_ROOT / "conf"), config_name=config_name)(
-            clear_errors(fn))
+            clear_errors(main))
 
     return decorate

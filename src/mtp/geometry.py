@@ -1,7 +1,17 @@
-"""Small frame and polyline helpers shared by sources, sample cutting and rendering."""
+"""Frames, transforms and trajectory math shared by every stage (the bottom layer: imports nothing of mtp).
+
+- World/actor frames and 2-D transforms (numpy): :func:`actor_from_world`, :func:`transform_points`, polylines,
+  oriented boxes.
+- Trajectory math (torch) used by losses, metrics and calibration alike: :func:`ade_per_mode`,
+  :func:`last_valid_index`, :func:`endpoint_angle`.
+
+Shapes: ``traj`` (B, M, H, 2), ``future`` (B, H, 2), ``mask`` (B, H) True where the ground truth is
+valid; positions in the actor frame at t, metres.
+"""
 from __future__ import annotations
 
 import numpy as np
+import torch
 
 
 def wrap_angle(a):
@@ -50,3 +60,36 @@ def box_corners(center: np.ndarray, heading: np.ndarray, length: np.ndarray, wid
     x = center[..., 0:1] + c * dx - s * dy
     y = center[..., 1:2] + s * dx + c * dy
     return np.stack([x, y], axis=-1)
+
+
+def valid_mask(future: torch.Tensor, mask: torch.Tensor | None) -> torch.Tensor:
+    """(B, H) bool: ``mask``, or all True when there is none."""
+    return torch.ones(future.shape[:2], dtype=torch.bool, device=future.device) if mask is None else mask.bool()
+
+
+def ade_per_mode(traj: torch.Tensor, future: torch.Tensor, mask: torch.Tensor | None = None) -> torch.Tensor:
+    """(B, M) mean over valid steps of ||tau_h - tau~_mh||; 0 for a sample with no valid step."""
+    m = valid_mask(future, mask).to(traj.dtype)                       # (B, H)
+    err = torch.linalg.vector_norm(traj - future[:, None], dim=-1)  # (B, M, H)
+    return (err * m[:, None]).sum(-1) / m.sum(-1, keepdim=True).clamp(min=1.0)
+
+
+def last_valid_index(mask: torch.Tensor) -> torch.Tensor:
+    """(B,) index of the last True per row (0 when none)."""
+    H = mask.shape[1]
+    idx = torch.arange(H, device=mask.device).expand_as(mask)
+    return torch.where(mask.bool(), idx, torch.zeros_like(idx)).amax(dim=1)
+
+
+def endpoint_angle(traj: torch.Tensor, future: torch.Tensor, mask: torch.Tensor | None = None) -> torch.Tensor:
+    """(B, M) unsigned angle (radians, [0, pi]) between the last valid ground-truth point and
+    each mode's point at the same step, both seen from the actor (the origin). 0 when either
+    point is at the origin (as nuscenes-devkit)."""
+    last = last_valid_index(valid_mask(future, mask))
+    b = torch.arange(future.shape[0], device=future.device)
+    gt = future[b, last]                                          # (B, 2)
+    pred = traj[b, :, last]                                       # (B, M, 2)
+    dot = (pred * gt[:, None]).sum(-1)
+    norms = torch.linalg.vector_norm(pred, dim=-1) * torch.linalg.vector_norm(gt, dim=-1)[:, None]
+    cos = torch.where(norms > 1e-12, dot / norms.clamp(min=1e-12), torch.ones_like(dot))
+    return torch.arccos(cos.clamp(-1.0, 1.0))

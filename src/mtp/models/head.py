@@ -11,7 +11,7 @@ class MultiModalHead(nn.Module):
     ``traj``   (B, M, H, 2): positions in the actor frame at t, metres.
     ``logits`` (B, M): mode scores; probabilities are ``softmax(logits)``, taken where needed.
     ``cov``    (B, M, H, 3), only with ``covariance=True`` (MDN): raw parameters of a 2x2
-               covariance per point, turned into a valid one by :func:`mtp.losses.covariance`.
+               covariance per point, turned into a valid one by :func:`mtp.models.losses.covariance`.
 
     Outputs per actor: (2H + 1) M as in the paper, plus 3HM for MDN.
 

@@ -1,13 +1,22 @@
-"""LightningModule: backbone -> pooled features ⊕ normalised state -> M-mode head -> loss."""
+"""LightningModule: backbone -> pooled features ⊕ normalised state -> M-mode head -> loss.
+
+Built by ``instantiate(cfg.model)`` (``conf/model/default.yaml``): the backbone, the loss and the
+validation metrics arrive built, the head, optimizer and scheduler as partials that the module
+completes (the head with the backbone's pooled width and the outputs the loss declares).
+"""
 from __future__ import annotations
+
+from typing import Callable
 
 import lightning as L
 import torch
 from torch import nn
+from torchmetrics import MetricCollection
 
-from mtp.metrics import TrajectoryMetrics
-from mtp.models.backbones import create_backbone
+from mtp import metrics as M
+from mtp.models.backbones import backbone_name, min_input_size, pooled_width
 from mtp.models.head import MultiModalHead
+from mtp.models.losses import Loss
 
 
 class TrajectoryPredictor(L.LightningModule):
@@ -15,40 +24,59 @@ class TrajectoryPredictor(L.LightningModule):
 
     ``forward(raster (B, C, S, S) uint8 or float in [0, 1], state (B, 3))`` returns the head's dict:
     ``traj`` (B, M, H, 2) in the actor frame at t (metres), ``logits`` (B, M), and ``cov``
-    (B, M, H, 3) for MDN. The state (speed, acceleration, heading-change rate) is divided by
-    ``state_scale`` before it enters the head.
+    (B, M, H, 3) when the loss asks for it (MDN). The state (speed m/s, acceleration m/s²,
+    heading-change rate rad/s) is divided by ``state_scale`` before it enters the head.
 
-    ``run_config`` is the resolved run config; it is saved in every checkpoint so ``eval.py`` can
-    rebuild the exact model and raster setup.
+    Args:
+        backbone: a module with the timm contract (:mod:`mtp.models.backbones`).
+        head: ``MultiModalHead`` partial taking ``in_features``, ``state_dim`` and ``covariance``.
+        loss: a :class:`mtp.models.losses.Loss`.
+        optimizer: partial taking the parameters; scheduler: partial taking the optimizer (or None),
+            stepped every optimizer step.
+        metrics: the validation metrics (``conf/metrics``), logged as ``val/<key>``.
+        raster_size: S, checked against the backbone's smallest input.
+        run_config: the resolved run config, saved in every checkpoint so ``eval.py`` can rebuild
+            the exact model and raster setup.
     """
 
-    def __init__(self, backbone: str, in_chans: int, raster_size: int, modes: int, horizon: int, loss: nn.Module,
-                 pretrained: bool = False, head_hidden=(512,), dropout: float = 0.0,
-                 state_scale=(10.0, 2.0, 0.5), lr: float = 1e-4, lr_decay: float = 0.9,
-                 lr_decay_steps: int = 20000, min_prob: float = 0.2, channels_last: bool = False,
-                 fan_deg: float = 30.0, fan_speed: float = 5.0,
+    def __init__(self, backbone: nn.Module, head: Callable[..., MultiModalHead], loss: Loss,
+                 optimizer: Callable, scheduler: Callable | None = None, metrics: MetricCollection | None = None,
+                 raster_size: int = 300, state_scale=(10.0, 2.0, 0.5), channels_last: bool = False,
                  run_config: dict | None = None):
         super().__init__()
-        self.save_hyperparameters(ignore=["loss", "run_config"])
-        self.backbone = create_backbone(backbone, in_chans=in_chans, pretrained=pretrained)
-        min_size = getattr(self.backbone, "min_input_size", 1)
-        if raster_size < min_size:
-            raise ValueError(f"raster.size {raster_size} is too small for backbone '{backbone}' "
-                             f"(needs at least {min_size} px)")
+        self.save_hyperparameters(ignore=["backbone", "head", "loss", "optimizer", "scheduler", "metrics",
+                                          "run_config"])
+        self.backbone = backbone
+        need = min_input_size(backbone)
+        if raster_size < need:
+            raise ValueError(f"raster.size {raster_size} is too small for backbone '{backbone_name(backbone)}' "
+                             f"(needs at least {need} px)")
+        if not isinstance(loss, Loss):
+            raise ValueError(f"loss: {type(loss).__name__} is not an mtp.models.losses.Loss")
         self.loss = loss
-        self.head = MultiModalHead(self.backbone.num_features, len(state_scale), modes, horizon, tuple(head_hidden),
-                                   dropout, covariance=getattr(loss, "needs_covariance", False),
-                                   fan_deg=fan_deg, fan_speed=fan_speed)
+        self.head = head(in_features=pooled_width(backbone), state_dim=len(state_scale),
+                         covariance="cov" in loss.outputs)
         self.register_buffer("state_scale", torch.tensor(state_scale, dtype=torch.float32), persistent=False)
+        self.optimizer_factory, self.scheduler_factory = optimizer, scheduler
         self.run_config = run_config
-        self.val_metrics = TrajectoryMetrics(horizon, min_prob, modes=modes)
+        self.val_metrics = metrics
+        self.channels_last = False
         if channels_last:
-            self.to(memory_format=torch.channels_last)
+            self.set_channels_last(True)
+
+    @property
+    def modes(self) -> int:
+        return self.head.modes
+
+    def set_channels_last(self, on: bool = True) -> None:
+        """Memory layout of the backbone's inputs and weights (the same model; faster on CPU)."""
+        self.channels_last = on
+        self.to(memory_format=torch.channels_last if on else torch.contiguous_format)
 
     def forward(self, raster: torch.Tensor, state: torch.Tensor) -> dict[str, torch.Tensor]:
         if raster.dtype == torch.uint8:  # rasters travel as uint8 (4x less data); scaled on the device
             raster = raster.float().div_(255.0)
-        if self.hparams.channels_last:
+        if self.channels_last:
             raster = raster.contiguous(memory_format=torch.channels_last)
         features = self.backbone(raster)
         # The head regresses metres out to ~100 m: keep it in fp32 even under bf16 autocast
@@ -69,21 +97,24 @@ class TrajectoryPredictor(L.LightningModule):
     def validation_step(self, batch, batch_idx):
         pred, out = self._step(batch)
         self.log("val/loss", out["loss"], prog_bar=True, batch_size=len(batch["state"]), sync_dist=True)
-        self.val_metrics.update(pred["traj"], pred["logits"], batch["future"], batch["future_valid"],
-                                batch["maneuver"])
+        if self.val_metrics is not None:
+            self.val_metrics.update(**M.inputs(pred, batch))
 
     def on_validation_epoch_end(self):
-        # Full metrics and tables come from mtp.evaluation; validation logs the headline numbers.
-        for k, v in TrajectoryMetrics.summary(self.val_metrics.compute()).items():
+        # Every metric of the evaluation, headline numbers only; metrics.json and tables come from mtp.evaluation.
+        if self.val_metrics is None:
+            return
+        for k, v in M.summary(self.val_metrics, M.compute(self.val_metrics)).items():
             self.log(f"val/{k}", v, prog_bar=k == "ade")
         self.val_metrics.reset()
 
     def configure_optimizers(self):
-        hp = self.hparams
-        opt = torch.optim.Adam(self.parameters(), lr=hp.lr)
-        # The paper: x0.9 every 20k iterations. StepLR counts optimizer steps here.
-        sched = torch.optim.lr_scheduler.StepLR(opt, step_size=hp.lr_decay_steps, gamma=hp.lr_decay)
-        return {"optimizer": opt, "lr_scheduler": {"scheduler": sched, "interval": "step"}}
+        opt = self.optimizer_factory(self.parameters())
+        if self.scheduler_factory is None:
+            return opt
+        # The paper: x0.9 every 20k iterations; the scheduler counts optimizer steps.
+        return {"optimizer": opt, "lr_scheduler": {"scheduler": self.scheduler_factory(opt), "interval": "step"}}
 
     def on_save_checkpoint(self, checkpoint: dict) -> None:
         checkpoint["mtp_config"] = self.run_config
+

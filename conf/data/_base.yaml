@@ -1,0 +1,27 @@
+# What every data config shares (data/synthetic.yaml and data/av2.yaml build on it; not a data
+# option by itself). Sample cutting, splitting, the shard store and the loader.
+samples:
+  history_steps: 10     # 1 s of past positions
+  horizon: ${horizon}
+  stride: 5             # one sample every 0.5 s per actor
+  at_current_step: true # sources with a fixed "now" (AV2: step 49) cut only there
+  actors: all           # all | scored | focal (AV2 object_category)
+  actor_types: [vehicle, bus]
+  require_full_future: true
+  static_min_displacement_m: 2.0
+  turn_threshold_deg: 30.0
+  state_window: 5       # steps for acceleration / heading-rate differences
+split:
+  ratios: [3, 1, 1]     # train : val : test, by scene
+  seed: 0
+  official: false       # true: a source's own split folders keep their split
+lanes: null             # lane-following rasters: mtp.data.lanes.LaneConfig settings (experiment=lane_following)
+store:
+  codec: zlib           # raw | zlib | png (all lossless)
+  scenes_per_shard: 2
+  dir: null             # default: ${paths.data_dir}/shards/<name>-<config hash>
+loader:
+  batch_size: 64
+  num_workers: 2
+  pin_memory: false
+  seed: ${oc.select:seed,0}   # shuffling; follows the run seed

@@ -1,0 +1,14 @@
+# The tests' tiny world (experiment=debug): the synthetic world with 5 scenes of 3x3-intersection
+# towns, 9 s each, one loader process.
+defaults:
+  - synthetic
+  - _self_
+source:
+  num_scenes: 5
+  seed: 3
+  duration_s: 9.0
+  warmup_s: 6.0
+  grid: [3, 3]
+loader:
+  batch_size: 8
+  num_workers: 0

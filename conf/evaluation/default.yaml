@@ -1,0 +1,10 @@
+# How an evaluation runs (eval.py and test_after_fit). What is evaluated: ckpt_path / baseline, split.
+batch_size: 256
+num_workers: ${oc.select:data.loader.num_workers,2}
+accelerator: ${oc.select:trainer.accelerator,auto}   # auto | cpu | gpu/cuda
+precision: auto     # auto (bf16 on CPU, 32 on CUDA) | 32 | bf16: backbone under bf16 autocast, head in fp32;
+                    # on CPU 1.8x faster than 32 with the same ADE/FDE to 4 decimals (docs/BENCHMARKS.md)
+channels_last: true # memory layout for the backbone at inference (the same model; faster on CPU)
+progress: ${oc.select:trainer.enable_progress_bar,true}
+lane_fallback: cv   # lane-following checkpoints: who predicts actors without a candidate lane,
+                    # cv | ukf | <MTP checkpoint trained on the LF raster setup without the lane layer>

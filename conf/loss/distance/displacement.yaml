@@ -1,0 +1,3 @@
+# The mode with the smallest average displacement
+_target_: mtp.metrics.distance.DisplacementDistance
+label: disp

@@ -1,0 +1,20 @@
+# The evaluation metrics, shared by validation (val/<key> logs) and evaluation (metrics.json
+# results.<name>). A new metric: one class + one line here (see mtp/metrics/__init__.py).
+_target_: torchmetrics.MetricCollection
+_convert_: all          # a plain dict of metrics (MetricCollection refuses a DictConfig)
+compute_groups: false
+metrics:
+  trajectory:                   # Table I / II errors, leaderboard metrics (the tables read this entry)
+    _target_: mtp.metrics.TrajectoryMetrics
+    horizon: ${horizon}
+    min_prob: 0.2               # the paper's mode filter: modes below it are not scored
+    ks: [1, 6]                  # minADE_k / minFDE_k / miss rate / brier-minFDE_k, k capped at M
+    miss_threshold_m: 2.0
+  mode_calibration:             # the paper's calibration figure, with the model's own distance
+    _target_: mtp.metrics.ModeCalibration
+    distance: ${oc.select:loss.distance,null}
+    bins: 10
+  maneuver_calibration:
+    _target_: mtp.metrics.ManeuverCalibration
+    bins: 10
+    turn_threshold_deg: ${data.samples.turn_threshold_deg}

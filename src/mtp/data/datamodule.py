@@ -1,0 +1,196 @@
+"""Lightning DataModule that streams precomputed shards.
+
+A batch is a dict (``B`` batch, ``P`` history steps, ``H`` horizon, ``C, S`` raster):
+
+=================  ==================  ============================================
+raster             uint8 (B, C, S, S)  the model scales it to [0, 1] on its device
+state              float32 (B, 3)      speed m/s, acceleration m/s², heading rate rad/s
+state_imputed      bool (B,)           no valid previous step: accel/rate set to 0
+box                float32 (B, 2)      length, width (m)
+history            float32 (B, P, 2)   past positions, actor frame at t (m)
+history_valid      bool (B, P)
+future             float32 (B, H, 2)   future positions, actor frame at t (m)
+future_valid       bool (B, H)
+maneuver           int64 (B,)          0 left, 1 straight, 2 right
+maneuver_probs     float32 (B, 3)      generator's true label probabilities (NaN for real data)
+heading_change     float32 (B,)        wrapped heading change over the horizon (rad)
+actor_pose         float64 (B, 3)      world x, y, heading at t
+t, track_index     int64 (B,)          step in the scene, track row in the scene
+index              int64 (B,)          sample index within its split
+scene_id, track_id list[str]
+=================  ==================  ============================================
+
+Order and partition: samples are read shard by shard. Training shuffles the shard order
+and the rows inside each shard every epoch (seeded), then gives each DDP rank its own
+contiguous, equally long part (the remainder is dropped, so no sample repeats). Evaluation
+splits the fixed order into contiguous parts that differ by at most one sample, so every
+sample is seen exactly once across ranks. Trainers must therefore run with
+``use_distributed_sampler=False`` (the ``trainer`` configs do).
+"""
+from __future__ import annotations
+
+from pathlib import Path
+
+import lightning as L
+import numpy as np
+import torch
+from torch.utils.data import DataLoader, Dataset, Sampler
+
+from mtp.data.store import Shard, ShardError, read_manifest
+
+STRING_FIELDS = ("scene_id", "track_id")
+
+
+class ShardDataset(Dataset):
+    """Map-style view over the shards of one split; rasters are read on demand."""
+
+    def __init__(self, paths: list[Path]):
+        self.shards = [Shard(p) for p in paths]
+        self.sizes = np.array([len(s) for s in self.shards], np.int64)
+        self.starts = np.concatenate([[0], np.cumsum(self.sizes)])
+        if self.shards:
+            keys = [set(s.fields) for s in self.shards]
+            if any(k != keys[0] for k in keys):
+                raise ShardError(f"shards of one split have different fields: {paths[0]} vs others")
+
+    def __len__(self) -> int:
+        return int(self.starts[-1])
+
+    def _locate(self, index: np.ndarray):
+        if len(index) and (index.min() < 0 or index.max() >= len(self)):
+            raise IndexError(f"sample index out of range [0, {len(self)})")
+        shard = np.searchsorted(self.starts, index, side="right") - 1
+        return shard, index - self.starts[shard]
+
+    def __getitems__(self, indices) -> dict:
+        """A whole batch at once: fields gathered with one fancy index per shard, rasters decoded."""
+        index = np.asarray(indices, np.int64)
+        shard, row = self._locate(index)
+        rasters = torch.from_numpy(np.stack([self.shards[s].raster(int(r)) for s, r in zip(shard, row)]))
+        batch = {"raster": rasters, "index": torch.from_numpy(index)}
+        if not len(index):
+            return batch
+        groups = [(s, np.flatnonzero(shard == s)) for s in np.unique(shard)]
+        for key in self.shards[shard[0]].fields:
+            parts = [self.shards[s].fields[key][row[pos]] for s, pos in groups]
+            arr = parts[0] if len(parts) == 1 else np.concatenate(parts)
+            if len(parts) > 1:  # back to the sampler's order
+                arr = arr[np.argsort(np.concatenate([pos for _, pos in groups]), kind="stable")]
+            if key in STRING_FIELDS:
+                batch[key] = arr.tolist()
+            else:
+                batch[key] = torch.from_numpy(arr.astype(np.int64) if arr.dtype in (np.int8, np.int32) else arr)
+        return batch
+
+    def __getitem__(self, i: int) -> dict:
+        b = self.__getitems__([i])
+        return {k: v[0] for k, v in b.items()}
+
+
+def collate(batch):
+    """``ShardDataset.__getitems__`` already returns a batch."""
+    return batch
+
+
+class ShardBlockSampler(Sampler):
+    """Shard-local sample order, partitioned over DDP ranks (see the module docstring)."""
+
+    def __init__(self, sizes: np.ndarray, shuffle: bool, seed: int = 0, rank: int = 0, world_size: int = 1,
+                 drop_last: bool = True):
+        if not 0 <= rank < world_size:
+            raise ValueError(f"rank {rank} outside world size {world_size}")
+        self.sizes, self.shuffle, self.seed = np.asarray(sizes, np.int64), shuffle, seed
+        self.rank, self.world, self.drop_last = rank, world_size, drop_last
+        self.epoch = 0
+
+    def set_epoch(self, epoch: int) -> None:
+        self.epoch = epoch
+
+    def _order(self) -> np.ndarray:
+        starts = np.concatenate([[0], np.cumsum(self.sizes)])
+        if not self.shuffle:
+            return np.arange(starts[-1])
+        rng = np.random.default_rng([self.seed, self.epoch])
+        return np.concatenate([starts[s] + rng.permutation(self.sizes[s]) for s in rng.permutation(len(self.sizes))]
+                              + [np.zeros(0, np.int64)])
+
+    def _part(self) -> np.ndarray:
+        order = self._order()
+        if self.drop_last:
+            n = len(order) // self.world
+            return order[self.rank * n:(self.rank + 1) * n]
+        return np.array_split(order, self.world)[self.rank]
+
+    def __iter__(self):
+        return iter(self._part().tolist())
+
+    def __len__(self) -> int:
+        total = int(self.sizes.sum())
+        if self.drop_last:
+            return total // self.world
+        return total // self.world + (1 if self.rank < total % self.world else 0)
+
+
+class MTPDataModule(L.LightningDataModule):
+    """Streams a precomputed dataset from ``shard_dir`` (made by ``src/precompute.py``)."""
+
+    def __init__(self, shard_dir: str, batch_size: int = 64, num_workers: int = 2, pin_memory: bool = False,
+                 seed: int = 0, persistent_workers: bool = True, eval_batch_size: int | None = None):
+        super().__init__()
+        if batch_size < 1:
+            raise ValueError(f"data.loader.batch_size must be >= 1, got {batch_size}")
+        self.shard_dir = Path(shard_dir)
+        self.batch_size, self.eval_batch_size = batch_size, eval_batch_size or batch_size
+        self.num_workers, self.pin_memory, self.seed = num_workers, pin_memory, seed
+        self.persistent_workers = persistent_workers and num_workers > 0
+        self.manifest: dict | None = None
+        self.datasets: dict[str, ShardDataset] = {}
+
+    def prepare_data(self) -> None:
+        self._read_manifest()
+
+    def _read_manifest(self) -> dict:
+        manifest = read_manifest(self.shard_dir)
+        if manifest is None:
+            raise FileNotFoundError(f"{self.shard_dir}/manifest.json not found: precompute the dataset first "
+                                    f"(python src/precompute.py ...)")
+        if not manifest.get("complete"):
+            raise ShardError(f"{self.shard_dir}: precompute did not finish; run it again to complete the dataset")
+        return manifest
+
+    def setup(self, stage: str | None = None) -> None:
+        self.manifest = self._read_manifest()
+        for split in ("train", "val", "test"):
+            if split not in self.datasets:
+                files = [s["file"] for s in self.manifest["shards"] if s["split"] == split]
+                self.datasets[split] = ShardDataset([self.shard_dir / f for f in files])
+
+    def _rank_world(self) -> tuple[int, int]:
+        if self.trainer is not None:
+            return self.trainer.global_rank, self.trainer.world_size
+        if torch.distributed.is_available() and torch.distributed.is_initialized():
+            return torch.distributed.get_rank(), torch.distributed.get_world_size()
+        return 0, 1
+
+    def loader(self, split: str, training: bool | None = None) -> DataLoader:
+        """Training mode (default for ``train``): shuffled, equal parts per rank, last partial
+        batch dropped. Evaluation mode (default otherwise): fixed order, every sample once."""
+        if split not in self.datasets:
+            self.setup()
+        ds = self.datasets[split]
+        train = split == "train" if training is None else training
+        rank, world = self._rank_world()
+        sampler = ShardBlockSampler(ds.sizes, shuffle=train, seed=self.seed, rank=rank, world_size=world,
+                                    drop_last=train)
+        return DataLoader(ds, batch_size=self.batch_size if train else self.eval_batch_size, sampler=sampler,
+                          num_workers=self.num_workers, collate_fn=collate, pin_memory=self.pin_memory,
+                          persistent_workers=self.persistent_workers, drop_last=train)
+
+    def train_dataloader(self):
+        return self.loader("train")
+
+    def val_dataloader(self):
+        return self.loader("val")
+
+    def test_dataloader(self):
+        return self.loader("test")

@@ -1,0 +1,263 @@
+"""Actor-centric BEV rasters (the paper's input: 300x300 RGB, 0.2 m/px, heading up).
+
+:class:`RenderContext` owns the raster geometry. Pixel coordinates are ``(u, v)`` =
+(column, row), rows growing downward, pixel ``(r, c)`` centred on ``(u, v) = (c, r)``.
+The actor sits at ``(u0, v0) = actor_position * size`` with its heading pointing up
+(-v) and its left pointing left (-u)::
+
+    u = u0 - y_actor / resolution,   v = v0 - x_actor / resolution
+
+Layers draw in a fixed order onto an RGB uint8 image: drivable area, crosswalks, lane
+centerlines coloured by their direction relative to the actor, for lane-following rasters the
+lane path to follow (``followed_lane``: light pink over the RGB layers, or its own 4th channel),
+other actors' boxes with their history fading out, and the target actor (with its history) in
+its own colour.
+Drawing uses OpenCV with ``SHIFT`` fractional bits, i.e. sub-pixel vertex positions.
+"""
+from __future__ import annotations
+
+import colorsys
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from mtp.geometry import actor_from_world, box_corners, wrap_angle
+from mtp.data.scene import Scene
+
+SHIFT = 4  # fractional bits of OpenCV vertex coordinates: 1/16 px
+DRIVABLE_RGB = (70, 70, 70)
+CROSSWALK_RGB = (130, 130, 130)
+ACTOR_RGB = (255, 190, 0)
+TARGET_RGB = (255, 255, 255)
+FOLLOWED_LANE_RGB = (255, 182, 193)  # light pink, as in the paper's lane-following figure
+FOLLOWED_LANE_MODES = ("none", "overlay", "channel")
+LANE_HUE_BINS = 36  # relative lane direction quantised to 10 degrees
+
+
+def lane_palette(bins: int = LANE_HUE_BINS) -> np.ndarray:
+    """(bins, 3) RGB: bin b holds relative direction ``-pi + (b + 0.5) * 2pi / bins``.
+
+    Hue goes round the colour wheel with the relative direction, so lanes along the actor's
+    heading and lanes against it get opposite colours. Saturation < 1 keeps every lane
+    colour distinct from the white target actor.
+    """
+    hues = (np.arange(bins) + 0.5) / bins
+    return np.array([[round(255 * c) for c in colorsys.hsv_to_rgb(h, 0.85, 0.85)] for h in hues], np.uint8)
+
+
+def _simplify(line: np.ndarray, tol_m: float) -> np.ndarray:
+    """Douglas-Peucker simplification of a (P, 2) polyline, end points kept."""
+    if len(line) <= 2:
+        return line
+    origin = line[0]
+    out = cv2.approxPolyDP((line - origin).astype(np.float32).reshape(-1, 1, 2), tol_m, False)
+    return out.reshape(-1, 2).astype(np.float64) + origin
+
+
+def _union(polys: list[np.ndarray], cell_m: float, max_cells: int = 8192) -> list[np.ndarray]:
+    """Disjoint outlines (outer boundaries and holes) of the union of ``polys``.
+
+    Map areas overlap (road rectangles and intersections, adjacent AV2 areas); drawn in
+    one even-odd fill their overlaps would cancel. The union is traced once per scene on a
+    grid of ``cell_m`` (half a raster pixel) and simplified to the same tolerance.
+    """
+    polys = [p for p in polys if len(p) >= 3]
+    if len(polys) <= 1:
+        return polys
+    lo = np.min([p.min(0) for p in polys], axis=0) - 2 * cell_m
+    hi = np.max([p.max(0) for p in polys], axis=0) + 2 * cell_m
+    cell = max(cell_m, float(np.max(hi - lo)) / max_cells)
+    shape = np.ceil((hi - lo) / cell).astype(int) + 1
+    mask = np.zeros((shape[1], shape[0]), np.uint8)
+    for p in polys:
+        cv2.fillPoly(mask, [np.round((p - lo) / cell * (1 << SHIFT)).astype(np.int32)], 255, cv2.LINE_8, SHIFT)
+    contours, _ = cv2.findContours(mask, cv2.RETR_CCOMP, cv2.CHAIN_APPROX_SIMPLE)
+    out = []
+    for c in contours:
+        c = cv2.approxPolyDP(c, 1.0, True).reshape(-1, 2)
+        if len(c) >= 3:
+            out.append(c.astype(np.float64) * cell + lo)
+    return out
+
+
+class RenderContext:
+    """Raster geometry: size S (px), resolution (m/px) and where the actor sits."""
+
+    def __init__(self, size: int = 300, resolution: float = 0.2, actor_position=(0.5, 0.75)):
+        if size < 8:
+            raise ValueError(f"raster.size must be >= 8 px, got {size}")
+        if resolution <= 0:
+            raise ValueError(f"raster.resolution must be > 0 m/px, got {resolution}")
+        self.size, self.resolution = int(size), float(resolution)
+        self.u0, self.v0 = actor_position[0] * self.size, actor_position[1] * self.size
+        r = 1.0 / self.resolution
+        self.raster_from_actor = np.array([[0.0, -r, self.u0], [-r, 0.0, self.v0], [0.0, 0.0, 1.0]])
+        # Radius (m) around the actor that covers the whole image: culling bound.
+        corners = np.array([[0, 0], [self.size, 0], [0, self.size], [self.size, self.size]], float)
+        self.view_radius_m = float(np.max(np.linalg.norm(corners - [self.u0, self.v0], axis=1))) * self.resolution
+
+    def raster_from_world(self, position, heading: float) -> np.ndarray:
+        """3x3 transform from world coordinates to pixel (u, v) for an actor pose."""
+        return self.raster_from_actor @ actor_from_world(np.asarray(position, float), heading)
+
+    @property
+    def field_of_view_m(self) -> float:
+        return self.size * self.resolution
+
+
+@dataclass(frozen=True)
+class RasterConfig:
+    size: int = 300
+    resolution: float = 0.2
+    actor_position: tuple = (0.5, 0.75)
+    history_frames: int = 10      # boxes drawn per actor: now and the 9 steps before
+    history_stride: int = 1       # steps between drawn history frames
+    lane_thickness: int = 1
+    antialias: bool = False
+    channels: int = 3
+    followed_lane: str = "none"       # none | overlay | channel (lane-following rasters)
+    followed_lane_width_m: float = 2.0
+
+    def __post_init__(self):
+        if self.followed_lane not in FOLLOWED_LANE_MODES:
+            raise ValueError(f"raster.followed_lane must be one of {'|'.join(FOLLOWED_LANE_MODES)}, "
+                             f"got '{self.followed_lane}'")
+        want = 4 if self.followed_lane == "channel" else 3
+        if self.channels != want:
+            raise ValueError(f"raster.channels must be {want} with raster.followed_lane={self.followed_lane} "
+                             f"(RGB{' + the followed lane' if want == 4 else ''}), got {self.channels}")
+
+    def context(self) -> RenderContext:
+        return RenderContext(self.size, self.resolution, tuple(self.actor_position))
+
+
+class SceneRasterizer:
+    """Renders any ``(track, t)`` of one scene; map geometry is prepared once per scene."""
+
+    def __init__(self, scene: Scene, cfg: RasterConfig):
+        self.cfg, self.ctx, self.scene = cfg, cfg.context(), scene
+        self.line = cv2.LINE_AA if cfg.antialias else cv2.LINE_8
+        self.palette = [tuple(int(c) for c in rgb) for rgb in lane_palette()]
+        m = scene.map
+        # Lane centerlines as independent segments (Ns, 2, 2) with their world heading,
+        # simplified to a quarter pixel: collinear points cost draw calls, not pixels.
+        tol = 0.25 * cfg.resolution
+        segs = [np.stack([c[:-1], c[1:]], axis=1) for c in (_simplify(ln.centerline, tol) for ln in m.lanes.values())
+                if len(c) >= 2]
+        self.segments = np.concatenate(segs) if segs else np.zeros((0, 2, 2))
+        d = self.segments[:, 1] - self.segments[:, 0]
+        self.seg_heading = np.arctan2(d[:, 1], d[:, 0])
+        self.seg_mid = self.segments.mean(axis=1)
+        self.seg_half = 0.5 * np.linalg.norm(d, axis=1)
+        self.drivable = self._polygons(_union(m.drivable_areas, 0.5 * cfg.resolution))
+        self.crosswalks = self._polygons(_union(m.crosswalks, 0.5 * cfg.resolution))
+        tr = scene.tracks
+        # Every box of every track at every step, once per scene: (N, T, 4, 2) world frame.
+        # Invalid steps hold a far-away position so they never pass the distance cull.
+        self.nearby_pos = np.where(tr.valid[..., None], tr.position, 1e9)
+        self.valid = tr.valid
+        # Largest distance a box edge can lie from its centre at t within the drawn history.
+        step = np.linalg.norm(np.diff(tr.position, axis=1), axis=-1)
+        fastest = float(np.nanmax(step, initial=0.0)) if step.size else 0.0
+        reach_m = fastest * cfg.history_stride * (cfg.history_frames - 1) + 0.5 * float(
+            np.linalg.norm(tr.size, axis=1).max(initial=0.0))
+        self.margin_px = reach_m / cfg.resolution + 2.0
+        self.frame_offsets = -cfg.history_stride * np.arange(cfg.history_frames - 1, -1, -1)
+        fades = (np.arange(cfg.history_frames) + 1) / cfg.history_frames  # oldest dimmest
+        self.actor_colors = [tuple(int(round(c * f)) for c in ACTOR_RGB) for f in fades]
+        self.target_colors = [tuple(int(round(c * f)) for c in TARGET_RGB) for f in fades]
+        self.corners = box_corners(np.nan_to_num(tr.position), np.nan_to_num(tr.heading),
+                                   tr.size[:, None, 0], tr.size[:, None, 1])
+
+    @staticmethod
+    def _polygons(polys):
+        """Outlines as one (P, 2) point array plus split points, with a culling circle each."""
+        polys = [p for p in polys if len(p) >= 3]
+        points = np.concatenate(polys) if polys else np.zeros((0, 2))
+        splits = np.cumsum([len(p) for p in polys])[:-1]
+        centre = np.array([p.mean(0) for p in polys]).reshape(-1, 2)
+        radius = np.array([np.linalg.norm(p - c, axis=1).max() for p, c in zip(polys, centre)])
+        return points, splits, centre, radius
+
+    def _fill(self, img, polys_px, color):
+        # One call fills several polygons with the even-odd rule: right for boxes, which do
+        # not overlap within one frame, and for the map areas once _union made them disjoint.
+        if len(polys_px):
+            cv2.fillPoly(img, polys_px, color, self.line, SHIFT)
+
+    def _to_px(self, M, pts):
+        return np.round((pts @ M[:2, :2].T + M[:2, 2]) * (1 << SHIFT)).astype(np.int32)
+
+    def _area_layer(self, img, M, centre, R, polygons, color):
+        points, splits, pc, pr = polygons
+        near = np.flatnonzero(np.linalg.norm(pc - centre, axis=1) < R + pr)
+        if len(near):
+            outlines = np.split(self._to_px(M, points), splits)
+            self._fill(img, [outlines[i] for i in near], color)
+
+    def _lane_layer(self, img, M, centre, R, heading):
+        near = np.linalg.norm(self.seg_mid - centre, axis=1) < R + self.seg_half
+        if not near.any():
+            return
+        px = self._to_px(M, self.segments[near])
+        rel = wrap_angle(self.seg_heading[near] - heading)
+        bins = ((rel + np.pi) * (LANE_HUE_BINS / (2 * np.pi))).astype(int) % LANE_HUE_BINS
+        order = np.argsort(bins, kind="stable")
+        bins, px = bins[order], px[order]
+        cuts = np.flatnonzero(np.diff(bins)) + 1
+        for b, group in zip(bins[np.r_[0, cuts]], np.split(px, cuts)):
+            cv2.polylines(img, group, False, self.palette[b], self.cfg.lane_thickness, self.line, SHIFT)
+
+    def _actor_layers(self, img, M, centre, R, track: int, t: int):
+        frames = t + self.frame_offsets
+        first = int(np.searchsorted(frames, 0))  # frames before the scene starts are skipped
+        frames = frames[first:]
+        # Cull by the position at t, in pixels, with a margin no history box can exceed.
+        uv = self.nearby_pos[:, t] @ M[:2, :2].T + M[:2, 2]
+        S, m = self.ctx.size, self.margin_px
+        near = np.flatnonzero(((uv > -m) & (uv < S + m)).all(axis=1))
+        valid = self.valid[near][:, frames]                    # (n, F)
+        px = self._to_px(M, self.corners[near][:, frames])     # (n, F, 4, 2)
+        is_target = near == track
+        others = valid & ~is_target[:, None]
+        for k in range(len(frames)):  # oldest first: newer boxes paint over older ones
+            if others[:, k].any():
+                self._fill(img, px[others[:, k], k], self.actor_colors[first + k])
+        for k in np.flatnonzero(valid[is_target].any(axis=0)):
+            self._fill(img, px[is_target, k], self.target_colors[first + k])
+
+    def _followed_lane_layer(self, img, M, path_world: np.ndarray, color) -> None:
+        width = max(int(round(self.cfg.followed_lane_width_m / self.cfg.resolution)), 1)
+        cv2.polylines(img, [self._to_px(M, path_world)], False, color, width, self.line, SHIFT)
+
+    def render(self, track: int, t: int, out: np.ndarray | None = None,
+               lane_path: np.ndarray | None = None) -> np.ndarray:
+        """(S, S, C) uint8 raster of ``track`` at step ``t``: RGB, and for lane-following rasters
+        (``raster.followed_lane``) the (K, 2) world-frame ``lane_path`` to follow drawn over it
+        (``overlay``) or as a 4th channel (``channel``)."""
+        mode = self.cfg.followed_lane
+        if mode != "none" and lane_path is None:
+            raise ValueError(f"raster.followed_lane={mode}: render() needs the lane path to follow")
+        tr = self.scene.tracks
+        if not tr.valid[track, t]:
+            raise ValueError(f"scene {self.scene.id}: track {tr.ids[track]} is not valid at step {t}")
+        centre, heading = tr.position[track, t], float(tr.heading[track, t])
+        M = self.ctx.raster_from_world(centre, heading)
+        R = self.ctx.view_radius_m
+        S = self.ctx.size
+        full = np.zeros((S, S, self.cfg.channels), np.uint8) if out is None else out
+        # OpenCV draws on contiguous images only: RGB goes to its own buffer when there is a 4th channel.
+        img = np.zeros((S, S, 3), np.uint8) if self.cfg.channels > 3 else full
+        img[...] = 0
+        self._area_layer(img, M, centre, R, self.drivable, DRIVABLE_RGB)
+        self._area_layer(img, M, centre, R, self.crosswalks, CROSSWALK_RGB)
+        self._lane_layer(img, M, centre, R, heading)
+        if mode == "overlay":
+            self._followed_lane_layer(img, M, lane_path, FOLLOWED_LANE_RGB)
+        self._actor_layers(img, M, centre, R, track, t)
+        if mode == "channel":
+            lane = np.zeros((S, S), np.uint8)
+            self._followed_lane_layer(lane, M, lane_path, 255)
+            full[..., :3], full[..., 3] = img, lane
+        return full

@@ -1,0 +1,142 @@
+"""Argoverse 2 Motion Forecasting reader (pyarrow + json; no ``av2`` package needed).
+
+Layout: ``<root>/<split>/<scenario_id>/scenario_<scenario_id>.parquet`` plus
+``log_map_archive_<scenario_id>.json`` (official), or the scenario folders directly under
+``<root>``. 110 steps at 10 Hz: 0-49 observed, 50-109 the 6 s future (H = 60). Test-split
+scenarios stop at step 49: they have no future and yield no samples.
+
+AV2 has no box sizes; each object type gets a fixed nominal box (``BOX_SIZE_M``).
+"""
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+
+from mtp.data.scene import BUS, CYCLIST, MOTORCYCLIST, OTHER, PEDESTRIAN, VEHICLE, LaneSegment, Scene, Tracks, VectorMap
+from mtp.data.sources.base import SceneSource
+
+OBSERVED_STEPS = 50
+NUM_STEPS = 110
+TYPE_MAP = {"vehicle": VEHICLE, "bus": BUS, "pedestrian": PEDESTRIAN, "cyclist": CYCLIST,
+            "motorcyclist": MOTORCYCLIST}
+BOX_SIZE_M = {VEHICLE: (4.5, 2.0), BUS: (12.0, 2.6), PEDESTRIAN: (0.7, 0.7), CYCLIST: (1.8, 0.7),
+              MOTORCYCLIST: (2.0, 0.8), OTHER: (1.0, 1.0)}
+COLUMNS = ["track_id", "object_type", "object_category", "timestep", "position_x", "position_y",
+           "heading", "velocity_x", "velocity_y", "focal_track_id"]
+
+
+class AV2FormatError(ValueError):
+    pass
+
+
+def _xy(points: list[dict], where: str) -> np.ndarray:
+    try:
+        return np.array([(p["x"], p["y"]) for p in points], dtype=np.float64).reshape(-1, 2)
+    except (KeyError, TypeError) as e:
+        raise AV2FormatError(f"{where}: expected a list of {{x, y}} points ({e})") from e
+
+
+def load_map(path: Path) -> VectorMap:
+    try:
+        raw = json.loads(Path(path).read_text())
+    except (OSError, json.JSONDecodeError) as e:
+        raise AV2FormatError(f"{path}: cannot read AV2 map JSON ({e})") from e
+    for key in ("lane_segments", "drivable_areas", "pedestrian_crossings"):
+        if key not in raw:
+            raise AV2FormatError(f"{path}: missing key '{key}' in AV2 map")
+    lanes = {}
+    for key, ls in raw["lane_segments"].items():
+        where = f"{path}: lane_segments[{key}]"
+        lanes[int(ls["id"])] = LaneSegment(
+            id=int(ls["id"]), centerline=_xy(ls["centerline"], where),
+            left_boundary=_xy(ls["left_lane_boundary"], where), right_boundary=_xy(ls["right_lane_boundary"], where),
+            successors=tuple(int(s) for s in ls.get("successors") or ()),
+            predecessors=tuple(int(s) for s in ls.get("predecessors") or ()),
+            is_intersection=bool(ls.get("is_intersection", False)))
+    drivable = [_xy(a["area_boundary"], f"{path}: drivable_areas") for a in raw["drivable_areas"].values()]
+    # A crossing is two parallel edges; the polygon runs along one and back along the other.
+    crosswalks = [np.concatenate([_xy(c["edge1"], f"{path}: pedestrian_crossings"),
+                                  _xy(c["edge2"], f"{path}: pedestrian_crossings")[::-1]])
+                  for c in raw["pedestrian_crossings"].values()]
+    return VectorMap(lanes, drivable, crosswalks)
+
+
+def load_tracks(path: Path) -> tuple[Tracks, int | None, int]:
+    """Tracks of one scenario parquet, the focal track index and the number of steps present."""
+    import pyarrow.parquet as pq
+
+    try:
+        table = pq.read_table(path, columns=COLUMNS)
+    except Exception as e:  # pyarrow raises several types for missing / corrupt files
+        raise AV2FormatError(f"{path}: cannot read AV2 scenario parquet ({e})") from e
+    col = {c: table.column(c).to_numpy(zero_copy_only=False) for c in COLUMNS}
+    ids, inverse = np.unique(col["track_id"].astype(str), return_inverse=True)
+    step = col["timestep"].astype(int)
+    if step.min(initial=0) < 0 or step.max(initial=0) >= NUM_STEPS:
+        raise AV2FormatError(f"{path}: timestep outside [0, {NUM_STEPS})")
+    n = len(ids)
+    pos = np.full((n, NUM_STEPS, 2), np.nan)
+    vel = np.full((n, NUM_STEPS, 2), np.nan)
+    head = np.full((n, NUM_STEPS), np.nan)
+    valid = np.zeros((n, NUM_STEPS), bool)
+    pos[inverse, step] = np.stack([col["position_x"], col["position_y"]], 1)
+    vel[inverse, step] = np.stack([col["velocity_x"], col["velocity_y"]], 1)
+    head[inverse, step] = col["heading"]
+    valid[inverse, step] = True
+    valid &= np.isfinite(pos).all(-1) & np.isfinite(head)
+    types, category = [OTHER] * n, np.zeros(n, int)
+    types_raw, cat_raw = col["object_type"].astype(str), col["object_category"].astype(int)
+    for row in range(len(step)):  # one value per track; the last row wins
+        types[inverse[row]] = TYPE_MAP.get(types_raw[row], OTHER)
+        category[inverse[row]] = cat_raw[row]
+    size = np.array([BOX_SIZE_M[t] for t in types], dtype=np.float64).reshape(n, 2)
+    focal_id = str(col["focal_track_id"][0]) if len(step) else None
+    focal = int(np.searchsorted(ids, focal_id)) if focal_id in set(ids) else None
+    steps_present = int(step.max(initial=-1)) + 1
+    tracks = Tracks(ids=[str(i) for i in ids], object_type=types, position=pos, heading=head, valid=valid,
+                    size=size, category=category, velocity=vel)
+    return tracks, focal, steps_present
+
+
+class AV2Source(SceneSource):
+    """Scenarios found under ``root`` (official split folders or a flat folder of scenarios).
+
+    Args:
+        root: dataset folder.
+        splits: which official split folders to read (ignored for a flat folder).
+    """
+
+    name = "av2"
+    dt = 0.1
+
+    def __init__(self, root: str, splits=("train", "val", "test")):
+        self.root = Path(root).expanduser()
+        if not self.root.is_dir():
+            raise FileNotFoundError(f"data.source.root: AV2 folder '{self.root}' does not exist")
+        self._dirs: dict[str, tuple[Path, str | None]] = {}
+        official = [s for s in splits if (self.root / s).is_dir()]
+        bases = [(self.root / s, s) for s in official] or [(self.root, None)]
+        for base, split in bases:
+            for d in sorted(p for p in base.iterdir() if p.is_dir()):
+                if (d / f"scenario_{d.name}.parquet").exists():
+                    self._dirs[d.name] = (d, split)
+        if not self._dirs:
+            raise FileNotFoundError(
+                f"data.source.root: no AV2 scenarios under '{self.root}' (expected <split>/<id>/scenario_<id>.parquet "
+                f"or <id>/scenario_<id>.parquet)")
+
+    def scene_ids(self) -> list[str]:
+        return sorted(self._dirs)
+
+    def official_split(self, scene_id: str) -> str | None:
+        return self._dirs[scene_id][1]
+
+    def load(self, scene_id: str) -> Scene:
+        d, split = self._dirs[scene_id]
+        tracks, focal, steps_present = load_tracks(d / f"scenario_{scene_id}.parquet")
+        vmap = load_map(d / f"log_map_archive_{scene_id}.json")
+        return Scene(id=scene_id, source=self.name, dt=self.dt, map=vmap, tracks=tracks, focal_track=focal,
+                     current_step=OBSERVED_STEPS - 1,
+                     meta={"official_split": split, "has_future": steps_present > OBSERVED_STEPS})

@@ -1,0 +1,31 @@
+"""The source protocol: what every dataset reader (and the built-in world) implements."""
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+
+from mtp.data.scene import Scene
+
+
+class SceneSource(ABC):
+    """A dataset as a list of scenes. Subclasses set ``name`` (the ``Scene.source`` they produce)
+    and ``dt`` (seconds per step, 0.1), and implement :meth:`scene_ids` and :meth:`load`.
+
+    Sources are pickled into precompute and loader worker processes: keep their state small
+    (paths and settings, not loaded scenes).
+    """
+
+    name: str = ""
+    dt: float = 0.1
+
+    @abstractmethod
+    def scene_ids(self) -> list[str]:
+        """Every scene id, sorted."""
+
+    @abstractmethod
+    def load(self, scene_id: str) -> Scene:
+        """One scene in the world frame (see :mod:`mtp.data.scene`)."""
+
+    def official_split(self, scene_id: str) -> str | None:
+        """``train`` / ``val`` / ``test`` where the dataset's own layout assigns the scene a split
+        (kept with ``data.split.official=true``); None to let precompute split it 3:1:1."""
+        return None

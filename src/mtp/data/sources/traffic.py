@@ -1,0 +1,280 @@
+"""Traffic on a :class:`~mtp.data.sources.town.Town`: drivers with their own desired speed,
+headway and lateral-acceleration limit; IDM car following (no overlaps along a lane);
+slowing for bends from the lane curvature ahead; first-come intersection right of way;
+some drivers that stop at every stop line (stop and go); maneuver choice at each
+intersection with configurable probabilities.
+
+The simulation is exact and noise-free; :func:`track` then observes it with noise and
+estimates what a tracker would report.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from mtp.data.scene import LEFT, RIGHT, STRAIGHT
+from mtp.data.sources.town import Town
+from mtp.geometry import wrap_angle
+
+
+@dataclass
+class TrafficConfig:
+    """Behaviour parameters; distributions are sampled per driver."""
+
+    vehicles_per_km: float = 12.0       # of road lane
+    maneuver_probs: tuple = (0.25, 0.5, 0.25)  # left, straight, right; renormalised over the exits
+    decision_distance_m: float = 40.0   # before the stop line the driver commits to a maneuver
+    desired_speed_mps: tuple = (11.0, 2.5)     # mean, std (clipped to [4, 18])
+    lateral_accel_mps2: tuple = (1.8, 3.2)     # uniform range
+    max_accel_mps2: tuple = (1.2, 2.2)
+    comfort_decel_mps2: float = 2.5
+    headway_s: tuple = (1.0, 2.0)
+    min_gap_m: float = 2.0
+    stop_sign_fraction: float = 0.3     # drivers that stop at every stop line
+    stop_dwell_s: tuple = (0.5, 2.0)
+    max_grant_s: float = 6.0            # one approach holds right of way at most this long
+    length_m: tuple = (3.9, 5.2)
+    width_m: tuple = (1.7, 2.1)
+
+
+@dataclass
+class Driver:
+    lane: int
+    s: float
+    v: float
+    v_des: float
+    a_lat: float
+    a_max: float
+    headway: float
+    length: float
+    width: float
+    stop_sign: bool
+    next_lane: int | None = None
+    stopped_for: float = 0.0
+    dwell: float = 1.0
+    waiting_since: float | None = None
+
+
+def _maneuver_prior(town: Town, lane: int, probs) -> np.ndarray:
+    """(left, straight, right) probabilities over the exits that exist after ``lane``."""
+    exits = {town.lanes[c].maneuver for c in town.lanes[lane].successors}
+    p = np.array([probs[m] if m in exits else 0.0 for m in (LEFT, STRAIGHT, RIGHT)])
+    if p.sum() <= 0:  # every configured prob is zero for the exits here: take them uniformly
+        p = np.array([1.0 if m in exits else 0.0 for m in (LEFT, STRAIGHT, RIGHT)])
+    return p / p.sum()
+
+
+class TrafficSim:
+    def __init__(self, town: Town, cfg: TrafficConfig, rng: np.random.Generator, dt: float = 0.1):
+        self.town, self.cfg, self.rng, self.dt = town, cfg, rng, dt
+        self.time = 0.0
+        self.grants: dict[int, tuple[int, float]] = {}  # node -> (incoming lane, granted at)
+        self.drivers = self._spawn()
+
+    def _spawn(self) -> list[Driver]:
+        cfg, rng, town = self.cfg, self.rng, self.town
+        total_km = sum(town.lanes[lid].length for lid in town.road_lanes) / 1000.0
+        n = max(int(round(cfg.vehicles_per_km * total_km)), 1)
+        drivers, taken = [], {lid: [] for lid in town.road_lanes}
+        for _ in range(50 * n):
+            if len(drivers) == n:
+                break
+            lane = town.road_lanes[rng.integers(len(town.road_lanes))]
+            g = town.lanes[lane]
+            s = rng.uniform(0.0, max(g.length - cfg.decision_distance_m, 1.0))
+            if any(abs(s - o) < 14.0 for o in taken[lane]):
+                continue
+            taken[lane].append(s)
+            v_des = float(np.clip(rng.normal(*cfg.desired_speed_mps), 4.0, 18.0))
+            drivers.append(Driver(
+                lane=lane, s=s, v=v_des * rng.uniform(0.3, 1.0), v_des=v_des,
+                a_lat=rng.uniform(*cfg.lateral_accel_mps2), a_max=rng.uniform(*cfg.max_accel_mps2),
+                headway=rng.uniform(*cfg.headway_s), length=rng.uniform(*cfg.length_m),
+                width=rng.uniform(*cfg.width_m), stop_sign=bool(rng.random() < cfg.stop_sign_fraction),
+                dwell=rng.uniform(*cfg.stop_dwell_s)))
+        return drivers
+
+    # --- observation of the state -------------------------------------------------------
+    def poses(self) -> np.ndarray:
+        """(N, 3) x, y, heading of every driver."""
+        return np.array([self.town.lanes[d.lane].pose_at(d.s) for d in self.drivers])
+
+    def maneuver_probs(self) -> np.ndarray:
+        """(N, 3) the generator's probabilities of each driver's next maneuver.
+
+        Before the decision point: the prior over the exits of the next intersection.
+        After it (or on a connector): one-hot on the chosen maneuver.
+        """
+        out = np.zeros((len(self.drivers), 3), np.float32)
+        for i, d in enumerate(self.drivers):
+            g = self.town.lanes[d.lane]
+            if g.is_connector:
+                out[i, g.maneuver] = 1.0
+            elif d.next_lane is not None:
+                out[i, self.town.lanes[d.next_lane].maneuver] = 1.0
+            else:
+                out[i] = _maneuver_prior(self.town, d.lane, self.cfg.maneuver_probs)
+        return out
+
+    # --- dynamics ------------------------------------------------------------------------
+    def _route(self, d: Driver) -> list[int]:
+        """The lanes the driver knows it will drive: current, then the chosen ones."""
+        g = self.town.lanes[d.lane]
+        if g.is_connector:
+            return [d.lane, g.successors[0]]
+        return [d.lane] if d.next_lane is None else [d.lane, d.next_lane, self.town.lanes[d.next_lane].successors[0]]
+
+    def _curve_speed(self, d: Driver, route: list[int]) -> float:
+        """Highest speed from which the driver can slow to every bend's limit ahead."""
+        best, offset = np.inf, -d.s
+        for lid in route:
+            g = self.town.lanes[lid]
+            ahead = g.s + offset
+            m = ahead > 0.0
+            if m.any():
+                v_c2 = d.a_lat / np.maximum(g.abs_curvature[m], 1e-4)
+                best = min(best, float(np.sqrt(np.min(v_c2 + 2 * self.cfg.comfort_decel_mps2 * ahead[m]))))
+            offset += g.length
+            if offset > 80.0:
+                break
+        return best
+
+    def _gap_to_leader(self, i: int, route: list[int], by_lane) -> tuple[float, float]:
+        """(bumper gap, leader speed) along the route, inf when nobody is within 80 m."""
+        d = self.drivers[i]
+        offset = -d.s
+        for lid in route:
+            for j in by_lane.get(lid, ()):
+                if j == i:
+                    continue
+                o = self.drivers[j]
+                dist = offset + o.s
+                if dist > 0.0:
+                    return dist - 0.5 * (d.length + o.length), o.v
+            offset += self.town.lanes[lid].length
+            if offset > 80.0:
+                break
+        return np.inf, 0.0
+
+    def _may_enter(self, i: int) -> bool:
+        """Right of way at the node ahead: first come, first served, one approach at a time."""
+        d = self.drivers[i]
+        node = self.town.lanes[d.lane].node
+        holder = self.grants.get(node)
+        if holder is not None and holder[0] == d.lane:
+            return self.time - holder[1] < self.cfg.max_grant_s
+        if holder is None:
+            waiting = [(self.drivers[j].waiting_since, j) for j in range(len(self.drivers))
+                       if self.drivers[j].waiting_since is not None
+                       and self.town.lanes[self.drivers[j].lane].node == node
+                       and not self.town.lanes[self.drivers[j].lane].is_connector]
+            if min(waiting)[1] == i:
+                self.grants[node] = (d.lane, self.time)
+                return True
+        return False
+
+    def step(self) -> None:
+        cfg, dt, town = self.cfg, self.dt, self.town
+        by_lane: dict[int, list[int]] = {}
+        for i in sorted(range(len(self.drivers)), key=lambda k: self.drivers[k].s):
+            by_lane.setdefault(self.drivers[i].lane, []).append(i)
+        # Release right of way at nodes whose connectors are empty.
+        busy = {town.lanes[d.lane].node for d in self.drivers if town.lanes[d.lane].is_connector}
+        for node in list(self.grants):
+            if node not in busy and self.time - self.grants[node][1] > 0.5:
+                del self.grants[node]
+
+        accel = np.zeros(len(self.drivers))
+        for i, d in enumerate(self.drivers):
+            g = town.lanes[d.lane]
+            to_end = g.length - d.s
+            if not g.is_connector and d.next_lane is None and to_end < cfg.decision_distance_m:
+                prior = _maneuver_prior(town, d.lane, cfg.maneuver_probs)
+                m = int(self.rng.choice(3, p=prior))
+                d.next_lane = next(c for c in g.successors if town.lanes[c].maneuver == m)
+            route = self._route(d)
+            gap, v_lead = self._gap_to_leader(i, route, by_lane)
+            if not g.is_connector and to_end < 25.0:
+                must_stop = d.stop_sign and d.stopped_for < d.dwell
+                if d.waiting_since is None:
+                    d.waiting_since = self.time
+                if must_stop or not self._may_enter(i):
+                    if to_end < gap:  # stop line acts as a standing leader
+                        gap, v_lead = to_end - 0.5 * d.length + 0.5, 0.0
+            v0 = min(d.v_des, self._curve_speed(d, route))
+            s_star = cfg.min_gap_m + d.v * d.headway + d.v * (d.v - v_lead) / (2 * np.sqrt(d.a_max * cfg.comfort_decel_mps2))
+            a = d.a_max * (1 - (d.v / max(v0, 0.1)) ** 4)
+            if np.isfinite(gap):
+                a -= d.a_max * (max(s_star, 0.0) / max(gap, 0.1)) ** 2
+            accel[i] = np.clip(a, -8.0, d.a_max)
+
+        for i, d in enumerate(self.drivers):
+            v_new = max(d.v + accel[i] * dt, 0.0)
+            d.s += 0.5 * (d.v + v_new) * dt
+            d.v = v_new
+            d.stopped_for = d.stopped_for + dt if d.v < 0.1 else (d.stopped_for if d.stopped_for >= d.dwell else 0.0)
+            g = town.lanes[d.lane]
+            while d.s > g.length:
+                d.s -= g.length
+                if g.is_connector:
+                    d.lane = g.successors[0]
+                else:
+                    d.lane = d.next_lane if d.next_lane is not None else g.successors[0]
+                    d.next_lane, d.waiting_since, d.stopped_for = None, None, 0.0
+                g = town.lanes[d.lane]
+        self.time += dt
+
+
+def simulate(town: Town, cfg: TrafficConfig, rng: np.random.Generator, steps: int, warmup_steps: int,
+             dt: float = 0.1):
+    """Run the traffic; return true poses (N, steps, 3), maneuver probs (N, steps, 3), in-junction
+    flags (N, steps) and sizes (N, 2)."""
+    sim = TrafficSim(town, cfg, rng, dt)
+    for _ in range(warmup_steps):
+        sim.step()
+    poses = np.zeros((len(sim.drivers), steps, 3))
+    probs = np.zeros((len(sim.drivers), steps, 3), np.float32)
+    junction = np.zeros((len(sim.drivers), steps), bool)
+    for t in range(steps):
+        poses[:, t] = sim.poses()
+        probs[:, t] = sim.maneuver_probs()
+        junction[:, t] = [town.lanes[d.lane].is_connector for d in sim.drivers]
+        sim.step()
+    sizes = np.array([(d.length, d.width) for d in sim.drivers])
+    return poses, probs, junction, sizes
+
+
+def track(poses: np.ndarray, rng: np.random.Generator, dt: float = 0.1, pos_noise_m: float = 0.1,
+          heading_noise_rad: float = 0.03, jerk_std: float = 2.0, heading_gain: float = 0.5):
+    """What a tracker reports from noisy observations of ``poses`` (N, T, 3).
+
+    Positions are observed with Gaussian noise and filtered by a constant-acceleration
+    Kalman filter per axis (jerk as process noise); the box heading is observed with noise
+    and smoothed on the circle. Returns position (N, T, 2), velocity (N, T, 2), heading (N, T).
+    """
+    n, steps, _ = poses.shape
+    obs = poses[..., :2] + rng.normal(0.0, pos_noise_m, size=(n, steps, 2))
+    obs_h = poses[..., 2] + rng.normal(0.0, heading_noise_rad, size=(n, steps))
+    F = np.array([[1, dt, 0.5 * dt * dt], [0, 1, dt], [0, 0, 1]])
+    G = np.array([[dt ** 3 / 6], [dt ** 2 / 2], [dt]])
+    Q = G @ G.T * jerk_std ** 2
+    r = pos_noise_m ** 2
+    # Per-axis state (N, 2, 3) and shared covariance (same noise on every actor and axis).
+    x = np.zeros((n, 2, 3))
+    x[:, :, 0] = obs[:, 0]
+    P = np.diag([r, 25.0, 4.0])
+    pos = np.zeros((n, steps, 2))
+    vel = np.zeros((n, steps, 2))
+    head = np.zeros((n, steps))
+    h = obs_h[:, 0].copy()
+    for t in range(steps):
+        if t > 0:
+            x = x @ F.T
+            P = F @ P @ F.T + Q
+            k = P[:, 0] / (P[0, 0] + r)
+            x = x + k * (obs[:, t] - x[:, :, 0])[..., None]
+            P = P - np.outer(k, P[0])
+            h = wrap_angle(h + heading_gain * wrap_angle(obs_h[:, t] - h))
+        pos[:, t], vel[:, t], head[:, t] = x[:, :, 0], x[:, :, 1], h
+    return pos, vel, head

@@ -1,0 +1,82 @@
+"""The paper's Table I (displacement / along-track / cross-track × @1s / @6s / average) and
+Table II (displacement @6s per maneuver) as Markdown, from evaluation results
+(:func:`mtp.evaluation.evaluate_model`'s ``metrics.json``). A row is ``(label, result)``; the label
+is the run config's ``label`` (``conf/method/*.yaml`` for the paper's rows), so a new loss or model
+shows up here without a change to this file.
+"""
+from __future__ import annotations
+
+from mtp.metrics.trajectory import ERROR_KINDS, MANEUVERS
+
+KIND_TITLES = {"displacement": "Displacement", "along": "Along-track", "cross": "Cross-track"}
+HORIZONS = (("at_1s", "@1s"), ("at_6s", "@6s"), ("average", "Avg"))
+
+
+def _trajectory(res: dict) -> dict:
+    """The ``trajectory`` metric's result (:class:`~mtp.metrics.trajectory.TrajectoryMetrics`) of an evaluation."""
+    if "trajectory" not in res["results"]:
+        raise ValueError(f"{res['model'].get('label')}: the evaluation has no 'trajectory' metric (conf/metrics)")
+    return res["results"]["trajectory"]
+
+
+def _fmt(x) -> str:
+    return "—" if x is None else f"{x:.2f}"
+
+
+def table1_cells(rows: list[tuple[str, dict]], published: dict | None = None,
+                 selection: str = "selected") -> tuple[list[str], list[list[str]]]:
+    """Header and cells, one row per (label, result): every error kind at @1s, @6s and averaged
+    over the horizon (m). With ``published`` (label -> 3 kinds x 3 horizons, see
+    :mod:`mtp.reporting.paper`) each of our cells is followed by the published one."""
+    head = ["Method"]
+    for kind in ERROR_KINDS:
+        for _, h in HORIZONS:
+            head += [f"{KIND_TITLES[kind]} {h}"] + (["paper"] if published is not None else [])
+    cells = []
+    for label, res in rows:
+        err, pub = _trajectory(res)["errors"][selection]["all"], (published or {}).get(label)
+        line = [label]
+        for k, kind in enumerate(ERROR_KINDS):
+            for j, (key, _) in enumerate(HORIZONS):
+                line += [_fmt(err[kind].get(key))] + ([_fmt(pub[k][j] if pub else None)] if published is not None else [])
+        cells.append(line)
+    return head, cells
+
+
+def table2_cells(rows: list[tuple[str, dict]], published: dict | None = None,
+                 selection: str = "selected") -> tuple[list[str], list[list[str]]]:
+    """Header and cells, one row per (label, result): displacement @6s (m) per maneuver slice and
+    overall; the header gives each slice's share of the samples (of the first result). With
+    ``published`` (label -> left, straight, right) each slice is followed by the published value."""
+    slices = _trajectory(rows[0][1])["slices"] if rows else {}
+    head = ["Method"]
+    for m in MANEUVERS:
+        head += [f"{m.capitalize()} ({100 * slices[m]['share']:.1f}%)" if slices else m]
+        head += ["paper"] if published is not None else []
+    head.append("All")
+    cells = []
+    for label, res in rows:
+        traj, pub = _trajectory(res), (published or {}).get(label)
+        err = traj["errors"][selection]
+        line = [label]
+        for i, m in enumerate(MANEUVERS):
+            line += [_fmt(err[m]["displacement"].get("at_6s")) if traj["slices"][m]["samples"] else "—"]
+            line += [_fmt(pub[i] if pub else None)] if published is not None else []
+        cells.append(line + [_fmt(err["all"]["displacement"].get("at_6s"))])
+    return head, cells
+
+
+def markdown(head: list[str], cells: list[list[str]]) -> str:
+    row = lambda c: "| " + " | ".join(c) + " |"  # noqa: E731
+    rule = "|" + "|".join(["---"] + ["---:"] * (len(head) - 1)) + "|"
+    return "\n".join([row(head), rule] + [row(c) for c in cells])
+
+
+def table1(rows: list[tuple[str, dict]], selection: str = "selected") -> str:
+    """Table I as Markdown (see :func:`table1_cells`)."""
+    return markdown(*table1_cells(rows, selection=selection))
+
+
+def table2(rows: list[tuple[str, dict]], selection: str = "selected") -> str:
+    """Table II as Markdown (see :func:`table2_cells`)."""
+    return markdown(*table2_cells(rows, selection=selection))

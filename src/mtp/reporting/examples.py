@@ -1,0 +1,56 @@
+"""Example rasters for the docs: synthetic maneuvers and real Argoverse 2 actors."""
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+from hydra.utils import instantiate
+from omegaconf import DictConfig
+
+from mtp.run.builders import dataset_spec
+from mtp.data.raster import SceneRasterizer
+from mtp.data.samples import MANEUVER_NAMES, cut_samples
+from mtp.reporting.viz import draw_trajectory, grid
+
+FUTURE_RGB = (0, 220, 0)
+
+
+def _example(scene, fields, row, raster_cfg):
+    img = SceneRasterizer(scene, raster_cfg).render(int(fields["track_index"][row]), int(fields["t"][row]))
+    return draw_trajectory(img, raster_cfg.context(), fields["future"][row], FUTURE_RGB, thickness=2, radius=3)
+
+
+def example_grid(cfg: DictConfig) -> np.ndarray:
+    spec = dataset_spec(cfg)
+    source = instantiate(cfg.data.source)
+    images, labels = [], []
+    wanted = {m: int(cfg.per_maneuver) for m in range(3)}
+    for sid in source.scene_ids():
+        if not any(wanted.values()):
+            break
+        scene = source.load(sid)
+        fields = cut_samples(scene, spec.samples)
+        for m in range(3):
+            # The sharpest turns (and the fastest straight actors) make the clearest pictures.
+            rows = np.flatnonzero(fields["maneuver"] == m)
+            rows = rows[np.argsort(-np.abs(fields["heading_change"][rows]) if m != 1 else -fields["state"][rows, 0])]
+            for row in rows[: wanted[m]]:
+                images.append(_example(scene, fields, row, spec.raster))
+                labels.append(f"synthetic {MANEUVER_NAMES[m]}")
+                wanted[m] -= 1
+    root = Path(str(cfg.av2_root))
+    if root.is_dir() and cfg.av2_examples > 0:
+        from mtp.data.sources.av2 import AV2Source
+
+        av2 = AV2Source(root)
+        for sid in av2.scene_ids()[: int(cfg.av2_examples)]:  # one actor per scenario, the focal one if kept
+            scene = av2.load(sid)
+            fields = cut_samples(scene, spec.samples)
+            if len(fields["t"]):
+                row = int(np.argmax(fields["track_index"] == scene.focal_track))
+                images.append(_example(scene, fields, row, spec.raster))
+                labels.append(f"AV2 {sid[:8]} {MANEUVER_NAMES[int(fields['maneuver'][row])]}")
+    order = sorted(range(len(images)), key=lambda k: labels[k])
+    cols = 3
+    return grid([images[k] for k in order], [labels[k] for k in order], cols=cols,
+                scale=max(1, 300 // spec.raster.size))

@@ -1,0 +1,42 @@
+"""A sweep's runs: each run folder's ``metrics.json``, and how the run's config asks to be shown.
+
+A sweep folder holds one folder per run with the ``metrics.json`` of
+:func:`mtp.evaluation.evaluate_model` (``outputs/sweeps/<sweep>/<row>/``). The row label and the
+``report`` settings come from the run config saved there (``label``; ``report.order``,
+``report.table2``, ``report.figures``: ``conf/train.yaml``, set per row by ``conf/method/*.yaml``).
+"""
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+DEFAULT_REPORT = {"order": 100, "table2": True, "figures": 1}
+
+
+def report_settings(res: dict) -> dict:
+    """The ``report`` settings of an evaluation's run config (defaults where absent)."""
+    return {**DEFAULT_REPORT, **((res.get("config") or {}).get("report") or {})}
+
+
+def collect(sweep_dir: Path) -> list[tuple[str, dict, Path]]:
+    """(label, metrics.json content, run folder) per finished run, ordered by ``report.order``
+    then label."""
+    sweep_dir = Path(sweep_dir)
+    if not sweep_dir.is_dir():
+        raise FileNotFoundError(f"{sweep_dir}: no such sweep folder")
+    rows = []
+    for path in sorted(sweep_dir.glob("*/metrics.json")):
+        try:
+            res = json.loads(path.read_text())
+            label = res["model"]["label"]
+            res["results"]
+        except (json.JSONDecodeError, KeyError, TypeError) as e:
+            raise ValueError(f"{path}: not an evaluation metrics.json (no {e})") from e
+        rows.append((label, res, path.parent))
+    if not rows:
+        raise FileNotFoundError(f"{sweep_dir}: no */metrics.json (has the sweep finished a run?)")
+    labels = [r[0] for r in rows]
+    dup = sorted({x for x in labels if labels.count(x) > 1})
+    if dup:
+        raise ValueError(f"{sweep_dir}: several runs are labelled {dup}; report one sweep at a time")
+    return sorted(rows, key=lambda r: (report_settings(r[1])["order"], r[0]))

@@ -1,0 +1,10 @@
+"""Run: orchestration of one training or evaluation, from a composed config to its outputs.
+
+- :mod:`~mtp.run.builders`: every factory (model from config or checkpoint, data, trainer,
+  baselines, metrics); the only place a config becomes objects.
+- :mod:`~mtp.run.train`: precompute if needed, fit (resume, skip finished runs), test the checkpoint.
+- :mod:`~mtp.run.evaluate`: a checkpoint or a baseline on a split, through :func:`mtp.evaluation.evaluate_model`.
+
+The entry points in ``src/`` compose the config with Hydra, set ``paths.run_dir`` and call these;
+nothing below them reads Hydra's global state.
+"""

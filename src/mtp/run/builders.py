@@ -1,0 +1,171 @@
+"""Every factory: from a composed config (or a checkpoint) to the objects a run uses.
+
+- :func:`build_model` (``instantiate(cfg.model)``, with the run config attached) and :func:`load_model`
+  (checkpoint -> model and its run config): the only two ways a model is made.
+- :func:`dataset_spec`, :func:`shard_dir`, :func:`ensure_dataset`, :func:`build_datamodule`: the data.
+- :func:`build_trainer`: Lightning's Trainer with the configured loggers and callbacks.
+- :func:`build_baseline`, :func:`build_fallback`: predictors that need no training.
+- :func:`build_metrics`: the evaluation metrics (``conf/metrics``), for validation and evaluation alike.
+
+Configs come in as composed by Hydra (``DictConfig``); nothing here reads Hydra's global state.
+"""
+from __future__ import annotations
+
+import inspect
+import logging
+from pathlib import Path
+
+import lightning as L
+import torch
+from hydra.errors import InstantiationException
+from hydra.utils import get_class
+from hydra.utils import instantiate as _hydra_instantiate
+from lightning.pytorch.callbacks import LearningRateMonitor, ProgressBar
+from omegaconf import DictConfig, OmegaConf, open_dict
+from torchmetrics import MetricCollection
+
+from mtp.data.datamodule import MTPDataModule
+from mtp.data.precompute import DatasetSpec, ensure
+from mtp.models.baselines import BASELINES, create_baseline
+
+log = logging.getLogger(__name__)
+
+
+class CheckpointMismatch(ValueError):
+    """A checkpoint and the data or model it is combined with do not fit (raster, horizon)."""
+
+
+def instantiate(node, **kwargs):
+    """``hydra.utils.instantiate``, except that a ValueError or FileNotFoundError raised inside a
+    constructor comes out as itself (its message names the config key), not wrapped by Hydra."""
+    try:
+        return _hydra_instantiate(node, **kwargs)
+    except InstantiationException as e:
+        cause = e.__cause__
+        while isinstance(cause, InstantiationException) and cause.__cause__ is not None:
+            cause = cause.__cause__
+        if isinstance(cause, (ValueError, FileNotFoundError)):
+            raise cause from None
+        raise
+
+
+def plain(node) -> dict:
+    """A config node as plain Python containers, interpolations resolved."""
+    return OmegaConf.to_container(node, resolve=True)
+
+
+def run_config(cfg: DictConfig) -> dict:
+    """The resolved run config as saved in checkpoints (without Hydra's own node)."""
+    cfg = cfg.copy()
+    with open_dict(cfg):
+        cfg.pop("hydra", None)  # present when composed with return_hydra_config; not resolvable here
+    return plain(cfg)
+
+
+# --- models -------------------------------------------------------------------------------------
+
+def build_model(cfg: DictConfig, config: dict | None = None):
+    """The LightningModule of ``cfg.model`` (backbone, head, loss, optimizer, scheduler and
+    validation metrics built from their nested configs); ``config`` is saved in its checkpoints."""
+    model = instantiate(cfg.model)
+    model.run_config = config   # not through instantiate: it would build the _target_s inside the run config
+    return model
+
+
+def load_checkpoint(path) -> tuple[dict, DictConfig]:
+    """(checkpoint dict, its saved run config)."""
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"ckpt_path: no checkpoint at '{path}'")
+    ckpt = torch.load(path, map_location="cpu", weights_only=False)
+    if not isinstance(ckpt, dict) or not ckpt.get("mtp_config"):
+        raise ValueError(f"ckpt_path: '{path}' is not an mtp checkpoint (no saved run config)")
+    return ckpt, OmegaConf.create(ckpt["mtp_config"])
+
+
+def load_model(path) -> tuple[torch.nn.Module, DictConfig]:
+    """(model in eval mode with the checkpoint's weights, the run config it was trained with)."""
+    ckpt, saved = load_checkpoint(path)
+    return model_from_checkpoint(ckpt, saved), saved
+
+
+def model_from_checkpoint(ckpt: dict, saved: DictConfig) -> torch.nn.Module:
+    """The model of a loaded checkpoint (:func:`load_checkpoint`), in eval mode."""
+    model = build_model(saved, plain(saved))
+    model.load_state_dict(ckpt["state_dict"])
+    return model.eval()
+
+
+def build_baseline(node: DictConfig) -> torch.nn.Module:
+    """A baseline from its config (``conf/baseline``). Keys it does not take are dropped with a
+    log line, so a preset that sets extra keys and a baseline can share one sweep."""
+    kwargs = plain(node)
+    cls = get_class(kwargs.pop("_target_"))
+    params = inspect.signature(cls.__init__).parameters
+    ignored = sorted(k for k in kwargs if k not in params)
+    if ignored:
+        log.info("%s takes no %s; ignored", cls.__name__, ", ".join(f"baseline.{k}" for k in ignored))
+    return cls(**{k: v for k, v in kwargs.items() if k in params})
+
+
+def build_fallback(spec: str, run: DictConfig) -> tuple[torch.nn.Module, str]:
+    """The predictor for lane-following actors without a candidate lane: ``cv`` / ``ukf`` or an
+    MTP checkpoint trained on ``run``'s raster setup (the LF raster without its lane layer) and
+    horizon. Returns it with its label."""
+    if spec in BASELINES:
+        return create_baseline(spec, int(run.horizon)), spec.upper()
+    model, saved = load_model(spec)
+    want, have = plain(run.raster), plain(saved.raster)
+    if have != want or int(saved.horizon) != int(run.horizon):
+        raise CheckpointMismatch(f"lane_fallback: '{spec}' was trained with raster {have} and horizon {saved.horizon}; "
+                                 f"the lane-following model's plain rasters are {want} with horizon {run.horizon}")
+    return model, str(saved.get("label") or spec)
+
+
+def build_metrics(metrics: DictConfig, run: DictConfig) -> MetricCollection:
+    """The metric collection of ``metrics`` (``conf/metrics``), its interpolations (``${horizon}``,
+    ``${loss.distance}``, …) resolved against the run config ``run``."""
+    ctx = run.copy()
+    with open_dict(ctx):
+        ctx.metrics = OmegaConf.to_container(metrics, resolve=False)
+    return instantiate(ctx.metrics)
+
+
+# --- data ---------------------------------------------------------------------------------------
+
+def dataset_spec(cfg: DictConfig) -> DatasetSpec:
+    """The content-defining part of ``cfg.data`` and ``cfg.raster``."""
+    return DatasetSpec.from_config(plain(cfg.data), plain(cfg.raster))
+
+
+def shard_dir(cfg: DictConfig) -> Path:
+    """``data.store.dir`` if set, else ``<paths.data_dir>/shards/<data.name>-<config hash>``."""
+    if cfg.data.store.get("dir"):
+        return Path(cfg.data.store.dir)
+    return dataset_spec(cfg).default_dir(Path(cfg.paths.data_dir) / "shards")
+
+
+def ensure_dataset(cfg: DictConfig, progress: bool = True) -> Path:
+    """Precompute the shards for ``cfg`` unless a complete set is already on disk; returns their folder."""
+    out = shard_dir(cfg)
+    ensure(dataset_spec(cfg), out, lambda: instantiate(cfg.data.source), workers=int(cfg.get("workers", 2)),
+           overwrite=bool(cfg.get("overwrite", False)), progress=progress)
+    return out
+
+
+def build_datamodule(cfg: DictConfig, shards: Path, **overrides) -> MTPDataModule:
+    """The DataModule over ``shards`` with ``cfg.data.loader``'s settings (``overrides`` win)."""
+    return MTPDataModule(str(shards), **{**plain(cfg.data.loader), **overrides})
+
+
+# --- training -----------------------------------------------------------------------------------
+
+def build_trainer(cfg: DictConfig, **overrides) -> L.Trainer:
+    loggers = [instantiate(c) for c in (cfg.get("logger") or {}).values()]
+    callbacks = [instantiate(c) for c in (cfg.get("callbacks") or {}).values()]
+    # Lightning refuses a bar callback without a bar, and an LR monitor without a logger.
+    if not cfg.trainer.get("enable_progress_bar", True):
+        callbacks = [c for c in callbacks if not isinstance(c, ProgressBar)]
+    if not loggers:
+        callbacks = [c for c in callbacks if not isinstance(c, LearningRateMonitor)]
+    return instantiate(cfg.trainer, logger=loggers or False, callbacks=callbacks, **overrides)

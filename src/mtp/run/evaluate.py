@@ -1,0 +1,152 @@
+"""Evaluation orchestration: a checkpoint or a baseline, the data it is scored on, and the metrics.
+
+- :func:`evaluate` runs ``eval.py``'s config (``ckpt_path=…`` or ``baseline=ukf|cv``).
+- :func:`evaluate_checkpoint` scores a checkpoint (also test-after-fit of ``train.py``);
+  :func:`evaluate_baseline` a baseline on a run's data. A lane-following checkpoint is scored on the
+  plain shards every other row uses, with its candidate rasters rendered per sample.
+
+All three end in :func:`mtp.evaluation.evaluate_model`, with the settings of ``cfg.evaluation`` and
+the metrics of ``cfg.metrics``.
+"""
+from __future__ import annotations
+
+import logging
+from pathlib import Path
+
+import torch
+from omegaconf import DictConfig, OmegaConf, open_dict
+
+from mtp.data.lanes import LaneConfig
+from mtp.data.store import read_manifest
+from mtp.evaluation import evaluate_model
+from mtp.models.lane_following import LaneFollowingModel
+from mtp.run.builders import (CheckpointMismatch, build_baseline, build_datamodule, build_fallback, build_metrics,
+                              dataset_spec, ensure_dataset, instantiate, load_checkpoint, model_from_checkpoint, plain,
+                              run_config)
+
+log = logging.getLogger(__name__)
+SPLITS = ("train", "val", "test")
+
+
+def evaluate(cfg: DictConfig) -> dict:
+    """``eval.py``: a checkpoint (``ckpt_path``) or a baseline (``baseline``) on ``split``; the
+    outputs land in ``paths.run_dir``."""
+    out_dir = Path(cfg.paths.run_dir)
+    if cfg.get("baseline") is not None:
+        if cfg.get("ckpt_path"):
+            raise ValueError("give either ckpt_path=<checkpoint> or baseline=<ukf|cv>, not both")
+        shards = Path(cfg.shard_dir) if cfg.get("shard_dir") else None
+        return evaluate_baseline(build_baseline(cfg.baseline), cfg, shards, out_dir, split=cfg.split)
+    if not cfg.get("ckpt_path"):
+        raise ValueError("ckpt_path=<run>/checkpoints/<file>.ckpt is required (or baseline=ukf / baseline=cv)")
+    return evaluate_checkpoint(cfg.ckpt_path, cfg, out_dir, data=cfg.get("data"), shards=cfg.get("shard_dir"),
+                               split=cfg.split)
+
+
+def evaluate_checkpoint(ckpt_path, cfg: DictConfig, out_dir: Path, data: DictConfig | None = None,
+                        shards=None, split: str = "test") -> dict:
+    """Score a checkpoint. The model and raster setup come from the run config saved in it; ``data``
+    (another data config, interpolated against the checkpoint's horizon) or ``shards`` (a
+    precomputed folder whose raster config must match) swap the data. ``cfg`` gives
+    ``evaluation``, ``metrics``, ``paths``, ``workers`` and ``overwrite``."""
+    ckpt, saved = load_checkpoint(ckpt_path)
+    model = model_from_checkpoint(ckpt, saved)
+    run = _eval_run(saved, cfg, data, shards)
+    info = {"kind": "checkpoint", "target": saved.model._target_, "modes": int(saved.modes),
+            "loss": saved.loss._target_, "label": str(saved.get("label") or "model"),
+            "global_step": ckpt.get("global_step"), "checkpoint": str(Path(ckpt_path).resolve())}
+    lane_following = saved.raster.get("followed_lane", "none") != "none"
+    if lane_following:
+        model, run, lf_info = _lane_following(model, saved, run, cfg)
+        info.update(lf_info)
+    return _evaluate(model, run, info, cfg, out_dir, split, check_raster=True, lane_following=lane_following)
+
+
+def evaluate_baseline(model: torch.nn.Module, run: DictConfig, shards: Path | None, out_dir: Path,
+                      split: str = "test") -> dict:
+    """Score a baseline on ``run``'s data (``shards`` if given, else ``run``'s own, precomputed if
+    missing); ``run`` also gives ``label``, ``evaluation`` and ``metrics``."""
+    info = {"kind": "baseline", "target": run.baseline._target_, "modes": int(model.modes),
+            "label": str(run.get("label") or "baseline"), "checkpoint": None}
+    run = run.copy()
+    with open_dict(run):
+        run.pop("hydra", None)
+        if shards is not None:
+            run.data.store.dir = str(shards)
+    return _evaluate(model, run, info, run, out_dir, split, check_raster=False)
+
+
+def _eval_run(saved: DictConfig, cfg: DictConfig, data: DictConfig | None, shards) -> DictConfig:
+    """The checkpoint's config with this machine's paths, the evaluation's loader settings and, if
+    given, another data config or shard folder."""
+    run = saved.copy()
+    with open_dict(run):
+        run.paths = OmegaConf.to_container(cfg.paths, resolve=True)
+        if data is not None:
+            run.data = OmegaConf.to_container(data, resolve=False)  # interpolates the checkpoint's horizon
+        run.workers, run.overwrite = cfg.get("workers", 2), cfg.get("overwrite", False)
+        if shards:
+            run.data.store.dir = str(shards)
+    return run
+
+
+def _lane_following(model, saved: DictConfig, run: DictConfig, cfg: DictConfig):
+    """An LF checkpoint is scored on the plain split every other row uses (its raster without the
+    lane layer), with candidate rasters rendered per sample and ``evaluation.lane_fallback``
+    predicting the actors that have no candidate lane."""
+    lane_raster = dataset_spec(saved).raster
+    lanes = LaneConfig(**plain(saved.data.lanes or {}))
+    with open_dict(run):
+        run.raster.followed_lane, run.raster.channels = "none", 3   # RGB; channel mode drew the lane as a 4th
+        run.data.lanes = None
+    fallback, label = build_fallback(str(cfg.evaluation.get("lane_fallback") or "cv"), run)
+    wrapper = LaneFollowingModel(model, fallback, lane_raster, lanes, fallback_label=label)
+    return wrapper, run, {"kind": "lane_following", "modes": wrapper.modes, "fallback": label,
+                          "max_candidates": lanes.max_candidates}
+
+
+def check_shards(shard_dir: Path, run: DictConfig, check_raster: bool = True) -> dict:
+    """The manifest of a complete dataset whose horizon (and raster config) fit ``run``."""
+    manifest = read_manifest(shard_dir)
+    if manifest is None:
+        raise FileNotFoundError(f"{shard_dir}: no manifest.json (not a precomputed dataset)")
+    if not manifest.get("complete"):
+        raise ValueError(f"{shard_dir}: precompute did not finish; run it again to complete the dataset")
+    have_h, want_h = manifest["config"]["samples"]["horizon"], int(run.horizon)
+    if have_h != want_h:
+        raise CheckpointMismatch(f"{shard_dir}: the shards' horizon {have_h} does not match the model's {want_h}")
+    if check_raster:
+        have, want = manifest["config"]["raster"], dataset_spec(run).to_dict()["raster"]
+        if have != want:
+            raise CheckpointMismatch(f"{shard_dir}: the shards' raster config {have} does not match the checkpoint's "
+                                     f"{want}; precompute with the checkpoint's raster config (leave shard_dir unset)")
+    return manifest
+
+
+def _evaluate(model, run: DictConfig, info: dict, cfg: DictConfig, out_dir: Path, split: str, check_raster: bool,
+              lane_following: bool = False) -> dict:
+    if split not in SPLITS:
+        raise ValueError(f"split must be one of {', '.join(SPLITS)}, got '{split}'")
+    settings = cfg.evaluation
+    with open_dict(run):
+        run.data.loader.batch_size = int(settings.batch_size)
+        run.data.loader.num_workers = int(settings.num_workers)
+    shards = Path(run.data.store.dir) if run.data.store.get("dir") else ensure_dataset(run, progress=settings.progress)
+    manifest = check_shards(shards, run, check_raster=check_raster)
+    with open_dict(run):   # the labels' turn threshold is the one the shards were cut with
+        run.data.samples.turn_threshold_deg = manifest["config"]["samples"]["turn_threshold_deg"]
+    datamodule = build_datamodule(run, shards)
+    datamodule.setup()
+    if lane_following:
+        base = datamodule.datasets[split]
+        datamodule.datasets[split] = model.dataset(base, instantiate(run.data.source))
+        # every sample brings up to K candidate rasters: keep the rasters per batch near batch_size
+        datamodule.eval_batch_size = max(1, int(settings.batch_size) // info["max_candidates"])
+    metrics = build_metrics(cfg.metrics, run)
+    info = {**info, "config": run_config(run)}
+    out = evaluate_model(model, datamodule, metrics, plain(settings), out_dir, split=split, info=info)
+    if lane_following:
+        counts = out["lane_following"]
+        log.info("LF: %d samples with a candidate lane, %d predicted by the fallback (%s)",
+                 counts["with_candidates"], counts["without_candidates"], info["fallback"])
+    return out
