@@ -38,8 +38,8 @@ def main() -> None:
         print("| precision | test samples | eval.py wall s | inference + metrics samples/s | ADE | FDE |\n"
               "|---|---:|---:|---:|---:|---:|")
         for prec in a.precision:
-            wall = run("eval.py", f"ckpt_path={ckpt}", "data=synthetic", *data, f"precision={prec}",
-                       f"hydra.run.dir={tmp}/eval-{prec}", "progress=false")
+            wall = run("eval.py", f"ckpt_path={ckpt}", "data=synthetic", *data, f"evaluation.precision={prec}",
+                       f"hydra.run.dir={tmp}/eval-{prec}", "evaluation.progress=false")
             m = json.loads(Path(f"{tmp}/eval-{prec}/metrics.json").read_text())
             print(f"| {prec} | {m['samples']} | {wall:.0f} | {m['samples_per_second']:.0f} | {m['metrics']['ade']:.4f} "
                   f"| {m['metrics']['fde']:.4f} |", flush=True)

@@ -10,18 +10,18 @@ measured, not claimed.
 """
 import argparse
 import time
-from pathlib import Path
 
 import cv2
 import numpy as np
 
+from mtp.cli import sample_data_dir
 from mtp.data.raster import RasterConfig, SceneRasterizer
 from mtp.data.samples import SampleConfig, cut_samples
 from mtp.data.scene import VEHICLE, Scene, Tracks
 from mtp.data.sources.synthetic import SyntheticSource
 from mtp.data.sources.town import build_town
 
-AV2 = Path(__file__).resolve().parents[2] / "shared" / "data" / "av2-forecasting"
+AV2 = sample_data_dir() / "av2-forecasting"   # $MTP_SAMPLE_DATA or ../shared/data
 
 
 def dense_scene(steps=80, spacing_m=12.0, speed_mps=8.0) -> Scene:

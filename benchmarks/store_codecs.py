@@ -7,18 +7,18 @@ Rasters are real renders: the default synthetic world and the Argoverse 2 scenar
 """
 import argparse
 import time
-from pathlib import Path
 
 import cv2
 import numpy as np
 
+from mtp.cli import sample_data_dir
 from mtp.data.precompute import render_scene
 from mtp.data.raster import RasterConfig
 from mtp.data.samples import SampleConfig
 from mtp.data.sources.synthetic import SyntheticSource
 from mtp.data.store import CODECS, decode_raster, encode_raster
 
-AV2 = Path(__file__).resolve().parents[2] / "shared" / "data" / "av2-forecasting"
+AV2 = sample_data_dir() / "av2-forecasting"   # $MTP_SAMPLE_DATA or ../shared/data
 
 
 def rasters_of(scenes, cfg, limit=400):

@@ -18,11 +18,9 @@ os.environ.setdefault("MTP_ROOT", str(ROOT))
 import lightning as L  # noqa: E402
 import torch  # noqa: E402
 from hydra import compose, initialize_config_dir  # noqa: E402
-from hydra.core.hydra_config import HydraConfig  # noqa: E402
 from torch.utils.data import DataLoader  # noqa: E402
 
-from mtp.run.builders import build_datamodule, ensure_dataset  # noqa: E402
-from mtp.run.train import build_model  # noqa: E402
+from mtp.run.builders import build_datamodule, build_model, ensure_dataset  # noqa: E402
 
 
 class Timer(L.Callback):
@@ -69,8 +67,7 @@ def main():
     p.add_argument("overrides", nargs="*")
     a = p.parse_args()
     with initialize_config_dir(config_dir=str(ROOT / "conf"), version_base="1.3"):
-        cfg = compose("train", a.overrides, return_hydra_config=True)
-    HydraConfig.instance().set_config(cfg)
+        cfg = compose("train", [*a.overrides, "paths.run_dir=outputs/benchmarks/train_throughput"])
     dm = build_datamodule(cfg, ensure_dataset(cfg))
     dm.setup()
     cached = []

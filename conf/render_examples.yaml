@@ -10,6 +10,6 @@ defaults:
 
 horizon: 60
 per_maneuver: 2   # synthetic examples of each maneuver
-av2_root: ${paths.root_dir}/../shared/data/av2-forecasting   # skipped when missing
+av2_root: ${paths.sample_data}/av2-forecasting   # skipped when missing
 av2_examples: 4   # scenarios; the test-split one has no future and is skipped
 out: ${paths.root_dir}/docs/img/rasters.png

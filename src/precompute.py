@@ -6,8 +6,8 @@ from mtp.cli import entry
 
 @entry("precompute")
 def main(cfg: DictConfig) -> None:
-    from mtp.run.builders import ensure_dataset
     from mtp.data.store import read_manifest
+    from mtp.run.builders import ensure_dataset
 
     out = ensure_dataset(cfg)
     m = read_manifest(out)

@@ -12,8 +12,10 @@ from pathlib import Path
 
 import pytest
 
+from mtp.cli import sample_data_dir
+
 ROOT = Path(__file__).resolve().parents[1]
-SAMPLE_DATA = Path(os.environ.get("MTP_SAMPLE_DATA", ROOT.parent / "shared" / "data"))
+SAMPLE_DATA = sample_data_dir()
 os.environ.setdefault("MTP_ROOT", str(ROOT))
 
 DEBUG = ["data=debug", "raster=debug"]      # the debug preset's world and raster, for precompute / eval / render

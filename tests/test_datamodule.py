@@ -3,11 +3,11 @@ import shutil
 import numpy as np
 import pytest
 import torch
-
 from conftest import compose, debug_overrides
-from mtp.run.builders import build_datamodule, ensure_dataset
+
 from mtp.data.datamodule import MTPDataModule, ShardBlockSampler
 from mtp.data.store import ShardError
+from mtp.run.builders import build_datamodule, ensure_dataset
 
 
 @pytest.fixture(scope="module")
@@ -28,8 +28,8 @@ def test_batches_have_documented_fields(dataset):
     assert batch["state"].dtype == torch.float32 and batch["maneuver"].dtype == torch.int64
     assert len(batch["scene_id"]) == 8 and isinstance(batch["track_id"][0], str)
     # The stored future matches a fresh cut of the same scene.
-    from mtp.run.builders import dataset_spec
     from mtp.data.samples import cut_samples
+    from mtp.run.builders import dataset_spec
 
     spec = dataset_spec(cfg)
     from hydra.utils import instantiate

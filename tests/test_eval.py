@@ -3,8 +3,8 @@ import json
 
 import pytest
 import torch
-
 from conftest import DEBUG, DEBUG_RASTER, cli, eval_cfg, train_cfg
+
 from mtp.run.evaluate import evaluate
 from mtp.run.train import train
 

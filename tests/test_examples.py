@@ -1,5 +1,4 @@
 import cv2
-
 from conftest import compose, debug_overrides
 
 

@@ -89,15 +89,16 @@ def test_lane_following_trains_and_evaluates_as_a_table_row(tmp_path, shared_dat
     import json
 
     from conftest import eval_cfg, train_cfg
+
     from mtp.data.raster import FOLLOWED_LANE_RGB
     from mtp.data.store import Shard, read_manifest
     from mtp.run.builders import shard_dir
     from mtp.run.evaluate import evaluate
     from mtp.run.train import train
 
-    cfg = train_cfg(tmp_path / "lf", shared_data_dir, "experiment=lane_following", "trainer.max_steps=2",
-                    "trainer.limit_val_batches=1", "logger=none")
-    assert cfg.raster.size == 64 and cfg.modes == 1 and cfg.data.source.num_scenes == 5   # debug=tiny applies last
+    cfg = train_cfg(tmp_path / "lf", shared_data_dir, "experiment=lane_following", "data.source.num_scenes=5",
+                    "trainer.max_steps=2", "trainer.limit_val_batches=1", "logger=none")
+    assert cfg.raster.size == 64 and cfg.modes == 1 and cfg.backbone.name == "tiny_cnn"   # debug=tiny applies last
     result = train(cfg)
     assert result["global_step"] == 2
     out = shard_dir(cfg)
@@ -128,7 +129,7 @@ def test_lane_following_trains_and_evaluates_as_a_table_row(tmp_path, shared_dat
     assert av2["lane_following"]["with_candidates"] > 0
     assert av2["lane_following"]["with_candidates"] + av2["lane_following"]["without_candidates"] == av2["samples"]
 
-    from mtp.reporting.report import write_report   # the LF row in the report, and the paper's LF figure
+    from mtp.reporting.report import write_report  # the LF row in the report, and the paper's LF figure
     md = write_report(tmp_path, tmp_path / "report").read_text()
     assert f"{lf['with_candidates']} of {m['samples']} test samples had a candidate lane" in md
     assert "| LF |" in md.split("## Table II")[1]
@@ -138,15 +139,20 @@ def test_lane_following_trains_and_evaluates_as_a_table_row(tmp_path, shared_dat
 def test_lane_following_in_its_own_channel_evaluates_on_rgb_shards(tmp_path, shared_data_dir):
     """raster.followed_lane=channel: trained on 4-channel rasters, scored on the plain RGB shards."""
     from conftest import eval_cfg, train_cfg
+
     from mtp.data.store import read_manifest
     from mtp.run.evaluate import evaluate
     from mtp.run.train import train
 
     result = train(train_cfg(tmp_path / "lf", shared_data_dir, "experiment=lane_following",
-                             "raster.followed_lane=channel", "raster.channels=4", "trainer.max_steps=1",
+                             "raster.followed_lane=channel", "raster.channels=4", "data.source.num_scenes=5",
+                             "trainer.max_steps=1",
                              "trainer.limit_val_batches=1", "logger=none"))
+    trained_on = read_manifest(result["shard_dir"])
+    assert trained_on["raster_shape"] == [4, 64, 64] and trained_on["config"]["raster"]["channels"] == 4
     out = evaluate(eval_cfg(tmp_path / "e", shared_data_dir, f"ckpt_path={result['last_checkpoint']}"))
     assert read_manifest(out["shard_dir"])["config"]["raster"]["channels"] == 3
+    assert read_manifest(out["shard_dir"])["raster_shape"] == [3, 64, 64]
     assert out["model"]["label"] == "LF" and out["lane_following"]["with_candidates"] > 0
 
 
@@ -155,9 +161,9 @@ def test_lane_following_model_places_lane_and_fallback_modes():
     the fallback's modes; unused modes have probability 0 and repeat the most probable trajectory."""
     import torch
 
+    from mtp.data.raster import RasterConfig
     from mtp.models.baselines import ConstantVelocity
     from mtp.models.lane_following import LaneFollowingModel
-    from mtp.data.raster import RasterConfig
 
     class Marker(torch.nn.Module):  # trajectory = (raster's first pixel, 0) at every step
         def forward(self, raster, state):
@@ -199,10 +205,10 @@ def test_lane_fallback_must_match_the_plain_rasters(tiny_ckpt):
 
 def test_lane_following_inference_one_trajectory_per_candidate(synthetic_scene):
     import torch
-
-    from mtp.models.lane_following import LaneFollowingPredictor
     from conftest import tiny_model
+
     from mtp.data.raster import FOLLOWED_LANE_RGB, RasterConfig
+    from mtp.models.lane_following import LaneFollowingPredictor
     from mtp.models.losses import MTPLoss
 
     raster = RasterConfig(size=64, resolution=60 / 64, followed_lane="overlay")

@@ -1,8 +1,8 @@
 """One input, two futures (a left and a right bend): MTP with M=2 fits both, ME collapses."""
 import pytest
 import torch
-
 from conftest import tiny_model
+
 from mtp.metrics.distance import AngleDistance, DisplacementDistance
 from mtp.models.losses import MixtureOfExpertsLoss, MTPLoss
 

@@ -6,11 +6,11 @@ import sys
 import time
 
 import pytest
-
 from conftest import ROOT, compose, debug_overrides
-from mtp.run.builders import dataset_spec, ensure_dataset, shard_dir
+
 from mtp.data.precompute import ManifestMismatch, assign_splits
 from mtp.data.store import SCHEMA_VERSION, Shard, read_manifest
+from mtp.run.builders import dataset_spec, ensure_dataset, shard_dir
 
 
 def test_split_by_scene_3_1_1():

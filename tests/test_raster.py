@@ -1,10 +1,10 @@
 import numpy as np
 import pytest
 
-from mtp.geometry import transform_points
 from mtp.data.raster import ACTOR_RGB, TARGET_RGB, RasterConfig, RenderContext, SceneRasterizer, lane_palette
 from mtp.data.samples import SampleConfig, cut_samples
 from mtp.data.scene import VEHICLE, LaneSegment, Scene, Tracks, VectorMap
+from mtp.geometry import transform_points
 
 
 def test_render_context_places_points_ahead_up_and_left_left():

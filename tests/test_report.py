@@ -2,7 +2,6 @@
 import json
 
 import pytest
-
 from conftest import DEBUG_CLI, cli
 
 ROWS = "ukf,stp,mtp_angle-2,mtp_angle-3,mtp_angle-4,me-2"

@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 
-from mtp.data.store import CODECS, Shard, ShardError, write_shard, encode_raster
+from mtp.data.store import CODECS, Shard, ShardError, encode_raster, write_shard
 
 
 def _write(path, codec="zlib", k=5, size=16):

@@ -1,11 +1,10 @@
 import numpy as np
+from conftest import DEBUG_WORLD
 
-from mtp.data.sources.synthetic import SyntheticSource
 from mtp.data.scene import LEFT, RIGHT, STRAIGHT
+from mtp.data.sources.synthetic import SyntheticSource
 from mtp.data.sources.town import build_town
 from mtp.data.sources.traffic import TrafficConfig, TrafficSim
-
-from conftest import DEBUG_WORLD
 
 
 def test_town_has_four_way_and_t_intersections_with_all_connector_kinds():

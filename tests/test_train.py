@@ -2,8 +2,8 @@ import json
 
 import pytest
 import torch
-
 from conftest import DEBUG_CLI, DEBUG_RASTER, cli, train_cfg
+
 from mtp.run.train import train
 
 

@@ -2,6 +2,8 @@
 root_dir: ${oc.env:MTP_ROOT,.}
 data_dir: ${oc.env:MTP_DATA_DIR,${paths.root_dir}/data}
 output_dir: ${oc.env:MTP_OUTPUT_DIR,${paths.root_dir}/outputs}
+# The real sample data (av2-forecasting/, womd/, nuscenes-scenarionet/): MTP_SAMPLE_DATA or ../shared/data.
+sample_data: ${oc.env:MTP_SAMPLE_DATA,${paths.root_dir}/../shared/data}
 # This run's folder (checkpoints, logs, metrics.json). The entry points set it to Hydra's run or
 # multirun job directory; code reads it from here, never from Hydra.
 run_dir: ${hydra:runtime.output_dir}

@@ -15,6 +15,13 @@ from omegaconf.errors import MissingMandatoryValue
 from mtp.data.store import ShardError
 
 REPO_ROOT = Path(__file__).resolve().parents[2]  # src/mtp/cli.py -> repository root
+SAMPLE_DATA_ENV = "MTP_SAMPLE_DATA"
+
+
+def sample_data_dir() -> Path:
+    """The folder of the real sample data (``av2-forecasting/``, ``womd/``, …): ``$MTP_SAMPLE_DATA``,
+    else ``../shared/data`` beside the repository (the configs' ``paths.sample_data``)."""
+    return Path(os.environ.get(SAMPLE_DATA_ENV) or REPO_ROOT.parent / "shared" / "data")
 USER_ERRORS = (ValueError, FileNotFoundError, ShardError, MissingMandatoryValue, InstantiationException)
 
 

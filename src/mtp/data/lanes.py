@@ -20,8 +20,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from mtp.geometry import polyline_length, wrap_angle
 from mtp.data.scene import VectorMap
+from mtp.geometry import polyline_length, wrap_angle
 
 
 @dataclass(frozen=True)

@@ -23,7 +23,8 @@ import numpy as np
 from mtp.data.lanes import LaneConfig, LaneGraph, candidate_paths, follow_costs
 from mtp.data.raster import RasterConfig, SceneRasterizer
 from mtp.data.samples import MANEUVER_NAMES, SampleConfig, cut_samples
-from mtp.data.store import SCHEMA_VERSION, Shard, ShardError, atomic_write_json, encode_raster, read_manifest, write_shard
+from mtp.data.store import (SCHEMA_VERSION, Shard, ShardError, atomic_write_json, encode_raster, read_manifest,
+                            write_shard)
 
 log = logging.getLogger(__name__)
 SPLITS = ("train", "val", "test")

@@ -22,8 +22,8 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from mtp.geometry import actor_from_world, box_corners, wrap_angle
 from mtp.data.scene import Scene
+from mtp.geometry import actor_from_world, box_corners, wrap_angle
 
 SHIFT = 4  # fractional bits of OpenCV vertex coordinates: 1/16 px
 DRIVABLE_RGB = (70, 70, 70)

@@ -28,6 +28,7 @@ import numpy as np
 
 from mtp.data.scene import LEFT, MANEUVER_NAMES, RIGHT, STRAIGHT, Scene  # noqa: F401  (re-exported)
 from mtp.geometry import actor_from_world, transform_points, wrap_angle
+
 STATE_NAMES = ("speed", "acceleration", "heading_rate")
 
 

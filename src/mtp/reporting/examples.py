@@ -7,10 +7,10 @@ import numpy as np
 from hydra.utils import instantiate
 from omegaconf import DictConfig
 
-from mtp.run.builders import dataset_spec
 from mtp.data.raster import SceneRasterizer
 from mtp.data.samples import MANEUVER_NAMES, cut_samples
 from mtp.reporting.viz import draw_trajectory, grid
+from mtp.run.builders import dataset_spec
 
 FUTURE_RGB = (0, 220, 0)
 

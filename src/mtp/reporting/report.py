@@ -59,8 +59,12 @@ def write_report(sweep_dir: Path, out_dir: Path | None = None, figures: bool = T
              "a like-for-like comparison.", "", "## Table I — errors (m) of the paper's selected mode", "",
              markdown(*t1), "", *_lf_notes(plain), "## Table II — displacement @6s (m) per maneuver", "", markdown(*t2), ""]
     if figures:
-        from mtp.reporting.figures import (calibration_figure, lane_following_figure, mode_count_figure,
-                                           multimodal_figure)
+        from mtp.reporting.figures import (
+            calibration_figure,
+            lane_following_figure,
+            mode_count_figure,
+            multimodal_figure,
+        )
 
         lines += ["## Figures", ""]
         for name, title, make in (("calibration.png", "Calibration", calibration_figure),

@@ -4,8 +4,8 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
-from mtp.geometry import transform_points
 from mtp.data.raster import SHIFT, RenderContext
+from mtp.geometry import transform_points
 
 
 def draw_trajectory(img: np.ndarray, ctx: RenderContext, points_actor: np.ndarray, rgb, thickness: int = 1,

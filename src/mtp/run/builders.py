@@ -11,14 +11,11 @@ Configs come in as composed by Hydra (``DictConfig``); nothing here reads Hydra'
 """
 from __future__ import annotations
 
-import inspect
-import logging
 from pathlib import Path
 
 import lightning as L
 import torch
 from hydra.errors import InstantiationException
-from hydra.utils import get_class
 from hydra.utils import instantiate as _hydra_instantiate
 from lightning.pytorch.callbacks import LearningRateMonitor, ProgressBar
 from omegaconf import DictConfig, OmegaConf, open_dict
@@ -28,15 +25,13 @@ from mtp.data.datamodule import MTPDataModule
 from mtp.data.precompute import DatasetSpec, ensure
 from mtp.models.baselines import BASELINES, create_baseline
 
-log = logging.getLogger(__name__)
-
 
 class CheckpointMismatch(ValueError):
     """A checkpoint and the data or model it is combined with do not fit (raster, horizon)."""
 
 
 def instantiate(node, **kwargs):
-    """``hydra.utils.instantiate``, except that a ValueError or FileNotFoundError raised inside a
+    """``hydra.utils.instantiate``, except that a ValueError, FileNotFoundError or ImportError raised in a
     constructor comes out as itself (its message names the config key), not wrapped by Hydra."""
     try:
         return _hydra_instantiate(node, **kwargs)
@@ -44,7 +39,7 @@ def instantiate(node, **kwargs):
         cause = e.__cause__
         while isinstance(cause, InstantiationException) and cause.__cause__ is not None:
             cause = cause.__cause__
-        if isinstance(cause, (ValueError, FileNotFoundError)):
+        if isinstance(cause, (ValueError, FileNotFoundError, ImportError)):
             raise cause from None
         raise
 
@@ -97,15 +92,8 @@ def model_from_checkpoint(ckpt: dict, saved: DictConfig) -> torch.nn.Module:
 
 
 def build_baseline(node: DictConfig) -> torch.nn.Module:
-    """A baseline from its config (``conf/baseline``). Keys it does not take are dropped with a
-    log line, so a preset that sets extra keys and a baseline can share one sweep."""
-    kwargs = plain(node)
-    cls = get_class(kwargs.pop("_target_"))
-    params = inspect.signature(cls.__init__).parameters
-    ignored = sorted(k for k in kwargs if k not in params)
-    if ignored:
-        log.info("%s takes no %s; ignored", cls.__name__, ", ".join(f"baseline.{k}" for k in ignored))
-    return cls(**{k: v for k, v in kwargs.items() if k in params})
+    """A baseline from its config (``conf/baseline``)."""
+    return instantiate(node)
 
 
 def build_fallback(spec: str, run: DictConfig) -> tuple[torch.nn.Module, str]:

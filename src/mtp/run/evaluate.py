@@ -17,6 +17,7 @@ import torch
 from omegaconf import DictConfig, OmegaConf, open_dict
 
 from mtp.data.lanes import LaneConfig
+from mtp.data.precompute import SPLITS
 from mtp.data.store import read_manifest
 from mtp.evaluation import evaluate_model
 from mtp.models.lane_following import LaneFollowingModel
@@ -25,7 +26,6 @@ from mtp.run.builders import (CheckpointMismatch, build_baseline, build_datamodu
                               run_config)
 
 log = logging.getLogger(__name__)
-SPLITS = ("train", "val", "test")
 
 
 def evaluate(cfg: DictConfig) -> dict:

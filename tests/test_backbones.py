@@ -1,0 +1,84 @@
+"""The timm contract of backbones: registry, names, pooled width vs num_features, in_chans, kwargs."""
+from functools import partial
+
+import pytest
+import torch
+from conftest import compose
+from torch import nn
+
+from mtp.models.backbones import create_backbone, list_backbones, pooled_width, register_backbone
+from mtp.models.head import MultiModalHead
+from mtp.models.losses import MTPLoss
+from mtp.models.module import TrajectoryPredictor
+
+
+@pytest.mark.parametrize("name", list_backbones())
+def test_registered_backbones_keep_the_contract(name):
+    b = create_backbone(name, in_chans=4).eval()
+    x = torch.rand(2, 4, 64, 64)
+    with torch.no_grad():
+        feats = b.forward_features(x)
+        pooled = b(x)
+        assert torch.allclose(b.forward_head(feats, pre_logits=True), pooled)
+    assert feats.shape[1] == b.num_features and pooled.shape == (2, pooled_width(b))
+    assert b.default_cfg["architecture"] == name and b.default_cfg["input_size"][0] == 4
+
+
+def test_list_backbones_pattern_and_duplicates_refused():
+    assert list_backbones("mobilenet*") == ["mobilenetv2_050", "mobilenetv2_100"]
+    assert list_backbones("nothing*") == []
+
+    def tiny_cnn(in_chans=3, pretrained=False):  # same name as a built-in
+        return nn.Identity()
+
+    with pytest.raises(ValueError, match="'tiny_cnn' is already registered"):
+        register_backbone(tiny_cnn)
+    with pytest.raises(ValueError, match="has no pretrained weights"):
+        create_backbone("tiny_cnn", pretrained=True)
+    with pytest.raises(ValueError, match="unknown backbone 'resnet9000'"):
+        create_backbone("resnet9000")
+
+
+class ConvHeadNet(nn.Module):
+    """Like timm's mobilenetv3 with num_classes=0: a 96-channel feature map, then pooling and a
+    1x1 conv head to 160 (timm: 960 -> 1280), so num_features != the pooled output's width."""
+
+    def __init__(self, in_chans=3, pretrained=False):
+        super().__init__()
+        self.num_features, self.head_hidden_size = 96, 160
+        self.features = nn.Conv2d(in_chans, 96, 3, 4, 1)
+        self.conv_head = nn.Conv2d(96, 160, 1)
+        self.pretrained_cfg = {"architecture": "conv_head_net", "input_size": (3, 224, 224)}
+
+    def forward_features(self, x):
+        return self.features(x)
+
+    def forward_head(self, x, pre_logits=True):
+        return self.conv_head(x.mean((2, 3), keepdim=True)).flatten(1)
+
+    def forward(self, x):
+        return self.forward_head(self.forward_features(x))
+
+
+def test_head_is_sized_by_the_pooled_width_not_num_features():
+    model = TrajectoryPredictor(ConvHeadNet(), partial(MultiModalHead, modes=2, horizon=5, hidden=(8,)), MTPLoss(),
+                                optimizer=partial(torch.optim.Adam, lr=1e-3), raster_size=32)
+    assert model.head.mlp[0].in_features == 160 + 3
+    out = model(torch.zeros(2, 3, 32, 32, dtype=torch.uint8), torch.zeros(2, 3))
+    assert out["traj"].shape == (2, 2, 5, 2)
+
+
+def test_backbone_kwargs_reach_the_backbone(tmp_path):
+    from mtp.run.builders import build_model
+
+    cfg = compose("train", ["debug=tiny", "backbone.width=8", f"paths.run_dir={tmp_path}"])
+    model = build_model(cfg)
+    assert model.backbone.num_features == 32 and model.head.mlp[0].in_features == 32 + 3
+
+
+def test_timm_backbone_head_width():
+    timm = pytest.importorskip("timm", reason="timm is optional (pip install -e '.[timm]'); "
+                                              "test_head_is_sized_by_the_pooled_width_not_num_features covers the rule")
+    b = create_backbone("timm/mobilenetv3_small_100", in_chans=3)
+    assert b.num_features != pooled_width(b) == b(torch.rand(1, 3, 64, 64)).shape[1]
+    assert timm.__version__

@@ -1,0 +1,215 @@
+"""Configs compose the way users type them: every option of every config group composes and builds
+its objects, a loss registered from a test alone shows up in Table I, and imports point one way."""
+import ast
+import graphlib
+from pathlib import Path
+
+import pytest
+import torch
+from conftest import ROOT, compose, sample_data, train_cfg
+
+CONF = ROOT / "conf"
+GROUPS = sorted(str(p.parent.relative_to(CONF)) for p in CONF.glob("**/*.yaml") if p.parent != CONF
+                and p.parent.name != "hydra")
+
+
+def options(group: str) -> list[str]:
+    """The options of a group: its yaml files, without the shared bases (``_*.yaml``)."""
+    return sorted(p.stem for p in (CONF / group).glob("*.yaml") if not p.stem.startswith("_"))
+
+
+CASES = [(g, o) for g in sorted(set(GROUPS)) for o in options(g)]
+
+
+def build_all(cfg, tmp_path):
+    """Every object a run of ``cfg`` builds, as train.py would (no fitting, nothing precomputed)."""
+    from mtp.run.builders import build_baseline, build_metrics, build_model, build_trainer, dataset_spec, instantiate
+
+    spec = dataset_spec(cfg)
+    assert spec.hash() and spec.raster.context().size == cfg.raster.size
+    source = instantiate(cfg.data.source)
+    assert source.scene_ids()
+    metrics = build_metrics(cfg.metrics, cfg)
+    assert "trajectory" in metrics
+    if cfg.get("baseline") is not None:
+        model = build_baseline(cfg.baseline)
+        out = model(None, torch.tensor([[10.0, 0.0, 0.0]]))
+    else:
+        model = build_model(cfg)
+        S, C = cfg.raster.size, cfg.raster.channels
+        with torch.no_grad():
+            out = model.eval()(torch.zeros(1, C, S, S, dtype=torch.uint8), torch.zeros(1, 3))
+        assert out["traj"].shape == (1, cfg.modes, cfg.horizon, 2)
+    assert out["logits"].shape[1] == (1 if cfg.get("baseline") is not None else cfg.modes)
+    # GPU presets (experiment=paper: all devices) are built for two CPU processes here
+    devices = {"devices": 2} if cfg.trainer.devices == -1 else {}
+    return build_trainer(cfg, accelerator="cpu", **devices)
+
+
+@pytest.mark.parametrize("group,option", CASES, ids=[f"{g}={o}" for g, o in CASES])
+def test_every_option_of_every_group_composes_and_builds(group, option, tmp_path):
+    """One composition per option, on the tiny preset where the option leaves room for it."""
+    over = [f"{group}={option}", f"paths.run_dir={tmp_path}", f"paths.data_dir={tmp_path}/data"]
+    if group == "loss/distance":
+        over = ["loss=mtp"] + over
+    if group not in ("backbone", "experiment", "debug", "raster"):
+        over.append("debug=tiny")
+    if group == "data" and option == "av2":
+        over.append(f"data.root={sample_data('av2-forecasting')}")
+    if group == "trainer" and option == "ddp":
+        over.append("trainer.devices=2")
+    cfg = compose("train", over)
+    # Options that need an optional package are refused with a clear error where it is missing.
+    optional = {("logger", "tensorboard"): ("tensorboard", ModuleNotFoundError, "tensorboard"),
+                ("backbone", "timm"): ("timm", ValueError, r"timm/ backbones need timm \(pip install -e '.\[timm\]'\)")}
+    if (group, option) in optional:
+        package, error, message = optional[group, option]
+        try:
+            __import__(package)
+        except ImportError:
+            with pytest.raises(error, match=message):
+                build_all(cfg, tmp_path)
+            return
+    trainer = build_all(cfg, tmp_path)
+    if group == "callbacks":
+        assert {type(c).__name__ for c in trainer.callbacks} >= {"ModelCheckpoint", "LearningRateMonitor"}
+
+
+@pytest.mark.parametrize("config_name", ["eval", "precompute", "render_examples"])
+def test_the_other_entry_configs_compose(config_name, tmp_path):
+    from mtp.run.builders import dataset_spec
+
+    over = [f"paths.run_dir={tmp_path}"] + (["baseline=ukf"] if config_name == "eval" else [])
+    cfg = compose(config_name, over)
+    assert dataset_spec(cfg).hash()
+
+
+# --- a loss added from this file alone shows up in Table I ----------------------------------------
+
+from mtp.models.losses import Loss  # noqa: E402
+
+
+class HalfADELoss(Loss):
+    """A made-up loss: CE to the closest mode + half its ADE."""
+
+    outputs = ("traj", "logits")
+
+    def forward(self, pred, future, mask=None):
+        from mtp.geometry import ade_per_mode
+
+        ade = ade_per_mode(pred["traj"], future, mask)
+        best = ade.argmin(dim=1)
+        ce = torch.nn.functional.cross_entropy(pred["logits"], best)
+        return {"loss": ce + 0.5 * ade.gather(1, best[:, None]).mean(), "best_mode": best}
+
+
+def test_a_new_loss_needs_a_class_and_a_config_and_shows_up_in_table_1(tmp_path, shared_data_dir):
+    from hydra.core.config_store import ConfigStore
+
+    from mtp.evaluation.tables import table1, table2
+    from mtp.reporting.report import write_report
+    from mtp.run.train import train
+
+    # the config a user would write as conf/loss/half_ade.yaml
+    ConfigStore.instance().store(group="loss", name="half_ade",
+                                 node={"_target_": f"{__name__}.HalfADELoss", "label": "HalfADE"})
+    run = tmp_path / "sweep" / "half_ade"
+    result = train(train_cfg(run, shared_data_dir, "loss=half_ade", "modes=2", "trainer.max_steps=2",
+                             "trainer.limit_val_batches=1", "logger=none", "test_after_fit=true"))
+    assert result["complete"] and result["test"]["ade"] > 0
+    import json
+
+    res = json.loads((run / "metrics.json").read_text())
+    assert res["model"]["label"] == "HalfADE M=2" and res["model"]["loss"].endswith("HalfADELoss")
+    assert "| HalfADE M=2 |" in table1([(res["model"]["label"], res)])
+    assert "| HalfADE M=2 |" in table2([(res["model"]["label"], res)])
+    md = write_report(tmp_path / "sweep", tmp_path / "report", figures=False).read_text()
+    assert "| HalfADE M=2 |" in md.split("## Table I")[1].split("## Table II")[0]
+
+
+def test_a_loss_that_asks_for_an_output_the_head_lacks_is_refused():
+    class Wants(Loss):
+        outputs = ("traj", "logits", "heatmap")
+
+    with pytest.raises(ValueError, match=r"Wants.outputs: the head has no \['heatmap'\]"):
+        Wants()
+
+
+# --- a metric added from this file alone: one class plus one config line ---------------------------
+
+from torchmetrics import Metric  # noqa: E402
+
+
+class EndSpread(Metric):
+    """Mean distance (m) between the end points of the most and least probable modes."""
+
+    def __init__(self):
+        super().__init__()
+        self.add_state("total", torch.zeros((), dtype=torch.float64), dist_reduce_fx="sum")
+        self.add_state("count", torch.zeros((), dtype=torch.float64), dist_reduce_fx="sum")
+
+    def update(self, traj, logits):
+        order = logits.argsort(dim=1)
+        b = torch.arange(len(traj))
+        self.total += torch.linalg.vector_norm(traj[b, order[:, -1], -1] - traj[b, order[:, 0], -1], dim=-1).sum()
+        self.count += len(traj)
+
+    def compute(self):
+        return self.total / self.count
+
+
+def test_a_new_metric_is_a_class_and_one_config_line(tmp_path, shared_data_dir, tiny_ckpt):
+    from conftest import eval_cfg
+
+    from mtp.run.evaluate import evaluate
+
+    line = f"+metrics.metrics.end_spread={{_target_: {__name__}.EndSpread}}"
+    out = evaluate(eval_cfg(tmp_path / "e", shared_data_dir, f"ckpt_path={tiny_ckpt}", line))
+    assert out["results"]["end_spread"] == out["metrics"]["end_spread"] > 0       # in metrics.json and the summary
+    assert "trajectory" in out["results"] and out["metrics"]["ade"] > 0             # the others still there
+
+
+# --- imports point one way -------------------------------------------------------------------------
+
+LAYERS = ["geometry", "data", "metrics", "models", "evaluation", "run", "reporting", "cli"]   # bottom to top
+
+
+def _imports(path: Path, module: str, is_pkg: bool) -> set[str]:
+    out = set()
+    for node in ast.walk(ast.parse(path.read_text())):
+        if isinstance(node, ast.Import):
+            out.update(a.name for a in node.names)
+        elif isinstance(node, ast.ImportFrom):
+            if node.level:
+                base = module.split(".")[: len(module.split(".")) - node.level + (1 if is_pkg else 0)]
+                name = ".".join(base + ([node.module] if node.module else []))
+            else:
+                name = node.module or ""
+            out.add(name)
+            out.update(f"{name}.{a.name}" for a in node.names)
+    return {m for m in out if m.startswith("mtp")}
+
+
+def _graph() -> dict[str, set[str]]:
+    src = ROOT / "src"
+    files = {".".join(p.relative_to(src).with_suffix("").parts).removesuffix(".__init__"): p
+             for p in (src / "mtp").rglob("*.py")}
+    graph = {}
+    for name, path in files.items():
+        deps = set()
+        for imp in _imports(path, name, path.name == "__init__.py"):
+            while imp and imp not in files:
+                imp = imp.rpartition(".")[0]
+            if imp and imp != name:
+                deps.add(imp)
+        graph[name] = deps
+    return graph
+
+
+def test_no_import_cycle_and_layers_point_down():
+    graph = _graph()
+    graphlib.TopologicalSorter(graph).prepare()    # raises CycleError on any cycle between modules
+    layer = lambda m: LAYERS.index(m.split(".")[1]) if m.count(".") else -1  # noqa: E731  (mtp itself: below all)
+    upward = sorted(f"{a} -> {b}" for a, deps in graph.items() for b in deps if layer(b) > layer(a))
+    assert not upward, upward
+    assert {m.split(".")[1] for m in graph if m.count(".")} <= set(LAYERS)    # every subpackage has a layer
