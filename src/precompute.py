@@ -1,4 +1,5 @@
-"""Render every sample once into shards: python src/precompute.py [data=av2 data.root=<dir>] [raster=cpu]"""
+"""Render every sample once into shards: python src/precompute.py [data=av2 data.root=<dir>] [raster=cpu]
+[verify=true: check every shard and repair what is bad] [overwrite=true: rebuild]"""
 from omegaconf import DictConfig
 
 from mtp.cli import entry
@@ -16,6 +17,14 @@ def main(cfg: DictConfig) -> None:
         print(f"  {split:5s} {c['samples']:7d} samples from {c['scenes']:4d} scenes  maneuvers {c['maneuvers']}")
     if m["bytes_per_sample"]:
         print(f"  {m['bytes_per_sample'] / 1024:.1f} KiB per sample ({m['config']['codec']})")
+    if m.get("skipped_scenes"):
+        print(f"  {len(m['skipped_scenes'])} scenes skipped (manifest.json: skipped_scenes), e.g. "
+              f"{next(iter(m['skipped_scenes'].items()))}")
+    if m.get("dropped"):
+        print(f"  dropped: {m['dropped']}")
+    if "verified" in m:
+        v = m["verified"]
+        print(f"  verified {v['shards']} shards: {len(v['re_rendered'])} re-rendered {' '.join(v['re_rendered'])}")
 
 
 if __name__ == "__main__":

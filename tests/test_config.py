@@ -114,8 +114,10 @@ def test_a_new_loss_needs_a_class_and_a_config_and_shows_up_in_table_1(tmp_path,
     ConfigStore.instance().store(group="loss", name="half_ade",
                                  node={"_target_": f"{__name__}.HalfADELoss", "label": "HalfADE"})
     run = tmp_path / "sweep" / "half_ade"
+    # a checkpoint may build only mtp's classes unless the run trusts more (docs/RELIABILITY.md)
     result = train(train_cfg(run, shared_data_dir, "loss=half_ade", "modes=2", "trainer.max_steps=2",
-                             "trainer.limit_val_batches=1", "logger=none", "test_after_fit=true"))
+                             "trainer.limit_val_batches=1", "logger=none", "test_after_fit=true",
+                             f"trusted_targets=[{__name__}.]"))
     assert result["complete"] and result["test"]["ade"] > 0
     import json
 

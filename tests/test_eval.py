@@ -56,10 +56,14 @@ def test_baselines_run_through_the_same_path(tmp_path, shared_data_dir, baseline
 
 
 def test_ukf_uses_the_turn_rate(tmp_path, shared_data_dir):
-    """On turns the CTRA model must beat constant velocity (it knows the heading-change rate)."""
-    res = {b: evaluate(eval_cfg(tmp_path / b, shared_data_dir, f"baseline={b}", *DEBUG)) for b in ("ukf", "cv")}
-    turns = lambda r: r["results"]["trajectory"]["errors"]["selected"]["left"]["displacement"]["at_1s"]  # noqa: E731
-    assert turns(res["ukf"]) < turns(res["cv"])
+    """On turns the CTRA model must beat constant velocity (it knows the heading-change rate); on the
+    train split of the debug world, its largest (26 left and 31 right turns)."""
+    res = {b: evaluate(eval_cfg(tmp_path / b, shared_data_dir, f"baseline={b}", "split=train", *DEBUG))
+           for b in ("ukf", "cv")}
+    at_1s = lambda r, m: r["results"]["trajectory"]["errors"]["selected"][m]["displacement"]["at_1s"]  # noqa: E731
+    for turn in ("left", "right"):
+        assert res["ukf"]["results"]["trajectory"]["slices"][turn]["samples"] >= 20
+        assert at_1s(res["ukf"], turn) < at_1s(res["cv"], turn)
 
 
 def test_eval_cli_errors(tmp_path, tiny_ckpt):
@@ -82,7 +86,8 @@ def test_train_with_a_baseline_evaluates_it(tmp_path, shared_data_dir):
 def test_av2_checkpoint_and_baseline_cli(tmp_path, av2_dir, tiny_ckpt):
     """The real AV2 files: a synthetic-trained checkpoint and the UKF baseline, by command line."""
     common = [f"paths.output_dir={tmp_path}", f"paths.data_dir={tmp_path}/data", "data=av2", f"data.root={av2_dir}",
-              "split=train", "evaluation.num_workers=0", "workers=1", "evaluation.progress=false"]
+              "split=train", "data.split.ratios=[1,0,0]", "evaluation.num_workers=0", "workers=1",
+              "evaluation.progress=false"]   # the 4 sample scenarios all in train
     r = cli("eval.py", f"ckpt_path={tiny_ckpt}", f"hydra.run.dir={tmp_path}/ckpt", *common)
     assert r.returncode == 0, r.stderr[-2000:]
     m = json.loads((tmp_path / "ckpt" / "metrics.json").read_text())

@@ -124,7 +124,7 @@ def test_lane_following_trains_and_evaluates_as_a_table_row(tmp_path, shared_dat
 
     # the same checkpoint on real AV2 maps (their lanes have successors); the fallback is CV here
     av2 = evaluate(eval_cfg(tmp_path / "real" / "av2", shared_data_dir, f"ckpt_path={result['last_checkpoint']}", "data=av2",
-                            f"data.root={av2_dir}", "split=train"))
+                            f"data.root={av2_dir}", "split=train", "data.split.ratios=[1,0,0]"))
     assert av2["dataset"]["name"] == "av2" and av2["model"]["fallback"] == "CV"
     assert av2["lane_following"]["with_candidates"] > 0
     assert av2["lane_following"]["with_candidates"] + av2["lane_following"]["without_candidates"] == av2["samples"]

@@ -13,14 +13,19 @@ from mtp.data.store import SCHEMA_VERSION, Shard, read_manifest
 from mtp.run.builders import dataset_spec, ensure_dataset, shard_dir
 
 
-def test_split_by_scene_3_1_1():
-    ids = [f"s{i:03d}" for i in range(50)]
+def test_split_by_scene_3_1_1_by_a_stable_hash():
+    ids = [f"s{i:04d}" for i in range(2000)]
     splits = assign_splits(ids, (3, 1, 1), seed=0)
-    counts = {s: list(splits.values()).count(s) for s in ("train", "val", "test")}
-    assert counts == {"train": 30, "val": 10, "test": 10}
+    share = {s: list(splits.values()).count(s) / len(ids) for s in ("train", "val", "test")}
+    assert abs(share["train"] - 0.6) < 0.03 and abs(share["val"] - 0.2) < 0.03 and abs(share["test"] - 0.2) < 0.03
     assert assign_splits(ids, (3, 1, 1), seed=0) == splits
-    official = assign_splits(ids, (3, 1, 1), 0, official={"s000": "test", "s001": "train"})
-    assert official["s000"] == "test" and official["s001"] == "train"
+    # a scene's split depends on its id alone: missing scenes move no other scene
+    fewer = assign_splits(ids[::3], (3, 1, 1), seed=0)
+    assert all(splits[sid] == split for sid, split in fewer.items())
+    assert assign_splits(ids, (3, 1, 1), seed=1) != splits                 # the split seed reshuffles
+    assert set(assign_splits(ids, (1, 0, 0), seed=0).values()) == {"train"}
+    official = assign_splits(ids, (3, 1, 1), 0, official={"s0000": "test", "s0001": "train"})
+    assert official["s0000"] == "test" and official["s0001"] == "train"
     with pytest.raises(ValueError, match="ratios"):
         assign_splits(ids, (1, 1))
 

@@ -1,5 +1,6 @@
 # What every data config shares (data/synthetic.yaml and data/av2.yaml build on it; not a data
-# option by itself). Sample cutting, splitting, the shard store and the loader.
+# option by itself). Sample cutting, splitting, validation, the shard store and the loader.
+max_scenes: null        # the first N scene ids of the source (any source); null: all
 samples:
   history_steps: 10     # 1 s of past positions
   horizon: ${horizon}
@@ -15,6 +16,12 @@ split:
   ratios: [3, 1, 1]     # train : val : test, by scene
   seed: 0
   official: false       # true: a source's own split folders keep their split
+validation:             # what a source read is checked for (mtp.data.validate), per scene
+  max_abs_coord_m: 1.0e8  # map and track coordinates
+  max_speed_mps: 100.0    # track velocities and the speed between consecutive positions
+  on_error: skip_scene    # skip_scene (counted in the manifest) | drop (the bad lane / polygon / track)
+strict: false           # any skipped scene is an error (the tests' debug data sets true)
+max_failed_fraction: 0.05   # more skipped scenes than this share of the scenes found is an error
 lanes: null             # lane-following rasters: mtp.data.lanes.LaneConfig settings (experiment=lane_following)
 store:
   codec: zlib           # raw | zlib | png (all lossless)

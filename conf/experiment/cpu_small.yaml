@@ -8,8 +8,7 @@ defaults:
   - override /backbone: mobilenetv2_050
   - override /trainer: cpu
 data:
-  source:
-    num_scenes: 60
+  max_scenes: 60          # of any source (the synthetic world's first 60)
   loader:
     batch_size: 32
     num_workers: 2

@@ -1,5 +1,5 @@
 csv:
-  _target_: lightning.pytorch.loggers.CSVLogger
+  _target_: mtp.run.csv_log.CSVLogger   # Lightning's, continuing metrics.csv on resume
   save_dir: ${paths.run_dir}
   name: ""
   version: ""

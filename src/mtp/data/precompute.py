@@ -1,10 +1,19 @@
 """Render every sample of a source once and write shards plus a manifest.
 
 Scenes are split 3:1:1 (configurable) into train/val/test **by scene**, so neighbouring
-timesteps of one scene never straddle splits. Each shard holds the samples of a fixed
-group of scenes of one split; shard ``k`` of a split always holds the same scenes, so a run
-killed at any point and started again skips the shards already on disk (each one was
-renamed into place whole) and ends with the same content as an uninterrupted run.
+timesteps of one scene never straddle splits, and each scene's split depends on its id alone (a
+stable hash, :func:`assign_splits`): a scene missing from the folder moves no other scene. Each
+shard holds the samples of a fixed group of scenes of one split; shard ``k`` of a split always
+holds the same scenes, so a run killed at any point and started again keeps the shards already on
+disk that pass their checksums (each one was renamed into place whole) and ends with the same
+content as an uninterrupted run.
+
+A scene that fails (unreadable, or refused by :mod:`mtp.data.validate`) is skipped with a one-line
+reason and counted in the manifest (``skipped_scenes``, ``dropped``); the rest is finished.
+:func:`check_failures` then decides whether that is an error (``data.strict``,
+``data.max_failed_fraction``). ``verify=True`` re-checks every shard byte by byte against its
+checksums (and a corrupt or missing manifest against the shards) and re-renders exactly the bad or
+missing shards.
 """
 from __future__ import annotations
 
@@ -22,9 +31,10 @@ import numpy as np
 
 from mtp.data.lanes import LaneConfig, LaneGraph, candidate_paths, follow_costs
 from mtp.data.raster import RasterConfig, SceneRasterizer
-from mtp.data.samples import MANEUVER_NAMES, SampleConfig, cut_samples
+from mtp.data.samples import MANEUVER_NAMES, SampleConfig, cut_samples, sample_fields
 from mtp.data.store import (SCHEMA_VERSION, Shard, ShardError, atomic_write_json, encode_raster, read_manifest,
                             write_shard)
+from mtp.data.validate import ValidatedSource, ValidationConfig
 
 log = logging.getLogger(__name__)
 SPLITS = ("train", "val", "test")
@@ -32,6 +42,10 @@ SPLITS = ("train", "val", "test")
 
 class ManifestMismatch(ValueError):
     pass
+
+
+class DatasetErrors(ValueError):
+    """More scenes failed than the run allows (``data.strict``, ``data.max_failed_fraction``)."""
 
 
 @dataclass(frozen=True)
@@ -46,15 +60,24 @@ class DatasetSpec:
     codec: str = "zlib"
     scenes_per_shard: int = 2
     lanes: dict | None = None  # mtp.data.lanes.LaneConfig settings, for lane-following rasters
+    max_scenes: int | None = None  # the first N scene ids of the source (any source), None = all
+    validation: ValidationConfig = ValidationConfig()
 
     @classmethod
     def from_config(cls, data: dict, raster: dict) -> "DatasetSpec":
         """From the plain (resolved) ``data`` and ``raster`` config nodes."""
         samples = dict(data["samples"], actor_types=tuple(data["samples"]["actor_types"]))
         raster = dict(raster, actor_position=tuple(raster["actor_position"]))
+        max_scenes = data.get("max_scenes")
+        if max_scenes is not None and int(max_scenes) < 1:
+            raise ValueError(f"data.max_scenes must be >= 1 or null, got {max_scenes}")
+        if int(data["store"]["scenes_per_shard"]) < 1:
+            raise ValueError(f"data.store.scenes_per_shard must be >= 1, got {data['store']['scenes_per_shard']}")
         return cls(name=data["name"], source=data["source"], samples=SampleConfig(**samples),
                    raster=RasterConfig(**raster), split=data["split"], codec=data["store"]["codec"],
-                   scenes_per_shard=int(data["store"]["scenes_per_shard"]), lanes=data.get("lanes"))
+                   scenes_per_shard=int(data["store"]["scenes_per_shard"]), lanes=data.get("lanes"),
+                   max_scenes=None if max_scenes is None else int(max_scenes),
+                   validation=ValidationConfig(**(data.get("validation") or {})))
 
     def to_dict(self) -> dict:
         d = asdict(self)
@@ -68,12 +91,24 @@ class DatasetSpec:
         return Path(root) / f"{self.name}-{self.hash()}"
 
 
+def _unit_hash(seed: int, scene_id: str) -> float:
+    """A number in [0, 1) that depends on (seed, scene id) alone."""
+    digest = hashlib.sha256(f"{seed}/{scene_id}".encode()).digest()
+    return int.from_bytes(digest[:8], "big") / 2 ** 64
+
+
 def assign_splits(scene_ids: list[str], ratios=(3, 1, 1), seed: int = 0,
                   official: dict[str, str | None] | None = None) -> dict[str, str]:
-    """scene id -> split. ``official`` (id -> split or None) wins where it names one; the rest
-    are shuffled with ``seed`` and cut by the ratios (largest-remainder rounding)."""
+    """scene id -> split. ``official`` (id -> split or None) wins where it names one. Every other
+    scene goes by a stable hash of ``(seed, id)``: h in [0, 1) falls in train below 3/5, in val
+    below 4/5, else in test (for ratios 3:1:1), so a scene's split never depends on which other
+    scenes exist — a missing scene moves no other — and the shares approach the ratios (on 60
+    scenes they are within a few scenes of them)."""
+    r = np.asarray(ratios, float)
+    if r.shape != (3,) or (r < 0).any() or r.sum() <= 0:
+        raise ValueError(f"data.split.ratios must be three non-negative numbers, got {list(ratios)}")
+    bounds = np.cumsum(r / r.sum())
     out = {}
-    rest = []
     for sid in sorted(scene_ids):
         split = (official or {}).get(sid)
         if split is not None:
@@ -81,18 +116,7 @@ def assign_splits(scene_ids: list[str], ratios=(3, 1, 1), seed: int = 0,
                 raise ValueError(f"scene {sid}: official split '{split}' is not one of {SPLITS}")
             out[sid] = split
         else:
-            rest.append(sid)
-    r = np.asarray(ratios, float)
-    if r.shape != (3,) or (r < 0).any() or r.sum() <= 0:
-        raise ValueError(f"data.split.ratios must be three non-negative numbers, got {list(ratios)}")
-    exact = r / r.sum() * len(rest)
-    counts = np.floor(exact).astype(int)
-    for i in np.argsort(-(exact - counts), kind="stable")[: len(rest) - counts.sum()]:
-        counts[i] += 1
-    order = np.random.default_rng(seed).permutation(len(rest))
-    bounds = np.cumsum(counts)
-    for rank, idx in enumerate(order):
-        out[rest[idx]] = SPLITS[int(np.searchsorted(bounds, rank, side="right"))]
+            out[sid] = SPLITS[min(int(np.searchsorted(bounds, _unit_hash(seed, sid), side="right")), 2)]
     return out
 
 
@@ -113,22 +137,43 @@ def plan(scene_splits: dict[str, str], scenes_per_shard: int) -> list[ShardJob]:
 
 
 def render_scene(scene, samples: SampleConfig, raster: RasterConfig, codec: str, lanes: dict | None = None):
-    """Samples of one scene and their encoded (C, S, S) rasters. Lane-following rasters
-    (``raster.followed_lane``) keep the samples that followed a candidate lane and draw it."""
+    """Samples of one scene, their encoded (C, S, S) rasters and the samples dropped by reason.
+    Lane-following rasters (``raster.followed_lane``) keep the samples that followed a candidate
+    lane and draw it (the others count as ``no_followed_lane``)."""
     fields = cut_samples(scene, samples)
-    paths = None
+    paths, dropped = None, {}
     if raster.followed_lane != "none":
+        n = len(fields["t"])
         fields, paths = followed_lanes(scene, fields, samples.horizon, LaneConfig(**(lanes or {})))
+        if n - len(fields["t"]):
+            dropped["no_followed_lane"] = n - len(fields["t"])
     rasterizer = SceneRasterizer(scene, raster)
     buf = np.zeros((raster.size, raster.size, raster.channels), np.uint8)
     blobs = [encode_raster(rasterizer.render(int(i), int(t), buf, None if paths is None else paths[k])
                            .transpose(2, 0, 1), codec)
              for k, (i, t) in enumerate(zip(fields["track_index"], fields["t"]))]
+    _add_ids(fields, scene.id, [scene.tracks.ids[i] for i in fields["track_index"]])
+    return fields, blobs, dropped
+
+
+def _add_ids(fields: dict, scene_id: str, track_ids: list[str]) -> None:
     k = len(fields["t"])
-    fields["scene_id"] = np.array([scene.id] * k, dtype=f"<U{max(len(scene.id), 1)}")
-    ids = [scene.tracks.ids[i] for i in fields["track_index"]]
-    fields["track_id"] = np.array(ids, dtype=f"<U{max([len(x) for x in ids] + [1])}")
-    return fields, blobs
+    fields["scene_id"] = np.array([scene_id] * k, dtype=f"<U{max(len(scene_id), 1)}")
+    fields["track_id"] = np.array(track_ids, dtype=f"<U{max([len(x) for x in track_ids] + [1])}")
+
+
+def _empty_fields(spec: DatasetSpec) -> dict:
+    """The fields of a shard without samples (every scene of it skipped)."""
+    out = {k: np.zeros((0, *shape), dtype) for k, (dtype, shape) in sample_fields(spec.samples).items()}
+    if spec.raster.followed_lane != "none":
+        out["lane_candidates"], out["lane_probability"] = np.zeros(0, np.int8), np.zeros(0, np.float32)
+    _add_ids(out, "", [])
+    return out
+
+
+def _one_line(e: BaseException) -> str:
+    text = " ".join(str(e).split())
+    return f"{type(e).__name__}: {text}" if text else type(e).__name__
 
 
 def _run_job(args) -> dict:
@@ -136,16 +181,27 @@ def _run_job(args) -> dict:
 
     cv2.setNumThreads(1)  # the pool already uses every core
     source, spec, out_dir, job = args
-    parts, blobs, no_future = [], [], []
+    source = ValidatedSource(source, spec.validation)
+    parts, blobs, no_future, skipped, dropped, issues = [], [], [], {}, {}, {}
     for sid in job.scene_ids:
-        scene = source.load(sid)
+        try:
+            scene = source.load(sid)
+            fields, b, lost = render_scene(scene, spec.samples, spec.raster, spec.codec, spec.lanes)
+        except Exception as e:  # one bad scene must not kill a run of thousands: skipped, counted, said
+            skipped[sid] = _one_line(e)
+            continue
         if scene.meta.get("has_future") is False:
             no_future.append(sid)
-        fields, b = render_scene(scene, spec.samples, spec.raster, spec.codec, spec.lanes)
+        if source.last_report["issues"]:
+            issues[sid] = source.last_report["issues"][:5]
+        for k, v in {**lost, **{f"{name} (data.validation)": n for name, n in source.last_report["dropped"].items()}
+                     }.items():
+            dropped[k] = dropped.get(k, 0) + v
         parts.append(fields)
         blobs += b
-    merged = {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
-    info = {"split": job.split, "scenes": list(job.scene_ids), "scenes_without_future": no_future}
+    merged = {k: np.concatenate([p[k] for p in parts]) for k in parts[0]} if parts else _empty_fields(spec)
+    info = {"split": job.split, "scenes": list(job.scene_ids), "scenes_without_future": no_future,
+            "skipped_scenes": skipped, "dropped": dropped, "issues": issues, "config_hash": spec.hash()}
     merged["info"] = np.array(json.dumps(info))
     write_shard(Path(out_dir) / job.file, blobs, merged, spec.codec,
                 (spec.raster.channels, spec.raster.size, spec.raster.size))
@@ -176,12 +232,17 @@ def followed_lanes(scene, fields: dict, horizon: int, cfg: LaneConfig):
     return out, paths
 
 
-def summarize(path: Path) -> dict:
+def summarize(path: Path, verify: bool = False) -> dict:
+    """The manifest entry of one shard; ``verify`` also checks every raster's bytes against its CRC."""
     shard = Shard(path)
+    if verify:
+        shard.verify()
     info = shard.info
     counts = np.bincount(shard.fields["maneuver"].astype(int), minlength=3)
     return {"file": path.name, "split": info["split"], "samples": len(shard), "bytes": path.stat().st_size,
             "scenes": info["scenes"], "scenes_without_future": info["scenes_without_future"],
+            "skipped_scenes": info.get("skipped_scenes", {}), "dropped": info.get("dropped", {}),
+            "issues": info.get("issues", {}), "config_hash": info.get("config_hash"),
             "maneuvers": dict(zip(MANEUVER_NAMES, counts.tolist()))}
 
 
@@ -190,35 +251,62 @@ def _totals(shards: list[dict]) -> dict:
     for split in SPLITS:
         rows = [s for s in shards if s["split"] == split]
         samples = sum(s["samples"] for s in rows)
-        out[split] = {"samples": samples, "scenes": sum(len(s["scenes"]) for s in rows),
+        out[split] = {"samples": samples, "scenes": sum(len(s["scenes"]) - len(s["skipped_scenes"]) for s in rows),
+                      "skipped_scenes": sum(len(s["skipped_scenes"]) for s in rows),
                       "scenes_without_future": sorted(x for s in rows for x in s["scenes_without_future"]),
                       "bytes": sum(s["bytes"] for s in rows),
                       "maneuvers": {m: sum(s["maneuvers"][m] for s in rows) for m in MANEUVER_NAMES}}
     return out
 
 
+def _existing(out_dir: Path, job: ShardJob, spec: DatasetSpec) -> dict | None:
+    """The summary of a shard already on disk if every byte passes its CRC and it was made with
+    this config for this job's scenes, else None (the file is removed)."""
+    path = out_dir / job.file
+    if not path.exists():
+        return None
+    try:
+        summary = summarize(path, verify=True)
+        if summary["config_hash"] != spec.hash() or tuple(summary["scenes"]) != job.scene_ids:
+            raise ShardError(f"{path}: made with another config or for other scenes")
+        return summary
+    except ShardError as e:
+        log.warning("re-rendering %s: %s", path, e)
+        path.unlink()
+        return None
+
+
 def precompute(source, spec: DatasetSpec, out_dir: Path, workers: int = 2, overwrite: bool = False,
-               progress: bool = True) -> dict:
-    """Make (or finish) the dataset in ``out_dir``; returns the manifest."""
+               progress: bool = True, verify: bool = False) -> dict:
+    """Make (or finish, or with ``verify`` check and repair) the dataset in ``out_dir``; returns the
+    manifest. ``overwrite`` deletes the folder first and rebuilds it. Shards kept from an earlier
+    run always pass their checksums (every raster's, when finishing an interrupted run or verifying)."""
     from tqdm import tqdm
 
     out_dir = Path(out_dir)
     wanted = spec.hash()
-    manifest = read_manifest(out_dir)
-    if manifest is not None and manifest.get("config_hash") != wanted:
-        if not overwrite:
-            raise ManifestMismatch(
-                f"{out_dir}/manifest.json was made with another config (hash {manifest.get('config_hash')}, "
-                f"this config {wanted}); use another folder or pass overwrite=true to replace it")
+    if overwrite and out_dir.exists():
         shutil.rmtree(out_dir)
+    try:
+        manifest = read_manifest(out_dir)
+    except ShardError:
+        if not verify:
+            raise
+        log.warning("%s/manifest.json is corrupt: rebuilding it from the shards", out_dir)
         manifest = None
-    if manifest is not None and manifest.get("complete"):
+    if manifest is not None and manifest.get("config_hash") != wanted:
+        raise ManifestMismatch(
+            f"{out_dir}/manifest.json was made with another config (hash {manifest.get('config_hash')}, "
+            f"this config {wanted}); use another folder or pass overwrite=true to replace it")
+    if manifest is not None and manifest.get("complete") and not verify:
         return manifest
     out_dir.mkdir(parents=True, exist_ok=True)
     for tmp in out_dir.glob(".*.tmp-*"):  # left by a killed run; never read
         tmp.unlink()
 
-    ids = source.scene_ids()
+    found = source.scene_ids()
+    ids = found[:spec.max_scenes] if spec.max_scenes else found
+    from_source = {sid: why for sid, why in source.skipped().items()}
     official = {s: source.official_split(s) for s in ids} if spec.split.get("official") else None
     splits = assign_splits(ids, spec.split.get("ratios", (3, 1, 1)), spec.split.get("seed", 0), official)
     jobs = plan(splits, spec.scenes_per_shard)
@@ -226,16 +314,19 @@ def precompute(source, spec: DatasetSpec, out_dir: Path, workers: int = 2, overw
             "scene_splits": splits, "shard_files": [j.file for j in jobs]}
     atomic_write_json(out_dir / "manifest.json", {**base, "complete": False})
 
+    # Whatever is on disk: checked byte by byte against its CRCs when finishing an interrupted run or verifying.
+    recorded = {s["file"]: s for s in (manifest or {}).get("shards", [])}
     done, todo = {}, []
-    for job in jobs:
-        path = out_dir / job.file
-        if path.exists():
-            try:
-                done[job.file] = summarize(path)
-                continue
-            except ShardError as e:  # cannot happen through rename, but a disk can fail
-                log.warning("re-rendering %s: %s", path, e)
-        todo.append(job)
+    with tqdm(total=len(jobs), desc=f"check {spec.name}", unit="shard", disable=not progress or not jobs) as bar:
+        for job in jobs:
+            summary = _existing(out_dir, job, spec)
+            if summary is None:
+                todo.append(job)
+            else:
+                done[job.file] = summary
+                if job.file in recorded and {k: recorded[job.file].get(k) for k in summary} != summary:
+                    log.warning("%s: the manifest's entry did not match the shard; corrected", job.file)
+            bar.update()
     start = time.time()
     with tqdm(total=len(jobs), initial=len(done), desc=f"precompute {spec.name}", unit="shard",
               disable=not progress) as bar:
@@ -253,11 +344,27 @@ def precompute(source, spec: DatasetSpec, out_dir: Path, workers: int = 2, overw
     shards = [done[j.file] for j in jobs]
     totals = _totals(shards)
     n = sum(t["samples"] for t in totals.values())
+    skipped = {**from_source, **{sid: why for s in shards for sid, why in s["skipped_scenes"].items()}}
+    dropped: dict[str, int] = {}
+    for s in shards:
+        for k, v in s["dropped"].items():
+            dropped[k] = dropped.get(k, 0) + v
     manifest = {**base, "complete": True, "shards": shards, "splits": totals,
+                "scenes": {"found": len(found) + len(from_source), "asked": len(ids),
+                           "used": len(ids) - sum(len(s["skipped_scenes"]) for s in shards), "skipped": len(skipped)},
+                "skipped_scenes": skipped, "dropped": dropped,
                 "raster_shape": [spec.raster.channels, spec.raster.size, spec.raster.size],
                 "bytes_per_sample": (sum(t["bytes"] for t in totals.values()) / n) if n else None,
                 "seconds": round(time.time() - start, 1)}
+    if verify:
+        manifest["verified"] = {"shards": len(jobs), "re_rendered": sorted(j.file for j in todo)}
+        log.info("verified %d shards of %s: %d re-rendered (%s)", len(jobs), out_dir, len(todo),
+                 ", ".join(j.file for j in todo) or "none")
     atomic_write_json(out_dir / "manifest.json", manifest)
+    for sid, why in list(skipped.items())[:20]:
+        log.warning("skipped scene %s: %s", sid, why)
+    if len(skipped) > 20:
+        log.warning("... and %d more skipped scenes (manifest.json: skipped_scenes)", len(skipped) - 20)
     no_future = [s for t in totals.values() for s in t["scenes_without_future"]]
     if no_future:
         log.info("%d scenes have no future (e.g. AV2 test split) and gave no samples: %s", len(no_future),
@@ -265,18 +372,36 @@ def precompute(source, spec: DatasetSpec, out_dir: Path, workers: int = 2, overw
     return manifest
 
 
+def check_failures(manifest: dict, shard_dir: Path, strict: bool, max_failed_fraction: float) -> None:
+    """Raise :class:`DatasetErrors` when scenes were skipped and ``strict``, or when more than
+    ``max_failed_fraction`` of the scenes found were."""
+    skipped = manifest.get("skipped_scenes") or {}
+    if not skipped:
+        return
+    found = max(int((manifest.get("scenes") or {}).get("found", len(skipped))), 1)
+    share = len(skipped) / found
+    if strict or share > max_failed_fraction:
+        first = "; ".join(f"{sid}: {why}" for sid, why in list(skipped.items())[:3])
+        rule = "data.strict=true" if strict else f"more than data.max_failed_fraction={max_failed_fraction:g}"
+        raise DatasetErrors(f"{shard_dir}: {len(skipped)} of {found} scenes were skipped ({rule}): {first}"
+                            f"{' …' if len(skipped) > 3 else ''} (all in manifest.json: skipped_scenes)")
+
+
 def ensure(spec: DatasetSpec, out_dir: Path, make_source, workers: int = 2, overwrite: bool = False,
-           progress: bool = True) -> dict:
+           progress: bool = True, verify: bool = False, strict: bool = False, max_failed_fraction: float = 0.05) -> dict:
     """The manifest of a complete dataset for ``spec`` in ``out_dir``, precomputing it (with the
-    source ``make_source()`` builds) unless it is already there. Runs of a parallel sweep that need
-    the same shards wait on a file lock beside the folder, so the shards are made once."""
+    source ``make_source()`` builds) unless it is already there (``verify``: checked and repaired,
+    ``overwrite``: rebuilt). Runs of a parallel sweep that need the same shards wait on a file lock
+    beside the folder, so the shards are made once. Skipped scenes are an error under ``strict`` or
+    beyond ``max_failed_fraction`` (:func:`check_failures`), every time the dataset is asked for."""
     out_dir = Path(out_dir)
     out_dir.parent.mkdir(parents=True, exist_ok=True)
     with open(out_dir.parent / f".{out_dir.name}.lock", "w") as lock:
         fcntl.flock(lock, fcntl.LOCK_EX)
-        manifest = read_manifest(out_dir)
+        manifest = None if (verify or overwrite) else read_manifest(out_dir)
         if manifest is None or not manifest.get("complete") or manifest.get("config_hash") != spec.hash():
-            log.info("precomputing %s into %s", spec.name, out_dir)
+            log.info("%s %s into %s", "verifying" if verify else "precomputing", spec.name, out_dir)
             manifest = precompute(make_source(), spec, out_dir, workers=workers, overwrite=overwrite,
-                                  progress=progress)
+                                  progress=progress, verify=verify)
+    check_failures(manifest, out_dir, strict, max_failed_fraction)
     return manifest

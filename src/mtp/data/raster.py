@@ -89,6 +89,9 @@ class RenderContext:
             raise ValueError(f"raster.size must be >= 8 px, got {size}")
         if resolution <= 0:
             raise ValueError(f"raster.resolution must be > 0 m/px, got {resolution}")
+        if len(actor_position) != 2 or not all(0.0 <= float(a) <= 1.0 for a in actor_position):
+            raise ValueError(f"raster.actor_position must be two fractions of the raster size in [0, 1] "
+                             f"(column, row), got {list(actor_position)}")
         self.size, self.resolution = int(size), float(resolution)
         self.u0, self.v0 = actor_position[0] * self.size, actor_position[1] * self.size
         r = 1.0 / self.resolution
@@ -123,6 +126,7 @@ class RasterConfig:
         if self.followed_lane not in FOLLOWED_LANE_MODES:
             raise ValueError(f"raster.followed_lane must be one of {'|'.join(FOLLOWED_LANE_MODES)}, "
                              f"got '{self.followed_lane}'")
+        self.context()   # size, resolution and actor_position checked when the config is built
         want = 4 if self.followed_lane == "channel" else 3
         if self.channels != want:
             raise ValueError(f"raster.channels must be {want} with raster.followed_lane={self.followed_lane} "
@@ -159,6 +163,7 @@ class SceneRasterizer:
         self.valid = tr.valid
         # Largest distance a box edge can lie from its centre at t within the drawn history.
         step = np.linalg.norm(np.diff(tr.position, axis=1), axis=-1)
+        step = step[tr.valid[:, 1:] & tr.valid[:, :-1]]           # between valid steps only
         fastest = float(np.nanmax(step, initial=0.0)) if step.size else 0.0
         reach_m = fastest * cfg.history_stride * (cfg.history_frames - 1) + 0.5 * float(
             np.linalg.norm(tr.size, axis=1).max(initial=0.0))

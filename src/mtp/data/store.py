@@ -27,7 +27,8 @@ import numpy as np
 
 MAGIC = b"MTPSHRD1"
 FOOTER = struct.Struct("<QQI8s")
-SCHEMA_VERSION = 2  # 2: maneuver_probs refer to the horizon (see mtp.data.samples)
+SCHEMA_VERSION = 3  # 2: maneuver_probs refer to the horizon (mtp.data.samples); 3: splits by scene-id hash,
+                    # skipped scenes and dropped samples counted (mtp.data.precompute)
 CODECS = ("raw", "zlib", "png")
 
 
@@ -161,6 +162,19 @@ class Shard:
         except (zlib.error, ValueError, cv2.error) as e:
             raise ShardError(f"{self.path}: cannot decode raster {i} ({e})") from e
 
+    def verify(self) -> None:
+        """Check every raster's bytes against its CRC (no decoding); ShardError names the first bad one."""
+        start, end = int(self.offsets[0]), int(self.offsets[-1])
+        fd = self._handle()
+        data = os.pread(fd, end - start, start)
+        if len(data) != end - start:
+            raise ShardError(f"{self.path}: truncated raster data")
+        view = memoryview(data)
+        for i in range(len(self)):
+            a, b = int(self.offsets[i]) - start, int(self.offsets[i + 1]) - start
+            if zlib.crc32(view[a:b]) != int(self.crc[i]):
+                raise ShardError(f"{self.path}: corrupt raster {i} (checksum mismatch)")
+
     def close(self):
         if self._fd is not None and self._pid == os.getpid():
             os.close(self._fd)
@@ -174,4 +188,6 @@ def read_manifest(shard_dir: Path) -> dict | None:
     try:
         return json.loads(path.read_text())
     except json.JSONDecodeError as e:
-        raise ShardError(f"{path}: corrupt manifest ({e}); precompute again with overwrite=true") from e
+        raise ShardError(f"{path}: corrupt manifest ({e}); repair the dataset with `python src/precompute.py "
+                         f"verify=true` and the data/raster settings that made it (it rebuilds the manifest from "
+                         f"the shards and re-renders only what is bad)") from e

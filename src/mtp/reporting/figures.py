@@ -15,7 +15,6 @@ from pathlib import Path
 import cv2
 import numpy as np
 import torch
-from hydra.utils import instantiate
 
 from mtp.data.datamodule import MTPDataModule
 from mtp.data.lanes import LaneConfig, LaneGraph, candidate_paths, path_turn
@@ -25,7 +24,7 @@ from mtp.evaluation.plots import plot_calibration
 from mtp.models.lane_following import LaneFollowingPredictor
 from mtp.reporting.runs import report_settings
 from mtp.reporting.viz import draw_trajectory, grid, write_png
-from mtp.run.builders import dataset_spec, load_model
+from mtp.run.builders import build_source, dataset_spec, load_model
 
 GT_RGB, PRED_RGB = (40, 200, 60), (60, 140, 255)
 
@@ -72,7 +71,7 @@ def _turn_choice(ds, res: dict, lanes=None, within_m: float = 30.0):
     the choice is inside the raster); None if there is none."""
     lanes = lanes or LaneConfig()
     f = _fields(ds, "scene_id", "track_index", "t", "state")
-    source, scene, graph = instantiate(res["config"]["data"]["source"]), None, None
+    source, scene, graph = build_source(res["config"]["data"], where=f"{res['shard_dir']} run config"), None, None
     for n in np.flatnonzero(f["state"][:, 0] > 3.0):
         if scene is None or scene.id != f["scene_id"][n]:
             scene = source.load(str(f["scene_id"][n]))

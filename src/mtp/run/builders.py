@@ -1,7 +1,8 @@
 """Every factory: from a composed config (or a checkpoint) to the objects a run uses.
 
 - :func:`build_model` (``instantiate(cfg.model)``, with the run config attached) and :func:`load_model`
-  (checkpoint -> model and its run config): the only two ways a model is made.
+  (checkpoint -> model and its run config, read as data and allow-listed by
+  :mod:`mtp.run.checkpoints`): the only two ways a model is made.
 - :func:`dataset_spec`, :func:`shard_dir`, :func:`ensure_dataset`, :func:`build_datamodule`: the data.
 - :func:`build_trainer`: Lightning's Trainer with the configured loggers and callbacks.
 - :func:`build_baseline`, :func:`build_fallback`: predictors that need no training.
@@ -23,11 +24,9 @@ from torchmetrics import MetricCollection
 
 from mtp.data.datamodule import MTPDataModule
 from mtp.data.precompute import DatasetSpec, ensure
+from mtp.data.validate import ValidatedSource, ValidationConfig
 from mtp.models.baselines import BASELINES, create_baseline
-
-
-class CheckpointMismatch(ValueError):
-    """A checkpoint and the data or model it is combined with do not fit (raster, horizon)."""
+from mtp.run.checkpoints import CheckpointMismatch, check_targets, load_checkpoint
 
 
 def instantiate(node, **kwargs):
@@ -67,20 +66,10 @@ def build_model(cfg: DictConfig, config: dict | None = None):
     return model
 
 
-def load_checkpoint(path) -> tuple[dict, DictConfig]:
-    """(checkpoint dict, its saved run config)."""
-    path = Path(path)
-    if not path.is_file():
-        raise FileNotFoundError(f"ckpt_path: no checkpoint at '{path}'")
-    ckpt = torch.load(path, map_location="cpu", weights_only=False)
-    if not isinstance(ckpt, dict) or not ckpt.get("mtp_config"):
-        raise ValueError(f"ckpt_path: '{path}' is not an mtp checkpoint (no saved run config)")
-    return ckpt, OmegaConf.create(ckpt["mtp_config"])
-
-
-def load_model(path) -> tuple[torch.nn.Module, DictConfig]:
-    """(model in eval mode with the checkpoint's weights, the run config it was trained with)."""
-    ckpt, saved = load_checkpoint(path)
+def load_model(path, trusted=()) -> tuple[torch.nn.Module, DictConfig]:
+    """(model in eval mode with the checkpoint's weights, the run config it was trained with).
+    ``trusted``: ``_target_`` prefixes besides mtp's that the checkpoint's config may build."""
+    ckpt, saved = load_checkpoint(path, trusted)
     return model_from_checkpoint(ckpt, saved), saved
 
 
@@ -96,13 +85,13 @@ def build_baseline(node: DictConfig) -> torch.nn.Module:
     return instantiate(node)
 
 
-def build_fallback(spec: str, run: DictConfig) -> tuple[torch.nn.Module, str]:
+def build_fallback(spec: str, run: DictConfig, trusted=()) -> tuple[torch.nn.Module, str]:
     """The predictor for lane-following actors without a candidate lane: ``cv`` / ``ukf`` or an
     MTP checkpoint trained on ``run``'s raster setup (the LF raster without its lane layer) and
     horizon. Returns it with its label."""
     if spec in BASELINES:
         return create_baseline(spec, int(run.horizon)), spec.upper()
-    model, saved = load_model(spec)
+    model, saved = load_model(spec, trusted)
     want, have = plain(run.raster), plain(saved.raster)
     if have != want or int(saved.horizon) != int(run.horizon):
         raise CheckpointMismatch(f"lane_fallback: '{spec}' was trained with raster {have} and horizon {saved.horizon}; "
@@ -126,6 +115,15 @@ def dataset_spec(cfg: DictConfig) -> DatasetSpec:
     return DatasetSpec.from_config(plain(cfg.data), plain(cfg.raster))
 
 
+def build_source(data, trusted=(), where: str = "data.source") -> ValidatedSource:
+    """The scene source of a data config (a ``DictConfig`` or a plain dict read from a run's saved
+    config), its scenes validated as precompute validated them. A config read from disk may only
+    name mtp's classes (:func:`mtp.run.checkpoints.check_targets`)."""
+    node = plain(data) if isinstance(data, DictConfig) else data
+    check_targets({"source": node["source"]}, where, trusted)
+    return ValidatedSource(instantiate(node["source"]), ValidationConfig(**(node.get("validation") or {})))
+
+
 def shard_dir(cfg: DictConfig) -> Path:
     """``data.store.dir`` if set, else ``<paths.data_dir>/shards/<data.name>-<config hash>``."""
     if cfg.data.store.get("dir"):
@@ -137,7 +135,8 @@ def ensure_dataset(cfg: DictConfig, progress: bool = True) -> Path:
     """Precompute the shards for ``cfg`` unless a complete set is already on disk; returns their folder."""
     out = shard_dir(cfg)
     ensure(dataset_spec(cfg), out, lambda: instantiate(cfg.data.source), workers=int(cfg.get("workers", 2)),
-           overwrite=bool(cfg.get("overwrite", False)), progress=progress)
+           overwrite=bool(cfg.get("overwrite", False)), progress=progress, verify=bool(cfg.get("verify", False)),
+           strict=bool(cfg.data.get("strict", False)), max_failed_fraction=float(cfg.data.get("max_failed_fraction", 0.05)))
     return out
 
 

@@ -22,8 +22,8 @@ from mtp.data.store import read_manifest
 from mtp.evaluation import evaluate_model
 from mtp.models.lane_following import LaneFollowingModel
 from mtp.run.builders import (CheckpointMismatch, build_baseline, build_datamodule, build_fallback, build_metrics,
-                              dataset_spec, ensure_dataset, instantiate, load_checkpoint, model_from_checkpoint, plain,
-                              run_config)
+                              build_source, dataset_spec, ensure_dataset, load_checkpoint, model_from_checkpoint,
+                              plain, run_config)
 
 log = logging.getLogger(__name__)
 
@@ -49,7 +49,7 @@ def evaluate_checkpoint(ckpt_path, cfg: DictConfig, out_dir: Path, data: DictCon
     (another data config, interpolated against the checkpoint's horizon) or ``shards`` (a
     precomputed folder whose raster config must match) swap the data. ``cfg`` gives
     ``evaluation``, ``metrics``, ``paths``, ``workers`` and ``overwrite``."""
-    ckpt, saved = load_checkpoint(ckpt_path)
+    ckpt, saved = load_checkpoint(ckpt_path, cfg.get("trusted_targets") or ())
     model = model_from_checkpoint(ckpt, saved)
     run = _eval_run(saved, cfg, data, shards)
     info = {"kind": "checkpoint", "target": saved.model._target_, "modes": int(saved.modes),
@@ -99,7 +99,8 @@ def _lane_following(model, saved: DictConfig, run: DictConfig, cfg: DictConfig):
     with open_dict(run):
         run.raster.followed_lane, run.raster.channels = "none", 3   # RGB; channel mode drew the lane as a 4th
         run.data.lanes = None
-    fallback, label = build_fallback(str(cfg.evaluation.get("lane_fallback") or "cv"), run)
+    fallback, label = build_fallback(str(cfg.evaluation.get("lane_fallback") or "cv"), run,
+                                     cfg.get("trusted_targets") or ())
     wrapper = LaneFollowingModel(model, fallback, lane_raster, lanes, fallback_label=label)
     return wrapper, run, {"kind": "lane_following", "modes": wrapper.modes, "fallback": label,
                           "max_candidates": lanes.max_candidates}
@@ -139,7 +140,7 @@ def _evaluate(model, run: DictConfig, info: dict, cfg: DictConfig, out_dir: Path
     datamodule.setup()
     if lane_following:
         base = datamodule.datasets[split]
-        datamodule.datasets[split] = model.dataset(base, instantiate(run.data.source))
+        datamodule.datasets[split] = model.dataset(base, build_source(run.data, cfg.get("trusted_targets") or ()))
         # every sample brings up to K candidate rasters: keep the rasters per batch near batch_size
         datamodule.eval_batch_size = max(1, int(settings.batch_size) // info["max_candidates"])
     metrics = build_metrics(cfg.metrics, run)

@@ -1,6 +1,8 @@
 """Training orchestration: check the config, precompute if needed, fit, test the checkpoint."""
 from __future__ import annotations
 
+import csv
+import io
 import json
 import logging
 from pathlib import Path
@@ -8,15 +10,19 @@ from pathlib import Path
 import lightning as L
 from omegaconf import DictConfig
 
-from mtp.data.store import atomic_write_json
-from mtp.run.builders import build_baseline, build_datamodule, build_model, build_trainer, ensure_dataset, run_config
+from mtp.data.store import atomic_write_json, atomic_write_text, read_manifest
+from mtp.run.builders import (build_baseline, build_datamodule, build_metrics, build_model, build_trainer, dataset_spec,
+                              ensure_dataset, instantiate, run_config)
+from mtp.run.checkpoints import CheckpointMismatch, check_targets, config_differences, read_checkpoint
 from mtp.run.evaluate import evaluate_baseline, evaluate_checkpoint
 
 log = logging.getLogger(__name__)
 
 
 def check_config(cfg: DictConfig) -> None:
-    """Impossible settings fail here with the field's name, before anything heavy starts."""
+    """Impossible settings fail here with the field's name, before anything heavy starts: the
+    values below, and everything the data, raster, loss and metric constructors check (they are
+    built once here, which costs milliseconds)."""
     if not isinstance(cfg.modes, int) or cfg.modes < 1:
         raise ValueError(f"modes must be an integer >= 1 (modes=1 is STP), got {cfg.modes}")
     if not isinstance(cfg.horizon, int) or cfg.horizon < 1:
@@ -26,10 +32,15 @@ def check_config(cfg: DictConfig) -> None:
     for key in ("batch_size", "num_workers"):
         if cfg.data.loader[key] < (1 if key == "batch_size" else 0):
             raise ValueError(f"data.loader.{key} is {cfg.data.loader[key]}")
-    if cfg.get("ckpt_path") and not Path(cfg.ckpt_path).is_file():
-        raise FileNotFoundError(f"ckpt_path: no checkpoint at '{cfg.ckpt_path}'")
     if not cfg.get("label"):
         raise ValueError("label: every run needs a row label (set by loss/method configs, or label=<name>)")
+    dataset_spec(cfg)                      # samples, raster (sizes, actor_position, followed lane), store
+    instantiate(cfg.data.source)           # the source's own settings (a dataset folder must exist)
+    build_metrics(cfg.metrics, cfg)
+    if cfg.get("baseline") is not None:
+        build_baseline(cfg.baseline)
+    else:
+        instantiate(cfg.loss)              # e.g. loss.distance.threshold_deg
 
 
 class RunSummary(L.Callback):
@@ -79,7 +90,11 @@ def train(cfg: DictConfig) -> dict:
     if done is not None:
         log.info("%s already holds this finished run; skipping it", run_dir)
         return done
+    resume = resume_point(cfg, run_dir) if cfg.get("baseline") is None else None
     L.seed_everything(cfg.seed, workers=True)
+    # The model before the data: a config error surfaces before minutes of precompute. Precompute
+    # draws nothing from the seeded generators, so the weights are the same either way.
+    model = build_model(cfg, run_config(cfg)) if cfg.get("baseline") is None else None
     shards = ensure_dataset(cfg)
     summary = run_dir / "train_metrics.json"
     if cfg.get("baseline") is not None:
@@ -87,7 +102,7 @@ def train(cfg: DictConfig) -> dict:
         result = {"metrics": {}, "global_step": 0, "best_checkpoint": None, "last_checkpoint": None,
                   "shard_dir": str(shards), "seed": cfg.seed, "test": test["metrics"]}
     else:
-        result = _fit(cfg, shards, summary)
+        result = _fit(cfg, model, shards, summary, resume)
         if cfg.get("test_after_fit"):
             ckpt = result["best_checkpoint"] or result["last_checkpoint"]
             result["test"] = evaluate_checkpoint(ckpt, cfg, run_dir)["metrics"]
@@ -96,18 +111,79 @@ def train(cfg: DictConfig) -> dict:
     return result
 
 
-def _fit(cfg: DictConfig, shards: Path, summary: Path) -> dict:
-    datamodule = build_datamodule(cfg, shards)
-    model = build_model(cfg, run_config(cfg))
+def _check_splits(shards: Path) -> None:
+    """Training needs samples in train and val: a dataset without them is an error, not a run."""
+    splits = read_manifest(shards)["splits"]
+    empty = [s for s in ("train", "val") if splits[s]["samples"] == 0]
+    if empty:
+        counts = ", ".join(f"{s} {c['samples']} samples from {c['scenes']} scenes" for s, c in splits.items())
+        raise ValueError(f"{shards}: the {' and '.join(empty)} split{'s' if len(empty) > 1 else ''} of this dataset "
+                         f"hold no samples ({counts}); check data.samples (e.g. a horizon longer than the "
+                         f"dataset's future) and the manifest's skipped_scenes")
+
+
+def resume_point(cfg: DictConfig, run_dir: Path) -> tuple[str, int, bool] | None:
+    """(checkpoint, its step, whether it is this folder's own interrupted ``last.ckpt``) to resume
+    from — ``ckpt_path``, else the run folder's ``checkpoints/last.ckpt`` — or None; read and checked
+    (:func:`check_resume`) before anything heavy starts."""
+    interrupted = run_dir / "checkpoints" / "last.ckpt"
     ckpt_path = cfg.get("ckpt_path")
-    interrupted = summary.parent / "checkpoints" / "last.ckpt"
-    if ckpt_path is None and interrupted.is_file():
-        log.info("resuming the interrupted run in %s from %s", summary.parent, interrupted)
+    auto = ckpt_path is None and interrupted.is_file()
+    if auto:
         ckpt_path = str(interrupted)
+    if not ckpt_path:
+        return None
+    return str(ckpt_path), check_resume(Path(ckpt_path), cfg, auto), auto
+
+
+def check_resume(ckpt_path: Path, cfg: DictConfig, interrupted: bool) -> int:
+    """Refuse to resume from a checkpoint that cannot be read or was trained with another model or
+    data config; returns its global step."""
+    try:
+        ckpt = read_checkpoint(ckpt_path)
+    except ValueError as e:
+        if interrupted:   # the run folder's own last.ckpt, e.g. cut short by a full disk
+            raise ValueError(f"{e}; this run folder's last checkpoint is unusable: delete it (or the whole folder) to "
+                             f"start the run afresh, or pass ckpt_path=<another checkpoint>") from None
+        raise
+    check_targets(ckpt["mtp_config"], str(ckpt_path), cfg.get("trusted_targets") or ())
+    diff = config_differences(ckpt["mtp_config"], run_config(cfg))
+    if diff:
+        raise CheckpointMismatch(f"{ckpt_path}: cannot resume, it was trained with another config: {'; '.join(diff)} "
+                                 f"(start in another run folder, or set these back)")
+    return int(ckpt.get("global_step", 0))
+
+
+def _fit(cfg: DictConfig, model, shards: Path, summary: Path, resume) -> dict:
+    _check_splits(shards)
+    datamodule = build_datamodule(cfg, shards)
+    ckpt_path, step, auto = resume if resume is not None else (None, 0, False)
+    if auto:   # the CSV log of this folder continues; rows after the checkpoint are logged again
+        log.info("resuming the interrupted run in %s from %s (step %d)", summary.parent, ckpt_path, step)
+        _trim_csv(summary.parent / "metrics.csv", step)
+    else:      # a fresh run in this folder: an old log is not its own
+        (summary.parent / "metrics.csv").unlink(missing_ok=True)
     summary.unlink(missing_ok=True)  # a resumed run in the same directory must not read the old one
     trainer = build_trainer(cfg)
     trainer.callbacks.append(RunSummary(summary, shard_dir=str(shards), seed=cfg.seed))
-    trainer.fit(model, datamodule, ckpt_path=ckpt_path)
+    trainer.fit(model, datamodule, ckpt_path=ckpt_path, weights_only=True)
     result = json.loads(summary.read_text())
     log.info("training done: %s", json.dumps(result["metrics"]))
     return result
+
+
+
+def _trim_csv(path: Path, step: int) -> None:
+    """Keep the rows of ``metrics.csv`` logged up to ``step`` (the checkpoint resumed from)."""
+    if not path.is_file():
+        return
+    with open(path, newline="") as f:
+        reader = csv.DictReader(f)
+        fields = reader.fieldnames
+        rows = [r for r in reader if not r.get("step") or int(float(r["step"])) <= step]
+    if fields:
+        buf = io.StringIO()
+        writer = csv.DictWriter(buf, fieldnames=fields, lineterminator="\n")
+        writer.writeheader()
+        writer.writerows(rows)
+        atomic_write_text(path, buf.getvalue())

@@ -116,12 +116,17 @@ class AV2Source(SceneSource):
         if not self.root.is_dir():
             raise FileNotFoundError(f"data.source.root: AV2 folder '{self.root}' does not exist")
         self._dirs: dict[str, tuple[Path, str | None]] = {}
+        self._skipped: dict[str, str] = {}
         official = [s for s in splits if (self.root / s).is_dir()]
         bases = [(self.root / s, s) for s in official] or [(self.root, None)]
         for base, split in bases:
-            for d in sorted(p for p in base.iterdir() if p.is_dir()):
-                if (d / f"scenario_{d.name}.parquet").exists():
+            for d in sorted(p for p in base.iterdir() if p.is_dir() and not p.name.startswith(".")):
+                missing = [f for f in (f"scenario_{d.name}.parquet", f"log_map_archive_{d.name}.json")
+                           if not (d / f).is_file()]
+                if not missing:
                     self._dirs[d.name] = (d, split)
+                else:
+                    self._skipped[d.name] = f"{d}: no {' and no '.join(missing)}"
         if not self._dirs:
             raise FileNotFoundError(
                 f"data.source.root: no AV2 scenarios under '{self.root}' (expected <split>/<id>/scenario_<id>.parquet "
@@ -129,6 +134,9 @@ class AV2Source(SceneSource):
 
     def scene_ids(self) -> list[str]:
         return sorted(self._dirs)
+
+    def skipped(self) -> dict[str, str]:
+        return dict(self._skipped)
 
     def official_split(self, scene_id: str) -> str | None:
         return self._dirs[scene_id][1]

@@ -25,6 +25,11 @@ class SceneSource(ABC):
     def load(self, scene_id: str) -> Scene:
         """One scene in the world frame (see :mod:`mtp.data.scene`)."""
 
+    def skipped(self) -> dict[str, str]:
+        """Scenes the source found on disk but cannot offer (e.g. a scenario folder without its
+        parquet), with why; precompute counts them in the manifest (``skipped_scenes``)."""
+        return {}
+
     def official_split(self, scene_id: str) -> str | None:
         """``train`` / ``val`` / ``test`` where the dataset's own layout assigns the scene a split
         (kept with ``data.split.official=true``); None to let precompute split it 3:1:1."""
