@@ -141,6 +141,35 @@ def test_resuming_with_another_model_or_raster_is_refused(tmp_path, shared_data_
                         "logger=none"))
 
 
+class CrashAt(__import__("lightning").Callback):
+    """Dies like a killed process would: an exception in the middle of step ``step``."""
+
+    def __init__(self, step: int):
+        self.step = step
+
+    def on_train_batch_start(self, trainer, pl_module, batch, batch_idx):
+        if trainer.global_step == self.step:
+            raise RuntimeError("simulated crash")
+
+
+def test_resume_mid_epoch_is_exact(tmp_path, shared_data_dir):
+    """Crashed after 6 of an epoch's batches and resumed, a run ends with the weights of one that
+    never stopped (the loader skips what was trained on; benchmarks/fault_drill.py does it with kill -9)."""
+    # validating every 3 steps gives the checkpoint callback its val/ade to save on
+    common = ["trainer.limit_val_batches=1", "trainer.val_check_interval=3",
+              "+callbacks.checkpoint.every_n_train_steps=3", "logger=none", "trainer.max_steps=10"]
+    train(train_cfg(tmp_path / "straight", shared_data_dir, *common))
+    with pytest.raises(RuntimeError, match="simulated crash"):
+        train(train_cfg(tmp_path / "crashed", shared_data_dir, *common,
+                        f"+callbacks.crash={{_target_: {__name__}.CrashAt, step: 7}}"))
+    mid = torch.load(tmp_path / "crashed" / "checkpoints" / "last.ckpt", weights_only=True)
+    assert mid["global_step"] == 6 and mid["epoch"] == 0                      # the crash left a mid-epoch checkpoint
+    train(train_cfg(tmp_path / "crashed", shared_data_dir, *common))            # the same folder resumes at 6
+    a, b = (torch.load(tmp_path / d / "checkpoints" / "last.ckpt", weights_only=True) for d in ("straight", "crashed"))
+    assert a["global_step"] == b["global_step"] == 9          # the last checkpoint of both (every 3 steps)
+    assert all(torch.equal(a["state_dict"][k], b["state_dict"][k]) for k in a["state_dict"])
+
+
 def test_auto_resume_continues_the_csv_log(tmp_path, shared_data_dir):
     import csv
 

@@ -26,6 +26,10 @@ contiguous, equally long part (the remainder is dropped, so no sample repeats). 
 splits the fixed order into contiguous parts that differ by at most one sample, so every
 sample is seen exactly once across ranks. Trainers must therefore run with
 ``use_distributed_sampler=False`` (the ``trainer`` configs do).
+
+Resuming mid-epoch is exact: the training loader tells Lightning (``state_dict``) the epoch and
+how many of its batches were trained on, and a resumed run's loader skips those batches of that
+epoch's order, so the rest of the epoch sees exactly the batches an uninterrupted run would have.
 """
 from __future__ import annotations
 
@@ -102,9 +106,14 @@ class ShardBlockSampler(Sampler):
         self.sizes, self.shuffle, self.seed = np.asarray(sizes, np.int64), shuffle, seed
         self.rank, self.world, self.drop_last = rank, world_size, drop_last
         self.epoch = 0
+        self._resume: tuple[int, int] | None = None   # (epoch, samples of it already used)
 
     def set_epoch(self, epoch: int) -> None:
         self.epoch = epoch
+
+    def resume_at(self, epoch: int, samples: int) -> None:
+        """The next pass over ``epoch`` leaves out its first ``samples`` samples (already trained on)."""
+        self._resume = (int(epoch), int(samples))
 
     def _order(self) -> np.ndarray:
         starts = np.concatenate([[0], np.cumsum(self.sizes)])
@@ -122,13 +131,33 @@ class ShardBlockSampler(Sampler):
         return np.array_split(order, self.world)[self.rank]
 
     def __iter__(self):
-        return iter(self._part().tolist())
+        part = self._part()
+        if self._resume is not None and self._resume[0] == self.epoch:
+            part = part[self._resume[1]:]
+            self._resume = None
+        return iter(part.tolist())
 
     def __len__(self) -> int:
         total = int(self.sizes.sum())
         if self.drop_last:
             return total // self.world
         return total // self.world + (1 if self.rank < total % self.world else 0)
+
+
+class ResumableLoader(DataLoader):
+    """The training DataLoader, resumable mid-epoch (Lightning saves ``state_dict()`` in each
+    checkpoint and hands it to ``load_state_dict`` on resume). ``progress()`` gives the batches of
+    the current epoch trained on so far."""
+
+    def __init__(self, *args, progress=None, **kwargs):
+        super().__init__(*args, **kwargs)
+        self._progress = progress or (lambda: 0)
+
+    def state_dict(self) -> dict:
+        return {"epoch": int(self.sampler.epoch), "batches": int(self._progress())}
+
+    def load_state_dict(self, state: dict) -> None:
+        self.sampler.resume_at(state["epoch"], state["batches"] * self.batch_size)
 
 
 class MTPDataModule(L.LightningDataModule):
@@ -182,9 +211,18 @@ class MTPDataModule(L.LightningDataModule):
         rank, world = self._rank_world()
         sampler = ShardBlockSampler(ds.sizes, shuffle=train, seed=self.seed, rank=rank, world_size=world,
                                     drop_last=train)
-        return DataLoader(ds, batch_size=self.batch_size if train else self.eval_batch_size, sampler=sampler,
-                          num_workers=self.num_workers, collate_fn=collate, pin_memory=self.pin_memory,
-                          persistent_workers=self.persistent_workers, drop_last=train)
+        kwargs = dict(batch_size=self.batch_size if train else self.eval_batch_size, sampler=sampler,
+                      num_workers=self.num_workers, collate_fn=collate, pin_memory=self.pin_memory,
+                      persistent_workers=self.persistent_workers, drop_last=train)
+        if train:
+            return ResumableLoader(ds, progress=self._trained_batches, **kwargs)
+        return DataLoader(ds, **kwargs)
+
+    def _trained_batches(self) -> int:
+        """Batches of the current training epoch processed so far (Lightning's progress counter)."""
+        if self.trainer is None:
+            return 0
+        return int(self.trainer.fit_loop.epoch_loop.batch_progress.current.processed)
 
     def train_dataloader(self):
         return self.loader("train")

@@ -13,7 +13,7 @@ from omegaconf import DictConfig
 from mtp.data.store import atomic_write_json, atomic_write_text, read_manifest
 from mtp.run.builders import (build_baseline, build_datamodule, build_metrics, build_model, build_trainer, dataset_spec,
                               ensure_dataset, instantiate, run_config)
-from mtp.run.checkpoints import CheckpointMismatch, check_targets, config_differences, read_checkpoint
+from mtp.run.checkpoints import CheckpointMismatch, config_differences, read_checkpoint
 from mtp.run.evaluate import evaluate_baseline, evaluate_checkpoint
 
 log = logging.getLogger(__name__)
@@ -146,7 +146,8 @@ def check_resume(ckpt_path: Path, cfg: DictConfig, interrupted: bool) -> int:
             raise ValueError(f"{e}; this run folder's last checkpoint is unusable: delete it (or the whole folder) to "
                              f"start the run afresh, or pass ckpt_path=<another checkpoint>") from None
         raise
-    check_targets(ckpt["mtp_config"], str(ckpt_path), cfg.get("trusted_targets") or ())
+    # Nothing of the checkpoint's saved config is built on resume (the run's own config is): its
+    # weights and loop state are read as data, and the two configs are compared.
     diff = config_differences(ckpt["mtp_config"], run_config(cfg))
     if diff:
         raise CheckpointMismatch(f"{ckpt_path}: cannot resume, it was trained with another config: {'; '.join(diff)} "

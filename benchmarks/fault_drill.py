@@ -1,0 +1,206 @@
+"""Fault drill: kill -9 precompute and training at random moments, corrupt random bytes of random
+shards, then let the project find and repair the damage; prints a table.
+
+    python benchmarks/fault_drill.py [--kills 5] [--corruptions 5] [--train-kills 3] [--seed 0]
+
+Everything runs on the debug world (``debug=tiny`` / ``data=debug raster=debug``, 8 scenes, one
+scene per shard) in a temporary folder:
+
+1. precompute once cleanly: the reference shards;
+2. ``--kills`` times: start ``src/precompute.py`` afresh, ``kill -9`` it after a random share of its
+   clean run time, run it again, and compare every shard byte and the manifest with the reference;
+3. ``--corruptions`` times: copy the reference, damage it (a flipped byte inside a raster, a
+   truncated shard, a deleted shard, a manifest cut short, or a shard of zeros), run
+   ``precompute.py verify=true``, and compare with the reference;
+4. train once for 300 steps (checkpoint every 20) as the reference, then ``--train-kills`` times:
+   start the same run in a fresh folder, ``kill -9`` it after a random number of checkpoints, start the same
+   command again (it resumes from the folder's ``last.ckpt``), and compare the final step and
+   weights with the reference.
+
+"detected" counts faults the rerun noticed (an incomplete manifest, a bad checksum, a resume),
+"repaired" the runs whose result equals the reference, "samples lost" the samples missing from the
+repaired dataset.
+"""
+import argparse
+import json
+import os
+import random
+import shutil
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+PY = sys.executable
+SCENES = 8
+
+
+def precompute_cmd(out: Path, *extra: str) -> list[str]:
+    return [PY, str(ROOT / "src" / "precompute.py"), "data=debug", "raster=debug", f"data.source.num_scenes={SCENES}",
+            "data.store.scenes_per_shard=1", f"data.store.dir={out}", f"paths.data_dir={out.parent}", "workers=1",
+            f"hydra.run.dir={out.parent}/hydra-{out.name}-{time.time_ns()}", *extra]
+
+
+def content(out: Path) -> tuple[dict, dict]:
+    files = {p.name: p.read_bytes() for p in sorted(out.glob("*.shard"))}
+    m = json.loads((out / "manifest.json").read_text())
+    for k in ("seconds", "verified"):
+        m.pop(k, None)
+    return files, m
+
+
+def samples(out: Path) -> int:
+    return sum(c["samples"] for c in json.loads((out / "manifest.json").read_text())["splits"].values())
+
+
+def run(cmd, **kw) -> subprocess.CompletedProcess:
+    return subprocess.run(cmd, capture_output=True, text=True, **kw)
+
+
+def kill_within(cmd: list[str], seconds: float) -> bool:
+    """Start ``cmd`` and kill -9 it after ``seconds``; False if it had finished by then."""
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    time.sleep(seconds)
+    alive = proc.poll() is None
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    return alive
+
+
+def _complete(out: Path) -> bool:
+    m = out / "manifest.json"
+    return m.exists() and json.loads(m.read_text()).get("complete", False)
+
+
+def precompute_kills(tmp: Path, ref: Path, n: int, clean_s: float, rng: random.Random) -> dict:
+    detected = repaired = lost = 0
+    for i in range(n):
+        out = tmp / f"kill{i}"
+        share = rng.uniform(0.3, 0.95)   # the first ~third of a run is Python starting up
+        while not kill_within(precompute_cmd(out), share * clean_s) or _complete(out):
+            shutil.rmtree(out, ignore_errors=True)
+            share *= 0.8                 # it had finished: not a fault; try again earlier
+        r = run(precompute_cmd(out))
+        assert r.returncode == 0, r.stderr[-2000:]
+        detected += "precomputing" in r.stdout + r.stderr      # it saw the unfinished dataset and went on
+        repaired += content(out) == content(ref)
+        lost += samples(ref) - samples(out)
+    return {"fault": "kill -9 of precompute", "injected": n, "detected": detected, "repaired": repaired,
+            "samples lost": lost}
+
+
+def damage(out: Path, kind: str, rng: random.Random) -> None:
+    shards = sorted(out.glob("*.shard"))
+    shard = rng.choice(shards)
+    data = bytearray(shard.read_bytes())
+    if kind == "flipped raster byte":
+        i = rng.randrange(8, max(9, len(data) // 2))   # inside the raster region, which starts after the 8-byte magic
+        data[i] ^= 1 << rng.randrange(8)
+        shard.write_bytes(bytes(data))
+    elif kind == "truncated shard":
+        shard.write_bytes(bytes(data[: rng.randrange(1, len(data))]))
+    elif kind == "deleted shard":
+        shard.unlink()
+    elif kind == "manifest cut short":
+        m = (out / "manifest.json").read_bytes()
+        (out / "manifest.json").write_bytes(m[: rng.randrange(1, len(m))])
+    elif kind == "shard of zeros":
+        shard.write_bytes(bytes(len(data)))
+
+
+def corruptions(tmp: Path, ref: Path, n: int, rng: random.Random) -> list[dict]:
+    kinds = ["flipped raster byte", "truncated shard", "deleted shard", "manifest cut short", "shard of zeros"]
+    rows = {k: {"fault": k, "injected": 0, "detected": 0, "repaired": 0, "samples lost": 0} for k in kinds}
+    for i in range(n):
+        kind = kinds[i % len(kinds)]
+        out = tmp / f"bad{i}"
+        shutil.copytree(ref, out)
+        damage(out, kind, rng)
+        r = run(precompute_cmd(out, "verify=true"))
+        assert r.returncode == 0, r.stderr[-2000:]
+        verified = json.loads((out / "manifest.json").read_text()).get("verified", {})
+        row = rows[kind]
+        row["injected"] += 1
+        row["detected"] += bool(verified.get("re_rendered")) or kind == "manifest cut short"
+        row["repaired"] += content(out) == content(ref)
+        row["samples lost"] += samples(ref) - samples(out)
+    return [r for r in rows.values() if r["injected"]]
+
+
+STEPS, EVERY = 300, 20
+
+
+def train_cmd(run_dir: Path, data_dir: Path) -> list[str]:
+    return [PY, str(ROOT / "src" / "train.py"), "debug=tiny", f"data.source.num_scenes={SCENES}",
+            f"trainer.max_steps={STEPS}", "trainer.limit_val_batches=2",
+            f"+callbacks.checkpoint.every_n_train_steps={EVERY}", "logger=none", f"paths.data_dir={data_dir}",
+            f"hydra.run.dir={run_dir}"]
+
+
+def weights(run_dir: Path):
+    import torch
+
+    ckpt = torch.load(run_dir / "checkpoints" / "last.ckpt", weights_only=True)
+    return ckpt["global_step"], ckpt["state_dict"]
+
+
+def training_kills(tmp: Path, n: int, rng: random.Random) -> dict:
+    import torch
+
+    data = tmp / "train-data"
+    assert run(train_cmd(tmp / "train-ref", data)).returncode == 0
+    ref_step, ref = weights(tmp / "train-ref")
+    detected = exact = injected = 0
+    for i in range(n):
+        run_dir = tmp / f"train-kill{i}"
+        proc = subprocess.Popen(train_cmd(run_dir, data), stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        last = run_dir / "checkpoints" / "last.ckpt"
+        want, seen, stamp = rng.randint(1, STEPS // EVERY - 3), 0, None
+        while seen < want and proc.poll() is None:          # kill after a random number of checkpoints
+            if last.exists() and last.stat().st_mtime_ns != stamp:
+                stamp, seen = last.stat().st_mtime_ns, seen + 1
+            time.sleep(0.01)
+        time.sleep(rng.uniform(0.0, 0.3))                    # and somewhere between two of them
+        injected += proc.poll() is None
+        proc.send_signal(signal.SIGKILL)
+        proc.wait()
+        r = run(train_cmd(run_dir, data))
+        assert r.returncode == 0, r.stderr[-2000:]
+        detected += "resuming the interrupted run" in r.stdout + r.stderr
+        step, w = weights(run_dir)
+        exact += step == ref_step and all(torch.equal(w[k], ref[k]) for k in ref)
+    return {"fault": "kill -9 of training (resume)", "injected": injected, "detected": detected, "repaired": exact,
+            "samples lost": 0}
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--kills", type=int, default=5)
+    p.add_argument("--corruptions", type=int, default=5)
+    p.add_argument("--train-kills", type=int, default=3)
+    p.add_argument("--seed", type=int, default=0)
+    a = p.parse_args()
+    rng = random.Random(a.seed)
+    os.environ.setdefault("MTP_ROOT", str(ROOT))
+    start = time.perf_counter()
+    with tempfile.TemporaryDirectory() as t:
+        tmp = Path(t)
+        ref = tmp / "ref"
+        t0 = time.perf_counter()
+        assert run(precompute_cmd(ref)).returncode == 0
+        clean_s = time.perf_counter() - t0
+        rows = [precompute_kills(tmp, ref, a.kills, clean_s, rng)] if a.kills else []
+        rows += corruptions(tmp, ref, a.corruptions, rng) if a.corruptions else []
+        rows += [training_kills(tmp, a.train_kills, rng)] if a.train_kills else []
+    print("| fault | injected | detected | repaired | samples lost |\n|---|---:|---:|---:|---:|")
+    for r in rows:
+        print(f"| {r['fault']} | {r['injected']} | {r['detected']} | {r['repaired']} | {r['samples lost']} |")
+    print(f"\n{SCENES}-scene debug world, seed {a.seed}, {time.perf_counter() - start:.0f} s "
+          f"(clean precompute {clean_s:.1f} s)")
+
+
+if __name__ == "__main__":
+    main()
