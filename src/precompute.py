@@ -20,8 +20,9 @@ def main(cfg: DictConfig) -> None:
     if m.get("skipped_scenes"):
         print(f"  {len(m['skipped_scenes'])} scenes skipped (manifest.json: skipped_scenes), e.g. "
               f"{next(iter(m['skipped_scenes'].items()))}")
-    if m.get("dropped"):
-        print(f"  dropped: {m['dropped']}")
+    for key in ("dropped_samples", "dropped_elements"):
+        if m.get(key):
+            print(f"  {key.replace('_', ' ')}: {m[key]}")
     if "verified" in m:
         v = m["verified"]
         print(f"  verified {v['shards']} shards: {len(v['re_rendered'])} re-rendered {' '.join(v['re_rendered'])}")

@@ -233,3 +233,17 @@ def _off_lane_scene(scene):
     moved = copy.deepcopy(scene)
     moved.tracks.position[0] += 1e4
     return moved
+
+
+def test_samples_without_a_followed_lane_are_counted(synthetic_scene):
+    """Lane-following shards leave out the samples whose actor followed no candidate lane, and say how many."""
+    from mtp.data.precompute import render_scene
+    from mtp.data.raster import RasterConfig
+    from mtp.data.samples import SampleConfig, cut_samples
+
+    moved = _off_lane_scene(synthetic_scene)                  # actor 0 far from every lane
+    samples, raster = SampleConfig(), RasterConfig(size=32, resolution=60 / 32, followed_lane="overlay")
+    off_lane = int((cut_samples(moved, samples)["track_index"] == 0).sum())
+    fields, blobs, dropped = render_scene(moved, samples, raster, "zlib")
+    assert off_lane > 0 and dropped["no_followed_lane"] >= off_lane and len(blobs) == len(fields["t"])
+    assert not (fields["track_index"] == 0).any()

@@ -238,7 +238,7 @@ def test_a_nan_lane_point_skips_its_scene_counted_and_never_hangs(tmp_path):
     _, drop = _spec(tmp_path, **{"data.validation.on_error": "drop"})
     with deadline(120):
         m = precompute(world, drop, tmp_path / "dropped", workers=1, progress=False)
-    assert not m["skipped_scenes"] and m["dropped"] == {"lanes (data.validation)": 1}
+    assert not m["skipped_scenes"] and m["dropped_elements"] == {"lanes": 1} and m["dropped_samples"] == {}
 
 
 @pytest.mark.parametrize("what,message", [

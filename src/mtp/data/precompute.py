@@ -9,7 +9,8 @@ disk that pass their checksums (each one was renamed into place whole) and ends 
 content as an uninterrupted run.
 
 A scene that fails (unreadable, or refused by :mod:`mtp.data.validate`) is skipped with a one-line
-reason and counted in the manifest (``skipped_scenes``, ``dropped``); the rest is finished.
+reason and counted in the manifest (``skipped_scenes``; what validation removed, ``dropped_elements``;
+samples left out by reason, ``dropped_samples``); the rest is finished.
 :func:`check_failures` then decides whether that is an error (``data.strict``,
 ``data.max_failed_fraction``). ``verify=True`` re-checks every shard byte by byte against its
 checksums (and a corrupt or missing manifest against the shards) and re-renders exactly the bad or
@@ -182,7 +183,8 @@ def _run_job(args) -> dict:
     cv2.setNumThreads(1)  # the pool already uses every core
     source, spec, out_dir, job = args
     source = ValidatedSource(source, spec.validation)
-    parts, blobs, no_future, skipped, dropped, issues = [], [], [], {}, {}, {}
+    parts, blobs, no_future, skipped, issues = [], [], [], {}, {}
+    dropped: dict[str, dict[str, int]] = {"samples": {}, "elements": {}}
     for sid in job.scene_ids:
         try:
             scene = source.load(sid)
@@ -194,14 +196,15 @@ def _run_job(args) -> dict:
             no_future.append(sid)
         if source.last_report["issues"]:
             issues[sid] = source.last_report["issues"][:5]
-        for k, v in {**lost, **{f"{name} (data.validation)": n for name, n in source.last_report["dropped"].items()}
-                     }.items():
-            dropped[k] = dropped.get(k, 0) + v
+        for kind, counts in (("samples", lost), ("elements", source.last_report["dropped"])):
+            for k, v in counts.items():
+                dropped[kind][k] = dropped[kind].get(k, 0) + v
         parts.append(fields)
         blobs += b
     merged = {k: np.concatenate([p[k] for p in parts]) for k in parts[0]} if parts else _empty_fields(spec)
     info = {"split": job.split, "scenes": list(job.scene_ids), "scenes_without_future": no_future,
-            "skipped_scenes": skipped, "dropped": dropped, "issues": issues, "config_hash": spec.hash()}
+            "skipped_scenes": skipped, "dropped_samples": dropped["samples"], "dropped_elements": dropped["elements"],
+            "issues": issues, "config_hash": spec.hash()}
     merged["info"] = np.array(json.dumps(info))
     write_shard(Path(out_dir) / job.file, blobs, merged, spec.codec,
                 (spec.raster.channels, spec.raster.size, spec.raster.size))
@@ -241,7 +244,8 @@ def summarize(path: Path, verify: bool = False) -> dict:
     counts = np.bincount(shard.fields["maneuver"].astype(int), minlength=3)
     return {"file": path.name, "split": info["split"], "samples": len(shard), "bytes": path.stat().st_size,
             "scenes": info["scenes"], "scenes_without_future": info["scenes_without_future"],
-            "skipped_scenes": info.get("skipped_scenes", {}), "dropped": info.get("dropped", {}),
+            "skipped_scenes": info.get("skipped_scenes", {}), "dropped_samples": info.get("dropped_samples", {}),
+            "dropped_elements": info.get("dropped_elements", {}),
             "issues": info.get("issues", {}), "config_hash": info.get("config_hash"),
             "maneuvers": dict(zip(MANEUVER_NAMES, counts.tolist()))}
 
@@ -345,14 +349,15 @@ def precompute(source, spec: DatasetSpec, out_dir: Path, workers: int = 2, overw
     totals = _totals(shards)
     n = sum(t["samples"] for t in totals.values())
     skipped = {**from_source, **{sid: why for s in shards for sid, why in s["skipped_scenes"].items()}}
-    dropped: dict[str, int] = {}
+    dropped: dict[str, dict[str, int]] = {"dropped_samples": {}, "dropped_elements": {}}
     for s in shards:
-        for k, v in s["dropped"].items():
-            dropped[k] = dropped.get(k, 0) + v
+        for kind, counts in dropped.items():
+            for k, v in s[kind].items():
+                counts[k] = counts.get(k, 0) + v
     manifest = {**base, "complete": True, "shards": shards, "splits": totals,
                 "scenes": {"found": len(found) + len(from_source), "asked": len(ids),
                            "used": len(ids) - sum(len(s["skipped_scenes"]) for s in shards), "skipped": len(skipped)},
-                "skipped_scenes": skipped, "dropped": dropped,
+                "skipped_scenes": skipped, **dropped,
                 "raster_shape": [spec.raster.channels, spec.raster.size, spec.raster.size],
                 "bytes_per_sample": (sum(t["bytes"] for t in totals.values()) / n) if n else None,
                 "seconds": round(time.time() - start, 1)}
