@@ -68,7 +68,7 @@ def _ckpt_with(tiny_ckpt, tmp_path, name, **changes) -> pathlib.Path:
 def test_a_checkpoint_that_would_run_code_is_refused_everywhere(tmp_path, shared_data_dir, tiny_ckpt):
     marker = tmp_path / "MARKER"
     evil = _ckpt_with(tiny_ckpt, tmp_path, "evil.ckpt", extra=Payload(marker))
-    with pytest.raises(UnsafeCheckpoint, match="would run code when loaded"):
+    with pytest.raises(UnsafeCheckpoint, match="could run code when loaded"):
         evaluate(eval_cfg(tmp_path / "e", shared_data_dir, f"ckpt_path={evil}"))
     with pytest.raises(UnsafeCheckpoint):      # as the lane-following fallback
         from mtp.run.builders import build_fallback, load_checkpoint

@@ -2,7 +2,7 @@
 # The tiny preset the tests compose, and a smoke test by hand (python src/train.py debug=tiny
 # trainer.max_steps=20). It applies last, on top of any experiment (experiment=lane_following
 # debug=tiny): the debug world (data/debug.yaml: 5 scenes of 3x3-intersection towns, 9 s; an
-# experiment's data.source.num_scenes still applies), 64x64 rasters with the paper's 60 m view
+# experiment's data.max_scenes caps it further), 64x64 rasters with the paper's 60 m view
 # (raster/debug.yaml), a three-conv backbone, fp32 on the CPU, one process everywhere.
 defaults:
   - override /data: debug

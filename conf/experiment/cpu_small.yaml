@@ -1,6 +1,6 @@
 # @package _global_
 # Trains something meaningful on a 2-core CPU in about 10 minutes: the paper's 60 m view at
-# 128x128, MobileNet-v2 at width 0.5, channels_last + bf16 autocast (measured ~160 samples/s
+# 128x128, MobileNet-v2 at width 0.5, channels_last + bf16 autocast (measured 100-160 samples/s
 # here, see docs/BENCHMARKS.md), 60 scenes, 3 epochs. Deviates from the paper on purpose:
 # lr 1e-3 decayed x0.9 every 500 steps, since 2,200 steps at 1e-4 barely leave the start.
 defaults:

@@ -73,8 +73,9 @@ def read_checkpoint(path) -> dict:
         ckpt = torch.load(path, map_location="cpu", weights_only=True)
     except Exception as e:  # torch raises UnpicklingError, RuntimeError, EOFError, KeyError, … for bad files
         if "GLOBAL" in str(e) or "Unsupported" in str(e):
-            raise UnsafeCheckpoint(f"{path}: refused: the file holds objects that would run code when loaded "
-                                   f"({_first_line(e)}); nothing was run") from None
+            raise UnsafeCheckpoint(f"{path}: refused: the file holds pickled objects beyond tensors and plain data, "
+                                   f"which could run code when loaded ({_first_line(e)}); nothing was run. "
+                                   f"(Checkpoints written before 2026-12-15 hold OmegaConf objects: retrain.)") from None
         raise ValueError(f"{path}: not a readable checkpoint (truncated, or not a torch checkpoint: "
                          f"{type(e).__name__}: {_first_line(e)})") from None
     if not isinstance(ckpt, dict) or not isinstance(ckpt.get("mtp_config"), dict) or not ckpt["mtp_config"]:
