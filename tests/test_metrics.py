@@ -109,11 +109,45 @@ def test_leaderboard_metrics_by_hand():
     modes = torch.cat([future + torch.tensor([0.0, 3.0]), future + torch.tensor([1.0, 0.0])])[None]
     res = run(modes, (0.7, 0.3), future, ks=(1, 6))
     board = res["leaderboard"]["all"]
-    assert set(board) == {f"{k}_{n}" for n in (1, 2) for k in ("min_ade", "min_fde", "miss_rate", "brier_min_fde")}
+    assert set(board) == {f"{k}_{n}" for n in (1, 2) for k in ("min_ade", "min_fde", "miss_rate", "brier_min_fde",
+                                                             "nus_min_ade", "nus_miss_rate")}
     assert board["min_ade_1"] == pytest.approx(3.0) and board["min_fde_1"] == pytest.approx(3.0)
-    assert board["miss_rate_1"] == 1.0 and board["brier_min_fde_1"] == pytest.approx(3.0 + 0.3 ** 2)
+    # argoverse-api renormalises the top-k probabilities: the one mode of k = 1 has p = 1
+    assert board["miss_rate_1"] == 1.0 and board["brier_min_fde_1"] == pytest.approx(3.0)
     assert board["min_ade_2"] == pytest.approx(1.0) and board["min_fde_2"] == pytest.approx(1.0)
     assert board["miss_rate_2"] == 0.0 and board["brier_min_fde_2"] == pytest.approx(1.0 + 0.7 ** 2)
+
+
+def test_argoverse_and_nuscenes_min_ade_differ_where_they_should():
+    """Mode A keeps 1 m off the truth until a 5 m miss at the end (ADE ~1.07, FDE 5); mode B is
+    2 m off all the way and ends 0.5 m off (ADE ~1.98, FDE 0.5). Argoverse scores B, the min-FDE
+    mode, and reports ITS ADE; nuScenes/Waymo take the smaller ADE, A's."""
+    future = straight()                                      # H = 60 steps
+    a = future + torch.tensor([0.0, 1.0])
+    a[:, -1] = future[:, -1] + torch.tensor([0.0, 5.0])
+    b = future + torch.tensor([0.0, 2.0])
+    b[:, -1] = future[:, -1] + torch.tensor([0.0, 0.5])
+    c = future + torch.tensor([0.0, 9.0])                     # a third, unlikely mode
+    modes = torch.stack([a[0], b[0], c[0]])[None]            # (1, 3, H, 2)
+    res = run(modes, (0.5, 0.3, 0.2), future, ks=(2, 3))
+    board = res["leaderboard"]["all"]
+    ade_a, ade_b = (59 * 1.0 + 5.0) / 60, (59 * 2.0 + 0.5) / 60
+    assert board["min_fde_2"] == pytest.approx(0.5) and board["min_ade_2"] == pytest.approx(ade_b, rel=1e-5)
+    assert board["nus_min_ade_2"] == pytest.approx(ade_a, rel=1e-5)
+    # brier over the top 2 renormalises (0.5, 0.3) to (0.625, 0.375); B is the match
+    assert board["brier_min_fde_2"] == pytest.approx(0.5 + (1 - 0.375) ** 2, rel=1e-5)
+    assert board["brier_min_fde_3"] == pytest.approx(0.5 + (1 - 0.3) ** 2, rel=1e-5)
+    # Argoverse's miss looks at the end only; nuScenes' at every step: B strays 2 m, A 5 m at the end
+    assert board["miss_rate_2"] == 0.0 and board["nus_miss_rate_2"] == 0.0     # B stays within 2 m
+    tight = run(modes, (0.5, 0.3, 0.2), future, ks=(2,), miss_threshold_m=1.5)["leaderboard"]["all"]
+    assert tight["miss_rate_2"] == 0.0 and tight["nus_miss_rate_2"] == 1.0     # B's 2 m lateral offset misses
+
+
+def test_leaderboard_ties_go_to_the_first_mode():
+    future = straight()
+    same = torch.cat([future + torch.tensor([0.0, 1.0]), future + torch.tensor([0.0, -1.0])])[None]
+    board = run(same, (0.5, 0.5), future, ks=(1,))["leaderboard"]["all"]
+    assert board["min_fde_1"] == pytest.approx(1.0) and board["brier_min_fde_1"] == pytest.approx(1.0)
 
 
 def test_maneuver_slices_and_shares():

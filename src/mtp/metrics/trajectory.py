@@ -14,8 +14,20 @@ Errors of one trajectory against the ground truth at each step (metres):
 Mode selection as in the paper (:func:`select_mode`): modes with probability below ``min_prob``
 (0.2) are dropped and the remaining mode with the lowest average displacement is scored; when
 every mode is below the threshold the most probable mode is scored and the fallback is counted.
-The most probable mode is reported as well, and the leaderboard metrics minADE_k / minFDE_k /
-miss rate / brier-minFDE_k over the k most probable modes.
+The most probable mode is reported as well, and the leaderboard metrics over the k most probable
+modes (ties broken by mode order), in the conventions of two leaderboards:
+
+- **Argoverse** (argoverse-api ``get_displacement_errors_and_miss_rate``, av2-api
+  ``eval/metrics.py``; AV1 and AV2 Motion Forecasting): the mode with the smallest final
+  displacement is *the* match — ``min_fde_k`` is its FDE, ``min_ade_k`` **its** ADE, ``miss_rate_k``
+  whether its FDE exceeds 2 m, ``brier_min_fde_k`` its FDE + (1 − p)², p its probability
+  renormalised over the k modes (so for k = 1 it is minFDE_1).
+- **nuScenes / Waymo** (nuscenes-devkit ``MinADEK`` / ``MissRateTopK``): ``nus_min_ade_k`` is the
+  smallest ADE over the k modes, each mode on its own (it can be a different mode from the min-FDE
+  one, and is never larger than Argoverse's), and ``nus_miss_rate_k`` counts an actor missed when
+  every one of the k modes strays more than 2 m from the ground truth at some step.
+
+FDE is taken at the last valid ground-truth step; ADE over the valid steps.
 """
 from __future__ import annotations
 
@@ -27,7 +39,7 @@ from mtp.geometry import ade_per_mode, last_valid_index
 
 ERROR_KINDS = ("displacement", "along", "cross")
 SELECTIONS = ("selected", "most_probable")
-LEADERBOARD = ("min_ade", "min_fde", "miss_rate", "brier_min_fde")
+LEADERBOARD = ("min_ade", "min_fde", "miss_rate", "brier_min_fde", "nus_min_ade", "nus_miss_rate")
 
 
 def select_mode(probs: torch.Tensor, ade: torch.Tensor, min_prob: float = 0.2):
@@ -127,17 +139,22 @@ class TrajectoryMetrics(Metric):
         self._update_leaderboard(traj, probs, future, mask, ade, slot)
 
     def _update_leaderboard(self, traj, probs, future, mask, ade, slot) -> None:
+        """Both leaderboards' metrics (module docstring) for every k, summed per maneuver slice."""
         B = len(probs)
         last = last_valid_index(mask)
         b = torch.arange(B, device=traj.device)
         fde = torch.linalg.vector_norm(traj[b, :, last] - future[b, last][:, None], dim=-1)     # (B, M)
-        order = probs.argsort(dim=1, descending=True)
+        dist = torch.linalg.vector_norm(traj - future[:, None], dim=-1)                        # (B, M, H)
+        worst = torch.where(mask[:, None], dist, torch.zeros_like(dist)).amax(dim=-1)           # (B, M)
+        order = torch.argsort(-probs, dim=1, stable=True)       # most probable first, ties by mode order
         for i, k in enumerate(self._effective_ks(probs.shape[1])):
             top = order[:, :k]
             top_fde, top_ade, top_p = fde.gather(1, top), ade.gather(1, top), probs.gather(1, top)
-            min_fde, j = top_fde.min(dim=1)
-            vals = torch.stack([top_ade.min(dim=1).values, min_fde, (min_fde > self.miss_m).float(),
-                                min_fde + (1.0 - top_p[b, j]) ** 2]).to(torch.float64)          # (4, B)
+            min_fde, j = top_fde.min(dim=1)                     # the first of equal minima, as argoverse-api
+            p = top_p[b, j] / top_p.sum(dim=1).clamp(min=1e-12)   # renormalised over the k modes
+            vals = torch.stack([top_ade[b, j], min_fde, (min_fde > self.miss_m).float(), min_fde + (1.0 - p) ** 2,
+                                top_ade.min(dim=1).values,
+                                (worst.gather(1, top).min(dim=1).values > self.miss_m).float()]).to(torch.float64)
             self.board_sum[i] += vals @ slot
 
     def _effective_ks(self, M: int) -> list[int]:
@@ -204,6 +221,5 @@ class TrajectoryMetrics(Metric):
                 out[key] = sel["displacement"][key]
         board = result["leaderboard"]["all"]
         k = max(int(name.rsplit("_", 1)[1]) for name in board)
-        out.update({f"min_ade_{k}": board[f"min_ade_{k}"], f"min_fde_{k}": board[f"min_fde_{k}"],
-                    f"miss_rate_{k}": board[f"miss_rate_{k}"]})
+        out.update({f"{key}_{k}": board[f"{key}_{k}"] for key in LEADERBOARD})
         return out
