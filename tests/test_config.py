@@ -75,12 +75,15 @@ def test_every_option_of_every_group_composes_and_builds(group, option, tmp_path
         assert {type(c).__name__ for c in trainer.callbacks} >= {"ModelCheckpoint", "LearningRateMonitor"}
 
 
-@pytest.mark.parametrize("config_name", ["eval", "precompute", "render_examples"])
+@pytest.mark.parametrize("config_name", ["eval", "precompute", "render_examples", "predict"])
 def test_the_other_entry_configs_compose(config_name, tmp_path):
     from mtp.run.builders import dataset_spec
 
-    over = [f"paths.run_dir={tmp_path}"] + (["baseline=ukf"] if config_name == "eval" else [])
-    cfg = compose(config_name, over)
+    extra = {"eval": ["baseline=ukf"], "predict": ["ckpt_path=x.ckpt", "data=synthetic"]}.get(config_name, [])
+    cfg = compose(config_name, [f"paths.run_dir={tmp_path}", *extra])
+    if config_name == "predict":
+        assert cfg.out == str(tmp_path) and cfg.format == "parquet" and cfg.evaluation.batch_size > 0
+        return
     assert dataset_spec(cfg).hash()
 
 

@@ -22,7 +22,19 @@ def sample_data_dir() -> Path:
     """The folder of the real sample data (``av2-forecasting/``, ``womd/``, …): ``$MTP_SAMPLE_DATA``,
     else ``../shared/data`` beside the repository (the configs' ``paths.sample_data``)."""
     return Path(os.environ.get(SAMPLE_DATA_ENV) or REPO_ROOT.parent / "shared" / "data")
-USER_ERRORS = (ValueError, FileNotFoundError, ShardError, MissingMandatoryValue, InstantiationException)
+USER_ERRORS = (ValueError, FileNotFoundError, FileExistsError, ShardError, MissingMandatoryValue,
+               InstantiationException)
+
+
+def _message(e: BaseException) -> str:
+    """The one line of a user error. An error raised in a DataLoader worker arrives with the
+    worker's traceback in its message ("Caught ValueError in DataLoader worker process 0. Original
+    Traceback …"): its last line is the error itself."""
+    text = str(e).strip()
+    if "Original Traceback" in text:
+        last = text.splitlines()[-1].strip()
+        text = last.split(": ", 1)[1] if ": " in last and last.split(": ", 1)[0].isidentifier() else last
+    return text or type(e).__name__
 
 
 def clear_errors(fn):
@@ -35,7 +47,7 @@ def clear_errors(fn):
         except USER_ERRORS as e:
             while isinstance(e, InstantiationException) and e.__cause__ is not None:
                 e = e.__cause__  # Hydra wraps errors raised in constructors
-            print(f"error: {str(e).strip() or type(e).__name__}", file=sys.stderr)
+            print(f"error: {_message(e)}", file=sys.stderr)
             sys.exit(2)
 
     return wrapper

@@ -113,14 +113,9 @@ def actor_state(scene: Scene, n: np.ndarray, t: int, window: int):
     return np.stack([np.nan_to_num(speed), accel, rate], axis=1).astype(np.float32), imputed
 
 
-def cut_samples(scene: Scene, cfg: SampleConfig) -> dict[str, np.ndarray]:
-    """All samples of one scene as a dict of arrays (see :func:`sample_fields`), K rows."""
+def eligible_tracks(scene: Scene, cfg: SampleConfig) -> np.ndarray:
+    """(N,) bool: the tracks ``cfg.actors`` (all / scored / focal) and ``cfg.actor_types`` select."""
     tr = scene.tracks
-    T, P, H = tr.num_steps, cfg.history_steps, cfg.horizon
-    if scene.current_step is not None and cfg.at_current_step:
-        steps = [scene.current_step]
-    else:
-        steps = list(range(P, T - H, cfg.stride))
     eligible = np.array([ty in cfg.actor_types for ty in tr.object_type], bool)
     if cfg.actors == "focal":
         focal = np.zeros(tr.num_tracks, bool)
@@ -129,6 +124,32 @@ def cut_samples(scene: Scene, cfg: SampleConfig) -> dict[str, np.ndarray]:
         eligible &= focal
     elif cfg.actors == "scored":
         eligible &= tr.category >= 2
+    return eligible
+
+
+def history(scene: Scene, n: np.ndarray, t: int, steps: int) -> tuple[np.ndarray, np.ndarray]:
+    """(K, P, 2) past positions of tracks ``n`` in their actor frame at t (zeros where invalid) and
+    the (K, P) validity; ``history[:, -1]`` is step t - 1."""
+    tr = scene.tracks
+    idx = np.arange(t - steps, t)
+    valid = np.zeros((len(n), steps), bool)
+    valid[:, idx >= 0] = tr.valid[n][:, idx[idx >= 0]]
+    out = np.zeros((len(n), steps, 2))
+    for k, i in enumerate(n):
+        M = actor_from_world(tr.position[i, t], tr.heading[i, t])
+        out[k, idx >= 0] = transform_points(M, tr.position[i, idx[idx >= 0]])
+    return np.where(valid[..., None], out, 0.0), valid
+
+
+def cut_samples(scene: Scene, cfg: SampleConfig) -> dict[str, np.ndarray]:
+    """All samples of one scene as a dict of arrays (see :func:`sample_fields`), K rows."""
+    tr = scene.tracks
+    T, P, H = tr.num_steps, cfg.history_steps, cfg.horizon
+    if scene.current_step is not None and cfg.at_current_step:
+        steps = [scene.current_step]
+    else:
+        steps = list(range(P, T - H, cfg.stride))
+    eligible = eligible_tracks(scene, cfg)
     fields = sample_fields(cfg)
     rows: dict[str, list] = {k: [] for k in fields}
     for t in steps:

@@ -47,10 +47,9 @@ def _to(batch: dict, device) -> dict:
     return {k: v.to(device, non_blocking=True) if isinstance(v, torch.Tensor) else v for k, v in batch.items()}
 
 
-@torch.inference_mode()
-def run_inference(model: torch.nn.Module, loader, metrics: MetricCollection, device: torch.device,
-                  precision: str = "auto", channels_last: bool = True, progress: bool = True) -> int:
-    """Batched forward passes over ``loader``, updating ``metrics``; returns the number of samples.
+def forward_batches(model: torch.nn.Module, loader, device: torch.device, precision: str = "auto",
+                    channels_last: bool = True, progress: bool = True, desc: str = "evaluate"):
+    """Yield ``(batch, prediction)`` for every batch of ``loader``, the batch on ``device``.
 
     ``precision``: ``auto`` (bf16 on CPU, 32 on CUDA), ``32`` or ``bf16`` (the backbone under bf16
     autocast; the head stays fp32). ``channels_last``: memory layout of every submodule that has
@@ -60,7 +59,6 @@ def run_inference(model: torch.nn.Module, loader, metrics: MetricCollection, dev
         for m in model.modules():
             if hasattr(m, "set_channels_last"):
                 m.set_channels_last(True)
-    metrics.to(device)
     if precision == "auto":
         precision = "bf16" if device.type == "cpu" else "32"
     if precision not in ("32", "bf16"):
@@ -68,11 +66,21 @@ def run_inference(model: torch.nn.Module, loader, metrics: MetricCollection, dev
     autocast = (torch.autocast(device.type, dtype=torch.bfloat16) if precision == "bf16"
                 else contextlib.nullcontext())
     extra = getattr(model, "extra_inputs", ())
+    with torch.inference_mode():
+        for batch in tqdm(loader, desc=desc, unit="batch", disable=not progress, dynamic_ncols=True):
+            batch = _to(batch, device)
+            with autocast:
+                pred = model(batch["raster"], batch["state"], *(batch[k] for k in extra))
+            yield batch, pred
+
+
+def run_inference(model: torch.nn.Module, loader, metrics: MetricCollection, device: torch.device,
+                  precision: str = "auto", channels_last: bool = True, progress: bool = True) -> int:
+    """Batched forward passes over ``loader`` (:func:`forward_batches`), updating ``metrics``;
+    returns the number of samples."""
+    metrics.to(device)
     seen = 0
-    for batch in tqdm(loader, desc="evaluate", unit="batch", disable=not progress, dynamic_ncols=True):
-        batch = _to(batch, device)
-        with autocast:
-            pred = model(batch["raster"], batch["state"], *(batch[k] for k in extra))
+    for batch, pred in forward_batches(model, loader, device, precision, channels_last, progress):
         metrics.update(**M.inputs(pred, batch))
         seen += len(batch["state"])
     return seen

@@ -108,6 +108,20 @@ def build_metrics(metrics: DictConfig, run: DictConfig) -> MetricCollection:
     return instantiate(ctx.metrics)
 
 
+def checkpoint_run(saved: DictConfig, cfg: DictConfig, data: DictConfig | None = None, shards=None) -> DictConfig:
+    """A checkpoint's saved run config with this run's paths, ``workers`` and ``overwrite`` and, if
+    given, another data config (interpolated against the checkpoint's horizon) or shard folder."""
+    run = saved.copy()
+    with open_dict(run):
+        run.paths = OmegaConf.to_container(cfg.paths, resolve=True)
+        if data is not None:
+            run.data = OmegaConf.to_container(data, resolve=False)  # interpolates the checkpoint's horizon
+        run.workers, run.overwrite = cfg.get("workers", 2), cfg.get("overwrite", False)
+        if shards:
+            run.data.store.dir = str(shards)
+    return run
+
+
 # --- data ---------------------------------------------------------------------------------------
 
 def dataset_spec(cfg: DictConfig) -> DatasetSpec:

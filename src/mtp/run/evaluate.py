@@ -14,7 +14,7 @@ import logging
 from pathlib import Path
 
 import torch
-from omegaconf import DictConfig, OmegaConf, open_dict
+from omegaconf import DictConfig, open_dict
 
 from mtp.data.lanes import LaneConfig
 from mtp.data.precompute import SPLITS
@@ -22,8 +22,8 @@ from mtp.data.store import read_manifest
 from mtp.evaluation import evaluate_model
 from mtp.models.lane_following import LaneFollowingModel
 from mtp.run.builders import (CheckpointMismatch, build_baseline, build_datamodule, build_fallback, build_metrics,
-                              build_source, dataset_spec, ensure_dataset, load_checkpoint, model_from_checkpoint,
-                              plain, run_config)
+                              build_source, checkpoint_run, dataset_spec, ensure_dataset, load_checkpoint,
+                              model_from_checkpoint, plain, run_config)
 
 log = logging.getLogger(__name__)
 
@@ -51,7 +51,7 @@ def evaluate_checkpoint(ckpt_path, cfg: DictConfig, out_dir: Path, data: DictCon
     ``evaluation``, ``metrics``, ``paths``, ``workers`` and ``overwrite``."""
     ckpt, saved = load_checkpoint(ckpt_path, cfg.get("trusted_targets") or ())
     model = model_from_checkpoint(ckpt, saved)
-    run = _eval_run(saved, cfg, data, shards)
+    run = checkpoint_run(saved, cfg, data, shards)
     info = {"kind": "checkpoint", "target": saved.model._target_, "modes": int(saved.modes),
             "loss": saved.loss._target_, "label": str(saved.get("label") or "model"),
             "global_step": ckpt.get("global_step"), "checkpoint": str(Path(ckpt_path).resolve())}
@@ -74,20 +74,6 @@ def evaluate_baseline(model: torch.nn.Module, run: DictConfig, shards: Path | No
         if shards is not None:
             run.data.store.dir = str(shards)
     return _evaluate(model, run, info, run, out_dir, split, check_raster=False)
-
-
-def _eval_run(saved: DictConfig, cfg: DictConfig, data: DictConfig | None, shards) -> DictConfig:
-    """The checkpoint's config with this machine's paths, the evaluation's loader settings and, if
-    given, another data config or shard folder."""
-    run = saved.copy()
-    with open_dict(run):
-        run.paths = OmegaConf.to_container(cfg.paths, resolve=True)
-        if data is not None:
-            run.data = OmegaConf.to_container(data, resolve=False)  # interpolates the checkpoint's horizon
-        run.workers, run.overwrite = cfg.get("workers", 2), cfg.get("overwrite", False)
-        if shards:
-            run.data.store.dir = str(shards)
-    return run
 
 
 def _lane_following(model, saved: DictConfig, run: DictConfig, cfg: DictConfig):
