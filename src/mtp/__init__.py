@@ -11,10 +11,10 @@ The map, in the order the data flows (each stage's subpackage docstring has its 
 Layers, each importing only the ones below it (``python ../shared/tools/import_graph.py src/mtp
 --packages`` finds no cycle)::
 
-    src/*.py            thin Hydra entry points (train, eval, precompute, report, render_examples)
+    src/*.py            thin Hydra entry points (train, eval, predict, export, precompute, report, render_examples)
     mtp.cli             entry-point helpers: Hydra wiring, one-line errors
     mtp.reporting       across runs: the sweep report, the paper's figures and published numbers
-    mtp.run             orchestration: builders (every factory), train, evaluate
+    mtp.run             orchestration: builders (every factory), checkpoints, train, evaluate, predict, export
     mtp.evaluation      one evaluation: the loop, metrics.json, Table I/II builders, calibration plot
     mtp.models          backbones, head, losses, LightningModule, baselines, lane following
     mtp.metrics         distances, trajectory metrics, calibration (torchmetrics)

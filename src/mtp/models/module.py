@@ -118,3 +118,22 @@ class TrajectoryPredictor(L.LightningModule):
     def on_save_checkpoint(self, checkpoint: dict) -> None:
         checkpoint["mtp_config"] = self.run_config
 
+
+
+class ExportedPredictor(nn.Module):
+    """What an exported model runs (``src/export.py``): ``forward(raster (B, C, S, S) uint8, state
+    (B, 3) float32) -> (traj (B, M, H, 2) actor frame at t in metres, probs (B, M))``.
+
+    The softmax is taken here, once; the trained module returns logits. A plain ``nn.Module`` of
+    the predictor's backbone and head (a LightningModule cannot be traced outside a Trainer), fp32,
+    no autocast, any batch size."""
+
+    def __init__(self, model: TrajectoryPredictor):
+        super().__init__()
+        self.backbone, self.head = model.backbone, model.head
+        self.register_buffer("state_scale", model.state_scale.clone())
+
+    def forward(self, raster: torch.Tensor, state: torch.Tensor):
+        features = self.backbone(raster.float() / 255.0)
+        out = self.head(features.float(), state.float() / self.state_scale)
+        return out["traj"], out["logits"].softmax(dim=-1)

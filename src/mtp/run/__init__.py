@@ -4,6 +4,9 @@
   baselines, metrics); the only place a config becomes objects.
 - :mod:`~mtp.run.train`: precompute if needed, fit (resume, skip finished runs), test the checkpoint.
 - :mod:`~mtp.run.evaluate`: a checkpoint or a baseline on a split, through :func:`mtp.evaluation.evaluate_model`.
+- :mod:`~mtp.run.checkpoints`: checkpoints read as data, their configs allow-listed.
+- :mod:`~mtp.run.predict`: predictions for any scene (the ``Predictor`` API, ``predict.py``).
+- :mod:`~mtp.run.export`: ONNX / TorchScript files of a checkpoint.
 
 The entry points in ``src/`` compose the config with Hydra, set ``paths.run_dir`` and call these;
 nothing below them reads Hydra's global state.

@@ -1,0 +1,13 @@
+# python src/export.py ckpt_path=<ckpt> format=onnx|torchscript out=<file>
+# ONNX needs the export extra: pip install -e '.[export]' (onnx, onnxscript, onnxruntime; no other torch)
+defaults:
+  - paths: default
+  - hydra: default
+  - _self_
+
+task_name: export
+ckpt_path: ???
+format: onnx          # onnx | torchscript
+out: ${paths.run_dir}/model.${format}
+overwrite: false
+trusted_targets: []   # _target_ prefixes besides mtp's the checkpoint's config may build

@@ -1,0 +1,63 @@
+"""Export: TorchScript and ONNX files give the eager model's trajectories and probabilities (softmax
+once) on real rasters, at any batch size."""
+import json
+
+import numpy as np
+import pytest
+import torch
+
+from conftest import DEBUG, cli, compose
+
+
+@pytest.fixture(scope="module")
+def real_batch(shared_data_dir, av2_dir):
+    """Rasters and states of the pipeline: 6 debug-world test samples and the 4 AV2 focal tracks."""
+    from mtp.data.requests import collate_requests, render_requests, request_fields, requests
+    from mtp.data.samples import SampleConfig
+    from mtp.data.sources.av2 import AV2Source
+    from mtp.run.builders import build_datamodule, dataset_spec, ensure_dataset
+
+    cfg = compose("precompute", DEBUG + [f"paths.data_dir={shared_data_dir}", "workers=1"])
+    dm = build_datamodule(cfg, ensure_dataset(cfg, progress=False))
+    dm.setup()
+    synth = dm.datasets["test"].__getitems__(list(range(6)))
+    raster_cfg, samples = dataset_spec(cfg).raster, SampleConfig(actors="focal", actor_types=("vehicle", "cyclist"))
+    av2 = AV2Source(av2_dir)
+    rendered = []
+    for sid in av2.scene_ids():
+        scene = av2.load(sid)
+        rows, steps = requests(scene, samples)
+        rendered += list(render_requests(scene, request_fields(scene, rows, steps, samples), raster_cfg))
+    real = collate_requests(rendered)
+    return torch.cat([synth["raster"], real["raster"]]), torch.cat([synth["state"], real["state"]])
+
+
+@pytest.mark.parametrize("fmt", ["torchscript", "onnx"])
+def test_exported_model_matches_eager_on_real_rasters(tmp_path, tiny_ckpt, real_batch, fmt):
+    from mtp.run.builders import load_model
+    from mtp.run.export import run_exported
+
+    out = tmp_path / f"model.{fmt}"
+    r = cli("export.py", f"ckpt_path={tiny_ckpt}", f"format={fmt}", f"out={out}", f"paths.output_dir={tmp_path}")
+    assert r.returncode == 0, r.stderr[-2000:]
+    info = json.loads((tmp_path / f"model.{fmt}.json").read_text())
+    assert info["check"]["max_abs_error_vs_eager"] < 1e-4 and info["inputs"]["raster"]["shape"][1:] == [3, 64, 64]
+    model, _ = load_model(tiny_ckpt)
+    raster, state = real_batch
+    with torch.no_grad():
+        ref = model.float()(raster, state)
+    for n in (1, len(raster)):                      # a dynamic batch dimension
+        traj, probs = run_exported(out, fmt, raster[:n], state[:n])
+        assert traj.shape == (n, 2, 60, 2) and probs.shape == (n, 2)
+        assert np.abs(traj - ref["traj"][:n].numpy()).max() < 1e-4
+        assert np.abs(probs - ref["logits"][:n].softmax(-1).numpy()).max() < 1e-5      # softmax once, here
+        assert np.allclose(probs.sum(1), 1.0, atol=1e-6)
+
+
+def test_export_refuses_to_overwrite(tmp_path, tiny_ckpt):
+    out = tmp_path / "model.pt"
+    out.write_text("someone's file")
+    r = cli("export.py", f"ckpt_path={tiny_ckpt}", "format=torchscript", f"out={out}", f"paths.output_dir={tmp_path}")
+    assert r.returncode == 2 and r.stderr.strip().splitlines()[-1] == f"error: out: {out} exists; choose another " \
+                                                                       f"file or pass overwrite=true"
+    assert out.read_text() == "someone's file"
