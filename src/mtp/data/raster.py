@@ -177,13 +177,16 @@ class SceneRasterizer:
 
     @staticmethod
     def _polygons(polys):
-        """Outlines as one (P, 2) point array plus split points, with a culling circle each."""
+        """Outlines as one (P, 2) point array plus each outline's [start, end) in it, with a culling
+        circle each."""
         polys = [p for p in polys if len(p) >= 3]
         points = np.concatenate(polys) if polys else np.zeros((0, 2))
-        splits = np.cumsum([len(p) for p in polys])[:-1]
+        ends = np.cumsum([len(p) for p in polys]).astype(np.int64)
+        bounds = np.stack([ends - np.array([len(p) for p in polys], np.int64), ends], axis=1) if polys else \
+            np.zeros((0, 2), np.int64)
         centre = np.array([p.mean(0) for p in polys]).reshape(-1, 2)
         radius = np.array([np.linalg.norm(p - c, axis=1).max() for p, c in zip(polys, centre)])
-        return points, splits, centre, radius
+        return points, bounds, centre, radius
 
     def _fill(self, img, polys_px, color):
         # One call fills several polygons with the even-odd rule: right for boxes, which do
@@ -195,11 +198,11 @@ class SceneRasterizer:
         return np.round((pts @ M[:2, :2].T + M[:2, 2]) * (1 << SHIFT)).astype(np.int32)
 
     def _area_layer(self, img, M, centre, R, polygons, color):
-        points, splits, pc, pr = polygons
+        points, bounds, pc, pr = polygons
         near = np.flatnonzero(np.linalg.norm(pc - centre, axis=1) < R + pr)
         if len(near):
-            outlines = np.split(self._to_px(M, points), splits)
-            self._fill(img, [outlines[i] for i in near], color)
+            px = self._to_px(M, points)      # all points in one product (as many as the map has: cheap)
+            self._fill(img, [px[a:b] for a, b in bounds[near]], color)
 
     def _lane_layer(self, img, M, centre, R, heading):
         near = np.linalg.norm(self.seg_mid - centre, axis=1) < R + self.seg_half
@@ -210,9 +213,9 @@ class SceneRasterizer:
         bins = ((rel + np.pi) * (LANE_HUE_BINS / (2 * np.pi))).astype(int) % LANE_HUE_BINS
         order = np.argsort(bins, kind="stable")
         bins, px = bins[order], px[order]
-        cuts = np.flatnonzero(np.diff(bins)) + 1
-        for b, group in zip(bins[np.r_[0, cuts]], np.split(px, cuts)):
-            cv2.polylines(img, group, False, self.palette[b], self.cfg.lane_thickness, self.line, SHIFT)
+        edges = np.r_[0, np.flatnonzero(np.diff(bins)) + 1, len(bins)]
+        for lo, hi in zip(edges[:-1], edges[1:]):      # one call per colour, slices not copies
+            cv2.polylines(img, px[lo:hi], False, self.palette[bins[lo]], self.cfg.lane_thickness, self.line, SHIFT)
 
     def _actor_layers(self, img, M, centre, R, track: int, t: int):
         frames = t + self.frame_offsets
