@@ -78,7 +78,7 @@ class Predictor:
     def modes(self) -> int:
         return int(self.model.modes)
 
-    def _outputs(self, batches):
+    def predict_batches(self, batches):
         """(world traj (N, M, H, 2), probs (N, M), ids) over ``batches`` of request samples."""
         trajs, probs, meta = [], [], {"scene_id": [], "track_id": [], "t": [], "focal": []}
         for batch, pred in forward_batches(self.model, batches, self.device, self.precision, self.channels_last,
@@ -104,7 +104,7 @@ class Predictor:
         samples = list(render_requests(scene, request_fields(scene, rows, steps, self.samples), self.raster,
                                        self.lanes))
         batches = [collate_requests(samples[i:i + batch_size]) for i in range(0, len(samples), batch_size)]
-        traj, probs, meta = self._outputs(batches)
+        traj, probs, meta = self.predict_batches(batches)
         return {"scene_id": scene.id, "track_id": meta["track_id"], "t": np.array(meta["t"], np.int64),
                 "traj": traj, "probs": probs}
 
@@ -213,7 +213,7 @@ def predict(cfg: DictConfig) -> dict:
     loader = torch.utils.data.DataLoader(dataset, batch_size=max(batch, 1), num_workers=workers,
                                          collate_fn=collate_requests)
     start = time.perf_counter()
-    traj, probs, meta = predictor._outputs(loader)
+    traj, probs, meta = predictor.predict_batches(loader)
     seconds = time.perf_counter() - start
     if not len(traj):
         raise ValueError(f"split={cfg.split}: no actor of the {len(scenes)} scenes could be predicted (none valid "
