@@ -29,6 +29,19 @@ def candidate_rasters(rasterizer: SceneRasterizer, graph: LaneGraph, track: int,
     return cands, rasters
 
 
+def padded_candidates(rasterizer: SceneRasterizer, graph: LaneGraph, track: int, t: int, speed: float,
+                      cfg: LaneConfig) -> tuple[np.ndarray, np.ndarray]:
+    """(K, C, S, S) uint8 candidate rasters, zero past the actor's candidates, and (K,) float32 log
+    lane probabilities, −inf where there is no candidate; K = ``cfg.max_candidates``."""
+    cands, r = candidate_rasters(rasterizer, graph, track, t, speed, cfg)
+    K, C, S = cfg.max_candidates, rasterizer.cfg.channels, rasterizer.cfg.size
+    rasters = np.zeros((K, C, S, S), np.uint8)
+    logits = np.full(K, -np.inf, np.float32)
+    rasters[:len(cands)] = r[:K]
+    logits[:len(cands)] = np.log([c.probability for c in cands][:K])
+    return rasters, logits
+
+
 def check_lane_raster(raster: RasterConfig) -> None:
     if raster.followed_lane == "none":
         raise ValueError("lane-following inference needs rasters with raster.followed_lane=overlay|channel")
@@ -65,14 +78,9 @@ class CandidateRasters(torch.utils.data.Dataset):
 
     def __getitems__(self, indices) -> dict:
         batch = self.base.__getitems__(indices)
-        B, K, S, C = len(indices), self.lanes.max_candidates, self.raster.size, self.raster.channels
-        rasters = np.zeros((B, K, C, S, S), np.uint8)
-        logits = np.full((B, K), -np.inf, np.float32)
-        for b in range(B):
-            rasterizer, graph = self._scene(batch["scene_id"][b])
-            cands, r = candidate_rasters(rasterizer, graph, int(batch["track_index"][b]), int(batch["t"][b]),
-                                         float(batch["state"][b, 0]), self.lanes)
-            rasters[b, :len(cands)] = r
-            logits[b, :len(cands)] = np.log([c.probability for c in cands])
-        batch["lane_rasters"], batch["lane_logits"] = torch.from_numpy(rasters), torch.from_numpy(logits)
+        rasters, logits = zip(*(padded_candidates(*self._scene(batch["scene_id"][b]), int(batch["track_index"][b]),
+                                                  int(batch["t"][b]), float(batch["state"][b, 0]), self.lanes)
+                                for b in range(len(indices))))
+        batch["lane_rasters"] = torch.from_numpy(np.stack(rasters))
+        batch["lane_logits"] = torch.from_numpy(np.stack(logits))
         return batch

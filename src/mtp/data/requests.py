@@ -23,7 +23,7 @@ import dataclasses
 import numpy as np
 import torch
 
-from mtp.data.candidates import candidate_rasters
+from mtp.data.candidates import padded_candidates
 from mtp.data.lanes import LaneConfig, LaneGraph
 from mtp.data.raster import RasterConfig, SceneRasterizer
 from mtp.data.samples import SampleConfig, actor_state, eligible_tracks, history
@@ -103,12 +103,8 @@ def render_requests(scene: Scene, fields: dict, raster: RasterConfig, lanes: Lan
         sample.update(t=t, track_index=i, scene_id=scene.id, track_id=scene.tracks.ids[i],
                       focal=i == scene.focal_track, raster=rasterizer.render(i, t, buf).transpose(2, 0, 1).copy())
         if lanes is not None:
-            cands, r = candidate_rasters(lane_rasterizer, graph, i, t, float(fields["state"][k, 0]), lanes)
-            K, C, S = lanes.max_candidates, raster.channels, raster.size
-            sample["lane_rasters"] = np.zeros((K, C, S, S), np.uint8)
-            sample["lane_rasters"][:len(cands)] = r[:K]
-            sample["lane_logits"] = np.full(K, -np.inf, np.float32)
-            sample["lane_logits"][:len(cands)] = np.log([c.probability for c in cands][:K])
+            sample["lane_rasters"], sample["lane_logits"] = padded_candidates(
+                lane_rasterizer, graph, i, t, float(fields["state"][k, 0]), lanes)
         yield sample
 
 

@@ -27,7 +27,6 @@ from mtp.evaluation.plots import plot_calibration
 from mtp.evaluation.tables import table1, table2
 
 log = logging.getLogger(__name__)
-SETTINGS = ("accelerator", "precision", "channels_last", "progress")
 
 
 def device_for(accelerator: str) -> torch.device:

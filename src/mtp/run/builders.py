@@ -23,9 +23,11 @@ from omegaconf import DictConfig, OmegaConf, open_dict
 from torchmetrics import MetricCollection
 
 from mtp.data.datamodule import MTPDataModule
+from mtp.data.lanes import LaneConfig
 from mtp.data.precompute import DatasetSpec, ensure
 from mtp.data.validate import ValidatedSource, ValidationConfig
 from mtp.models.baselines import BASELINES, create_baseline
+from mtp.models.lane_following import LaneFollowingModel
 from mtp.run.checkpoints import CheckpointMismatch, check_targets, load_checkpoint
 
 
@@ -97,6 +99,21 @@ def build_fallback(spec: str, run: DictConfig, trusted=()) -> tuple[torch.nn.Mod
         raise CheckpointMismatch(f"lane_fallback: '{spec}' was trained with raster {have} and horizon {saved.horizon}; "
                                  f"the lane-following model's plain rasters are {want} with horizon {run.horizon}")
     return model, str(saved.get("label") or spec)
+
+
+def build_lane_following(model: torch.nn.Module, saved: DictConfig, run: DictConfig, fallback: str = "cv",
+                         trusted=()):
+    """A lane-following checkpoint's model as one predictor (``LaneFollowingModel``: one mode per
+    candidate lane, ``fallback`` — cv | ukf | an MTP checkpoint — for actors without one). ``run``
+    (the checkpoint's config, perhaps with other data) becomes the plain setup in place: its raster
+    without the lane layer (RGB), no lane settings. Returns (predictor, lane settings, fallback label)."""
+    lanes = LaneConfig(**plain(saved.data.lanes or {}))
+    with open_dict(run):
+        run.raster.followed_lane, run.raster.channels = "none", 3   # channel mode drew the lane as a 4th
+        run.data.lanes = None
+    fallback_model, label = build_fallback(str(fallback or "cv"), run, trusted)
+    wrapper = LaneFollowingModel(model, fallback_model, dataset_spec(saved).raster, lanes, fallback_label=label)
+    return wrapper, lanes, label
 
 
 def build_metrics(metrics: DictConfig, run: DictConfig) -> MetricCollection:

@@ -16,13 +16,11 @@ from pathlib import Path
 import torch
 from omegaconf import DictConfig, open_dict
 
-from mtp.data.lanes import LaneConfig
 from mtp.data.precompute import SPLITS
 from mtp.data.store import read_manifest
 from mtp.evaluation import evaluate_model
-from mtp.models.lane_following import LaneFollowingModel
-from mtp.run.builders import (CheckpointMismatch, build_baseline, build_datamodule, build_fallback, build_metrics,
-                              build_source, checkpoint_run, dataset_spec, ensure_dataset, load_checkpoint,
+from mtp.run.builders import (CheckpointMismatch, build_baseline, build_datamodule, build_lane_following,
+                              build_metrics, build_source, checkpoint_run, dataset_spec, ensure_dataset, load_checkpoint,
                               model_from_checkpoint, plain, run_config)
 
 log = logging.getLogger(__name__)
@@ -80,14 +78,8 @@ def _lane_following(model, saved: DictConfig, run: DictConfig, cfg: DictConfig):
     """An LF checkpoint is scored on the plain split every other row uses (its raster without the
     lane layer), with candidate rasters rendered per sample and ``evaluation.lane_fallback``
     predicting the actors that have no candidate lane."""
-    lane_raster = dataset_spec(saved).raster
-    lanes = LaneConfig(**plain(saved.data.lanes or {}))
-    with open_dict(run):
-        run.raster.followed_lane, run.raster.channels = "none", 3   # RGB; channel mode drew the lane as a 4th
-        run.data.lanes = None
-    fallback, label = build_fallback(str(cfg.evaluation.get("lane_fallback") or "cv"), run,
-                                     cfg.get("trusted_targets") or ())
-    wrapper = LaneFollowingModel(model, fallback, lane_raster, lanes, fallback_label=label)
+    wrapper, lanes, label = build_lane_following(model, saved, run, cfg.evaluation.get("lane_fallback"),
+                                                 cfg.get("trusted_targets") or ())
     return wrapper, run, {"kind": "lane_following", "modes": wrapper.modes, "fallback": label,
                           "max_candidates": lanes.max_candidates}
 

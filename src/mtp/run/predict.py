@@ -13,22 +13,20 @@ World frame: ``world = pose_xy + R(heading) @ actor_xy``, with the actor's pose 
 from __future__ import annotations
 
 import logging
-import os
 import time
 from pathlib import Path
 
 import numpy as np
 import torch
-from omegaconf import DictConfig, OmegaConf, open_dict
+from omegaconf import DictConfig, open_dict
 
 from mtp.data.lanes import LaneConfig
 from mtp.data.precompute import SPLITS, assign_splits
 from mtp.data.scene import OBJECT_TYPES
 from mtp.data.requests import PredictionRequests, collate_requests, render_requests, request_fields, requests
-from mtp.data.store import atomic_write_json
+from mtp.data.store import atomic_write_bytes, atomic_write_json
 from mtp.evaluation.loop import device_for, forward_batches
-from mtp.models.lane_following import LaneFollowingModel
-from mtp.run.builders import (build_fallback, build_source, checkpoint_run, dataset_spec, load_checkpoint,
+from mtp.run.builders import (build_lane_following, build_source, checkpoint_run, dataset_spec, load_checkpoint,
                               model_from_checkpoint)
 
 log = logging.getLogger(__name__)
@@ -66,12 +64,7 @@ class Predictor:
         run = run if run is not None else saved
         lanes = None
         if saved.raster.get("followed_lane", "none") != "none":
-            lanes = LaneConfig(**OmegaConf.to_container(saved.data.lanes or {}, resolve=True))
-            plain = run.copy()
-            with open_dict(plain):
-                plain.raster.followed_lane, plain.raster.channels = "none", 3
-            fallback, label = build_fallback(str(lane_fallback), plain, trusted)
-            model = LaneFollowingModel(model, fallback, dataset_spec(saved).raster, lanes, fallback_label=label)
+            model, lanes, _ = build_lane_following(model, saved, run.copy(), lane_fallback, trusted)
         return cls(model, run, device, precision, lanes=lanes)
 
     @property
@@ -126,11 +119,14 @@ def _scenes(source, run: DictConfig, split: str) -> list[str]:
 
 
 def _atomic_parquet(table, path: Path) -> None:
+    """A pyarrow table as a Parquet file, written whole or not at all (:func:`atomic_write_bytes`)."""
+    import io
+
     import pyarrow.parquet as pq
 
-    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
-    pq.write_table(table, tmp)
-    os.replace(tmp, path)
+    buf = io.BytesIO()
+    pq.write_table(table, buf)
+    atomic_write_bytes(path, [buf.getvalue()])
 
 
 def prediction_table(traj: np.ndarray, probs: np.ndarray, meta: dict, dt: float):
