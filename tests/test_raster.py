@@ -123,3 +123,48 @@ def test_followed_lane_settings_are_checked():
         RasterConfig(followed_lane="pink")
     with pytest.raises(ValueError, match="needs the lane path"):
         SceneRasterizer(_two_lane_scene(), RasterConfig(followed_lane="overlay")).render(0, 10)
+
+
+def _reference_lanes(rz, M, heading, size):
+    """Every lane segment of the map drawn with no culling, one call per colour bin in ascending
+    order (the definition the culled, heading-sorted lane layer must reproduce pixel for pixel)."""
+    import cv2
+
+    from mtp.data.raster import LANE_HUE_BINS, SHIFT
+    from mtp.geometry import wrap_angle
+
+    img = np.zeros((size, size, 3), np.uint8)
+    px = np.round((rz.segments @ M[:2, :2].T + M[:2, 2]) * (1 << SHIFT)).astype(np.int32)
+    bins = ((wrap_angle(rz.seg_heading - heading) + np.pi) * (LANE_HUE_BINS / (2 * np.pi))).astype(int) % LANE_HUE_BINS
+    for b in np.unique(bins):
+        cv2.polylines(img, px[bins == b], False, rz.palette[b], rz.cfg.lane_thickness, cv2.LINE_8, SHIFT)
+    return img
+
+
+@pytest.mark.parametrize("size,resolution,thickness", [(300, 0.2, 1), (64, 1.0, 2)])
+def test_culled_lane_layer_equals_drawing_every_segment(size, resolution, thickness):
+    """The per-cell candidate lists and the pixel cull drop only segments that cannot reach the image:
+    at random poses (cell edges, every heading, off the map) the lanes equal a drawing without culling."""
+    from mtp.data.sources.town import build_town
+
+    town = build_town(np.random.default_rng(3), grid=(3, 3), block_m=(40.0, 50.0))
+    tracks = Tracks(ids=["a"], object_type=[VEHICLE], position=np.zeros((1, 2, 2)), heading=np.zeros((1, 2)),
+                    valid=np.ones((1, 2), bool), size=np.array([[4.5, 2.0]]), category=np.full(1, 2))
+    rz = SceneRasterizer(Scene("town", "test", 0.1, town.map, tracks),
+                         RasterConfig(size=size, resolution=resolution, lane_thickness=thickness))
+    pts = np.concatenate([ln.centerline for ln in town.map.lanes.values()])
+    lo, hi = pts.min(0) - 40.0, pts.max(0) + 40.0
+    rng = np.random.default_rng(0)
+    drew = 0
+    for k in range(60):
+        centre = rng.uniform(lo, hi)
+        if k % 3 == 0:   # on a cell corner
+            centre = np.round(centre / 8.0) * 8.0
+        heading = float(rng.uniform(-np.pi, np.pi)) if k % 5 else float(np.pi * (k % 2) - 1e-12)
+        M = rz.ctx.raster_from_world(centre, heading)
+        img = np.zeros((size, size, 3), np.uint8)
+        rz._lane_layer(img, M, centre, heading)
+        ref = _reference_lanes(rz, M, heading, size)
+        assert np.array_equal(img, ref), f"pose {k}: {centre}, {heading}"
+        drew += int(ref.any())
+    assert drew > 20   # most poses see lanes: the comparison is not between empty images

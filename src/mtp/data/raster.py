@@ -33,6 +33,7 @@ TARGET_RGB = (255, 255, 255)
 FOLLOWED_LANE_RGB = (255, 182, 193)  # light pink, as in the paper's lane-following figure
 FOLLOWED_LANE_MODES = ("none", "overlay", "channel")
 LANE_HUE_BINS = 36  # relative lane direction quantised to 10 degrees
+LANE_CELL_M = 8.0   # grid cell (m) of the per-cell lane and area candidate lists
 
 
 def lane_palette(bins: int = LANE_HUE_BINS) -> np.ndarray:
@@ -144,23 +145,27 @@ class SceneRasterizer:
         self.line = cv2.LINE_AA if cfg.antialias else cv2.LINE_8
         self.palette = [tuple(int(c) for c in rgb) for rgb in lane_palette()]
         m = scene.map
-        # Lane centerlines as independent segments (Ns, 2, 2) with their world heading,
+        # Lane centerlines as independent segments (Ns, 2, 2) sorted by world heading,
         # simplified to a quarter pixel: collinear points cost draw calls, not pixels.
         tol = 0.25 * cfg.resolution
         segs = [np.stack([c[:-1], c[1:]], axis=1) for c in (_simplify(ln.centerline, tol) for ln in m.lanes.values())
                 if len(c) >= 2]
-        self.segments = np.concatenate(segs) if segs else np.zeros((0, 2, 2))
-        d = self.segments[:, 1] - self.segments[:, 0]
-        self.seg_heading = np.arctan2(d[:, 1], d[:, 0])
+        segments = np.concatenate(segs) if segs else np.zeros((0, 2, 2))
+        d = segments[:, 1] - segments[:, 0]
+        heading = np.arctan2(d[:, 1], d[:, 0])
+        order = np.argsort(heading, kind="stable")
+        self.segments, self.seg_heading = np.ascontiguousarray(segments[order]), heading[order]
         self.seg_mid = self.segments.mean(axis=1)
-        self.seg_half = 0.5 * np.linalg.norm(d, axis=1)
+        self.seg_half = 0.5 * np.linalg.norm(d[order], axis=1)
+        self._lane_cells: dict = {}
         self.drivable = self._polygons(_union(m.drivable_areas, 0.5 * cfg.resolution))
         self.crosswalks = self._polygons(_union(m.crosswalks, 0.5 * cfg.resolution))
         tr = scene.tracks
-        # Every box of every track at every step, once per scene: (N, T, 4, 2) world frame.
-        # Invalid steps hold a far-away position so they never pass the distance cull.
-        self.nearby_pos = np.where(tr.valid[..., None], tr.position, 1e9)
-        self.valid = tr.valid
+        # Time-major copies, so that one step's (or one history window's) actors are one slice:
+        # positions (T, N, 2) with invalid steps far away so they never pass the distance cull,
+        # validity (T, N), and every box of every track at every step (T, N, 4, 2), world frame.
+        self.nearby_pos = np.ascontiguousarray(np.where(tr.valid[..., None], tr.position, 1e9).transpose(1, 0, 2))
+        self.valid_tn = np.ascontiguousarray(tr.valid.T)
         # Largest distance a box edge can lie from its centre at t within the drawn history.
         step = np.linalg.norm(np.diff(tr.position, axis=1), axis=-1)
         step = step[tr.valid[:, 1:] & tr.valid[:, :-1]]           # between valid steps only
@@ -168,17 +173,16 @@ class SceneRasterizer:
         reach_m = fastest * cfg.history_stride * (cfg.history_frames - 1) + 0.5 * float(
             np.linalg.norm(tr.size, axis=1).max(initial=0.0))
         self.margin_px = reach_m / cfg.resolution + 2.0
-        self.frame_offsets = -cfg.history_stride * np.arange(cfg.history_frames - 1, -1, -1)
         fades = (np.arange(cfg.history_frames) + 1) / cfg.history_frames  # oldest dimmest
         self.actor_colors = [tuple(int(round(c * f)) for c in ACTOR_RGB) for f in fades]
         self.target_colors = [tuple(int(round(c * f)) for c in TARGET_RGB) for f in fades]
-        self.corners = box_corners(np.nan_to_num(tr.position), np.nan_to_num(tr.heading),
-                                   tr.size[:, None, 0], tr.size[:, None, 1])
+        self.corners = np.ascontiguousarray(box_corners(np.nan_to_num(tr.position), np.nan_to_num(tr.heading),
+                                                        tr.size[:, None, 0], tr.size[:, None, 1]).transpose(1, 0, 2, 3))
 
     @staticmethod
     def _polygons(polys):
         """Outlines as one (P, 2) point array plus each outline's [start, end) in it, with a culling
-        circle each."""
+        circle each, and a cache of per-cell candidate lists (see :meth:`_cell_polygons`)."""
         polys = [p for p in polys if len(p) >= 3]
         points = np.concatenate(polys) if polys else np.zeros((0, 2))
         ends = np.cumsum([len(p) for p in polys]).astype(np.int64)
@@ -186,7 +190,25 @@ class SceneRasterizer:
             np.zeros((0, 2), np.int64)
         centre = np.array([p.mean(0) for p in polys]).reshape(-1, 2)
         radius = np.array([np.linalg.norm(p - c, axis=1).max() for p, c in zip(polys, centre)])
-        return points, bounds, centre, radius
+        return points, bounds, centre, radius, {}
+
+    @staticmethod
+    def _cell(centre) -> tuple[int, int]:
+        return int(np.floor(centre[0] / LANE_CELL_M)), int(np.floor(centre[1] / LANE_CELL_M))
+
+    def _cell_polygons(self, polygons, centre):
+        """The outlines that may reach the view of an actor anywhere in ``centre``'s grid cell:
+        their points as one contiguous array and the cut indices between outlines."""
+        points, bounds, pc, pr, cells = polygons
+        key = self._cell(centre)
+        hit = cells.get(key)
+        if hit is None:
+            cc = (np.array(key, float) + 0.5) * LANE_CELL_M
+            reach = self.ctx.view_radius_m + pr + LANE_CELL_M / np.sqrt(2.0) + 1e-6
+            near = bounds[np.linalg.norm(pc - cc, axis=1) < reach]
+            pts = np.concatenate([points[a:b] for a, b in near]) if len(near) else np.zeros((0, 2))
+            hit = cells[key] = (pts, np.cumsum(near[:, 1] - near[:, 0])[:-1])
+        return hit
 
     def _fill(self, img, polys_px, color):
         # One call fills several polygons with the even-odd rule: right for boxes, which do
@@ -194,46 +216,89 @@ class SceneRasterizer:
         if len(polys_px):
             cv2.fillPoly(img, polys_px, color, self.line, SHIFT)
 
-    def _to_px(self, M, pts):
-        return np.round((pts @ M[:2, :2].T + M[:2, 2]) * (1 << SHIFT)).astype(np.int32)
+    @staticmethod
+    def _to_px(M, pts):
+        """(..., 2) world points -> (..., 2) int32 pixel coordinates with SHIFT fractional bits.
 
-    def _area_layer(self, img, M, centre, R, polygons, color):
-        points, bounds, pc, pr = polygons
-        near = np.flatnonzero(np.linalg.norm(pc - centre, axis=1) < R + pr)
-        if len(near):
-            px = self._to_px(M, points)      # all points in one product (as many as the map has: cheap)
-            self._fill(img, [px[a:b] for a, b in bounds[near]], color)
+        ``cv2.transform`` with the scale folded into M (exact: a power of two) gives the same
+        numbers as ``pts @ M[:2, :2].T + M[:2, 2]`` then scaling, at a third of the cost."""
+        pts = np.ascontiguousarray(pts, np.float64)
+        out = cv2.transform(pts.reshape(-1, 1, 2), M[:2] * (1 << SHIFT)) if pts.size else pts
+        return np.rint(out).astype(np.int32).reshape(pts.shape)
 
-    def _lane_layer(self, img, M, centre, R, heading):
-        near = np.linalg.norm(self.seg_mid - centre, axis=1) < R + self.seg_half
-        if not near.any():
+    def _lane_candidates(self, centre):
+        """Segments that may reach the view of an actor anywhere in ``centre``'s grid cell.
+
+        Cells are LANE_CELL_M wide; a cell keeps (heading-sorted) every segment whose midpoint
+        lies within view radius + half its length + half the cell diagonal of the cell centre,
+        a superset of what any actor in the cell can see. Built on first use, so memory grows
+        with the cells the scene's actors visit, not with the map."""
+        key = self._cell(centre)
+        hit = self._lane_cells.get(key)
+        if hit is None:
+            cc = (np.array(key, float) + 0.5) * LANE_CELL_M
+            reach = self.ctx.view_radius_m + self.seg_half + LANE_CELL_M / np.sqrt(2.0) + 1e-6
+            keep = np.flatnonzero(np.linalg.norm(self.seg_mid - cc, axis=1) < reach)
+            hit = self._lane_cells[key] = (np.ascontiguousarray(self.segments[keep]), self.seg_heading[keep])
+        return hit
+
+    def _area_layer(self, img, M, centre, polygons, color):
+        points, cuts = self._cell_polygons(polygons, centre)
+        if len(points):
+            self._fill(img, np.split(self._to_px(M, points), cuts), color)
+
+    def _lane_layer(self, img, M, centre, heading):
+        segments, seg_heading = self._lane_candidates(centre)
+        if not len(segments):
             return
-        px = self._to_px(M, self.segments[near])
-        rel = wrap_angle(self.seg_heading[near] - heading)
+        px = self._to_px(M, segments)                        # (K, 2, 2)
+        # Only segments whose pixel bounding box meets the image (with the line width as margin).
+        margin = (self.cfg.lane_thickness + 2) << SHIFT
+        lo, hi = np.minimum(px[:, 0], px[:, 1]), np.maximum(px[:, 0], px[:, 1])
+        keep = ((hi > -margin) & (lo < (self.ctx.size << SHIFT) + margin)).all(axis=1)
+        px, seg_heading = px[keep], seg_heading[keep]
+        if not len(px):
+            return
+        rel = wrap_angle(seg_heading - heading)
+        # Segments are sorted by world heading, so the relative heading rises from one index w
+        # round to w - 1: rotating by w sorts by colour bin without a sort.
+        w = int(np.argmin(rel))
+        if w:
+            px, rel = np.concatenate((px[w:], px[:w])), np.concatenate((rel[w:], rel[:w]))
         bins = ((rel + np.pi) * (LANE_HUE_BINS / (2 * np.pi))).astype(int) % LANE_HUE_BINS
-        order = np.argsort(bins, kind="stable")
-        bins, px = bins[order], px[order]
-        edges = np.r_[0, np.flatnonzero(np.diff(bins)) + 1, len(bins)]
-        for lo, hi in zip(edges[:-1], edges[1:]):      # one call per colour, slices not copies
-            cv2.polylines(img, px[lo:hi], False, self.palette[bins[lo]], self.cfg.lane_thickness, self.line, SHIFT)
+        steps = np.diff(bins)
+        if (steps < 0).any():                                # a bin rounded over the wrap: sort
+            order = np.argsort(bins, kind="stable")
+            bins, px = bins[order], px[order]
+            steps = np.diff(bins)
+        starts = np.flatnonzero(steps) + 1
+        colours = [int(bins[0])] + bins[starts].tolist()
+        edges = [0] + starts.tolist() + [len(bins)]
+        for b, lo, hi in zip(colours, edges[:-1], edges[1:]):  # one call per colour, in ascending bin order
+            cv2.polylines(img, px[lo:hi], False, self.palette[b], self.cfg.lane_thickness, self.line, SHIFT)
 
-    def _actor_layers(self, img, M, centre, R, track: int, t: int):
-        frames = t + self.frame_offsets
-        first = int(np.searchsorted(frames, 0))  # frames before the scene starts are skipped
-        frames = frames[first:]
+    def _actor_layers(self, img, M, track: int, t: int):
+        F, stride = self.cfg.history_frames, self.cfg.history_stride
+        first = max(F - 1 - t // stride, 0)          # history frames before the scene starts are skipped
+        window = slice(t - stride * (F - 1 - first), t + 1, stride)    # the drawn steps, oldest first
         # Cull by the position at t, in pixels, with a margin no history box can exceed.
-        uv = self.nearby_pos[:, t] @ M[:2, :2].T + M[:2, 2]
+        uv = cv2.transform(self.nearby_pos[t].reshape(-1, 1, 2), M[:2]).reshape(-1, 2)
         S, m = self.ctx.size, self.margin_px
-        near = np.flatnonzero(((uv > -m) & (uv < S + m)).all(axis=1))
-        valid = self.valid[near][:, frames]                    # (n, F)
-        px = self._to_px(M, self.corners[near][:, frames])     # (n, F, 4, 2)
-        is_target = near == track
-        others = valid & ~is_target[:, None]
-        for k in range(len(frames)):  # oldest first: newer boxes paint over older ones
-            if others[:, k].any():
-                self._fill(img, px[others[:, k], k], self.actor_colors[first + k])
-        for k in np.flatnonzero(valid[is_target].any(axis=0)):
-            self._fill(img, px[is_target, k], self.target_colors[first + k])
+        inside = ((uv > -m) & (uv < S + m)).all(axis=1)
+        inside[track] = False
+        others = np.flatnonzero(inside)
+        if len(others):
+            px = self._to_px(M, self.corners[window, others])    # (F', n, 4, 2)
+            valid = self.valid_tn[window, others]                # (F', n)
+            every, some = valid.all(axis=1), valid.any(axis=1)
+            for k in range(len(px)):  # oldest first: newer boxes paint over older ones
+                if every[k]:
+                    self._fill(img, px[k], self.actor_colors[first + k])
+                elif some[k]:
+                    self._fill(img, px[k][valid[k]], self.actor_colors[first + k])
+        px = self._to_px(M, self.corners[window, track])         # (F', 4, 2)
+        for k in np.flatnonzero(self.valid_tn[window, track]):
+            self._fill(img, px[k:k + 1], self.target_colors[first + k])
 
     def _followed_lane_layer(self, img, M, path_world: np.ndarray, color) -> None:
         width = max(int(round(self.cfg.followed_lane_width_m / self.cfg.resolution)), 1)
@@ -252,18 +317,17 @@ class SceneRasterizer:
             raise ValueError(f"scene {self.scene.id}: track {tr.ids[track]} is not valid at step {t}")
         centre, heading = tr.position[track, t], float(tr.heading[track, t])
         M = self.ctx.raster_from_world(centre, heading)
-        R = self.ctx.view_radius_m
         S = self.ctx.size
         full = np.zeros((S, S, self.cfg.channels), np.uint8) if out is None else out
         # OpenCV draws on contiguous images only: RGB goes to its own buffer when there is a 4th channel.
         img = np.zeros((S, S, 3), np.uint8) if self.cfg.channels > 3 else full
         img[...] = 0
-        self._area_layer(img, M, centre, R, self.drivable, DRIVABLE_RGB)
-        self._area_layer(img, M, centre, R, self.crosswalks, CROSSWALK_RGB)
-        self._lane_layer(img, M, centre, R, heading)
+        self._area_layer(img, M, centre, self.drivable, DRIVABLE_RGB)
+        self._area_layer(img, M, centre, self.crosswalks, CROSSWALK_RGB)
+        self._lane_layer(img, M, centre, heading)
         if mode == "overlay":
             self._followed_lane_layer(img, M, lane_path, FOLLOWED_LANE_RGB)
-        self._actor_layers(img, M, centre, R, track, t)
+        self._actor_layers(img, M, track, t)
         if mode == "channel":
             lane = np.zeros((S, S), np.uint8)
             self._followed_lane_layer(lane, M, lane_path, 255)
