@@ -7,7 +7,7 @@ from mtp.cli import entry
 @entry("render_examples")
 def main(cfg: DictConfig) -> None:
     from mtp.reporting.examples import example_grid
-    from mtp.reporting.viz import write_png
+    from mtp.evaluation.pictures import write_png
 
     write_png(cfg.out, example_grid(cfg))
     print(f"wrote {cfg.out}")

@@ -75,16 +75,31 @@ def test_every_option_of_every_group_composes_and_builds(group, option, tmp_path
         assert {type(c).__name__ for c in trainer.callbacks} >= {"ModelCheckpoint", "LearningRateMonitor"}
 
 
-@pytest.mark.parametrize("config_name", ["eval", "precompute", "render_examples", "predict"])
+ENTRY_CONFIGS = sorted(p.stem for p in CONF.glob("*.yaml") if p.stem != "train")
+
+
+def test_every_entry_point_has_its_config():
+    scripts = {p.stem for p in (ROOT / "src").glob("*.py")}
+    assert scripts - {"report"} <= set(ENTRY_CONFIGS) | {"train"}, scripts   # report.py takes argparse flags
+
+
+@pytest.mark.parametrize("config_name", ENTRY_CONFIGS)
 def test_the_other_entry_configs_compose(config_name, tmp_path):
+    from omegaconf import OmegaConf
+
     from mtp.run.builders import dataset_spec
 
-    extra = {"eval": ["baseline=ukf"], "predict": ["ckpt_path=x.ckpt", "data=synthetic"]}.get(config_name, [])
+    raw = OmegaConf.load(CONF / f"{config_name}.yaml")
+    extra = ["ckpt_path=x.ckpt"] if OmegaConf.is_missing(raw, "ckpt_path") else []
+    extra += {"eval": ["baseline=ukf"], "predict": ["data=synthetic"], "visualize": ["data=synthetic"]}.get(
+        config_name, [])
     cfg = compose(config_name, [f"paths.run_dir={tmp_path}", *extra])
     if config_name == "predict":
         assert cfg.out == str(tmp_path) and cfg.format == "parquet" and cfg.evaluation.batch_size > 0
-        return
-    assert dataset_spec(cfg).hash()
+    elif config_name == "visualize":
+        assert cfg.out == str(tmp_path) and cfg.scene is None and cfg.gif is False
+    elif "data" in cfg:
+        assert dataset_spec(cfg).hash()
 
 
 # --- a loss added from this file alone shows up in Table I ----------------------------------------

@@ -4,7 +4,7 @@ from conftest import compose, debug_overrides
 
 def test_example_grid_has_synthetic_and_av2_panels(tmp_path, av2_dir):
     from mtp.reporting.examples import example_grid
-    from mtp.reporting.viz import write_png
+    from mtp.evaluation.pictures import write_png
 
     cfg = compose("render_examples", debug_overrides(tmp_path, workers=False) + [f"av2_root={av2_dir}", "per_maneuver=1",
                                                                  "av2_examples=2"])

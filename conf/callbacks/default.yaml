@@ -13,3 +13,12 @@ lr_monitor:
 progress:
   _target_: lightning.pytorch.callbacks.TQDMProgressBar
   refresh_rate: 10
+val_pictures:         # a grid of validation samples with their predicted modes, every few validation runs
+  _target_: mtp.run.callbacks.ValidationPictures
+  every_n_val: 5
+  num_images: 8
+  raster:
+    size: ${raster.size}
+    resolution: ${raster.resolution}
+    actor_position: ${raster.actor_position}
+  dirpath: ${paths.run_dir}/val_pictures   # PNG files, for the loggers that take no images (CSV)

@@ -31,8 +31,11 @@ from mtp.data.scene import Scene
 
 
 def requests(scene: Scene, cfg: SampleConfig, actors=None, t: int | None = None,
-             min_history: int = 1) -> tuple[np.ndarray, np.ndarray]:
-    """(K,) track rows and (K,) steps to predict in ``scene`` (see the module docstring)."""
+             min_history: int = 1, strict: bool | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """(K,) track rows and (K,) steps to predict in ``scene`` (see the module docstring).
+
+    ``strict`` (default: when ``actors`` or ``t`` is given): a requested pair that cannot be
+    predicted is an error; otherwise it is skipped."""
     tr = scene.tracks
     if min_history < 0:
         raise ValueError(f"min_history_steps must be >= 0, got {min_history}")
@@ -52,7 +55,7 @@ def requests(scene: Scene, cfg: SampleConfig, actors=None, t: int | None = None,
         rows = np.array([index[str(a)] for a in actors], np.int64)
     else:
         rows = np.flatnonzero(eligible_tracks(scene, cfg))
-    strict = actors is not None or t is not None
+    strict = (actors is not None or t is not None) if strict is None else bool(strict)
     out_rows, out_steps = [], []
     for step in steps:
         lo = max(step - cfg.state_window, 0)

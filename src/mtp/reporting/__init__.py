@@ -5,7 +5,7 @@
 - :mod:`~mtp.reporting.figures`: calibration, the effect of M, two modes vs one, lane following
   (they run the checkpoints, through :func:`mtp.run.builders.load_model`).
 - :mod:`~mtp.reporting.paper`: the numbers the paper published.
-- :mod:`~mtp.reporting.viz`, :mod:`~mtp.reporting.examples`: drawing on rasters, the README's example grid.
+- :mod:`~mtp.reporting.examples`: the README's example grid (drawing: :mod:`mtp.evaluation.pictures`).
 
 The top layer: it may use every other one, and nothing imports it.
 """

@@ -23,7 +23,7 @@ from mtp.data.scene import STRAIGHT
 from mtp.evaluation.plots import plot_calibration
 from mtp.models.lane_following import LaneFollowingPredictor
 from mtp.reporting.runs import report_settings
-from mtp.reporting.viz import draw_trajectory, grid, write_png
+from mtp.evaluation.pictures import draw_trajectory, grid, write_png
 from mtp.run.builders import build_source, dataset_spec, load_model
 
 GT_RGB, PRED_RGB = (40, 200, 60), (60, 140, 255)

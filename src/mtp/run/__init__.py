@@ -7,6 +7,8 @@
 - :mod:`~mtp.run.checkpoints`: checkpoints read as data, their configs allow-listed.
 - :mod:`~mtp.run.predict`: predictions for any scene (the ``Predictor`` API, ``predict.py``).
 - :mod:`~mtp.run.export`: ONNX / TorchScript files of a checkpoint.
+- :mod:`~mtp.run.visualize`: a scene's predictions drawn in the world frame (``visualize.py``).
+- :mod:`~mtp.run.callbacks`: the validation pictures logged during training.
 
 The entry points in ``src/`` compose the config with Hydra, set ``paths.run_dir`` and call these;
 nothing below them reads Hydra's global state.

@@ -87,13 +87,16 @@ class Predictor:
             return np.zeros((0, self.modes, self.horizon, 2)), np.zeros((0, self.modes)), meta
         return np.concatenate(trajs), np.concatenate(probs), meta
 
-    def predict(self, scene, actors=None, t: int | None = None, min_history: int = 1, batch_size: int = 64) -> dict:
+    def predict(self, scene, actors=None, t: int | None = None, min_history: int = 1, batch_size: int = 64,
+                strict: bool | None = None) -> dict:
         """Predict ``actors`` (track ids; None: those ``data.samples.actors`` selects) of ``scene`` at
-        step ``t`` (None: the scene's "now", else every ``data.samples.stride`` steps).
+        step ``t`` (None: the scene's "now", else every ``data.samples.stride`` steps). ``strict``:
+        a named actor or step that cannot be predicted is an error (default when either is given);
+        with ``strict=False`` it is skipped.
 
         Returns ``traj`` (N, M, H, 2) float64 world frame (m), ``probs`` (N, M) (rows sum to 1),
         ``track_id`` (N,), ``t`` (N,) steps, ``scene_id``."""
-        rows, steps = requests(scene, self.samples, actors, t, min_history)
+        rows, steps = requests(scene, self.samples, actors, t, min_history, strict)
         samples = list(render_requests(scene, request_fields(scene, rows, steps, self.samples), self.raster,
                                        self.lanes))
         batches = [collate_requests(samples[i:i + batch_size]) for i in range(0, len(samples), batch_size)]

@@ -1,0 +1,70 @@
+"""Training callbacks of our own (Lightning's are configured in ``conf/callbacks/`` directly)."""
+from __future__ import annotations
+
+from pathlib import Path
+
+import lightning as L
+import torch
+
+from mtp.data.raster import RenderContext
+from mtp.evaluation.pictures import prediction_grid, write_png
+
+
+class ValidationPictures(L.Callback):
+    """Every ``every_n_val``-th validation run, the first ``num_images`` samples of the validation set
+    drawn with the model's modes (coloured by probability) and the ground truth (green) on their
+    rasters (:func:`mtp.evaluation.pictures.prediction_grid`), logged as the image ``val/predictions``
+    to a TensorBoard logger and, for the other loggers (CSV), written to
+    ``<dirpath>/step<global step>.png``. Rank zero only; nothing when there is no logger.
+
+    Args:
+        every_n_val: validation runs between pictures (the sanity check does not count).
+        num_images: samples in the grid (at most one validation batch).
+        raster: the run's ``raster`` config (size, resolution, actor_position), to place the modes.
+        dirpath: folder of the PNG files.
+    """
+
+    def __init__(self, every_n_val: int = 5, num_images: int = 8, raster: dict | None = None,
+                 dirpath: str | None = None, cols: int = 4):
+        if every_n_val < 1 or num_images < 1:
+            raise ValueError(f"callbacks.val_pictures: every_n_val and num_images must be >= 1, got {every_n_val}, "
+                             f"{num_images}")
+        raster = dict(raster or {})
+        self.ctx = RenderContext(int(raster.get("size", 300)), float(raster.get("resolution", 0.2)),
+                                 tuple(raster.get("actor_position", (0.5, 0.75))))
+        self.every_n_val, self.num_images, self.cols = int(every_n_val), int(num_images), int(cols)
+        self.dirpath = Path(dirpath) if dirpath else None
+        self.runs = 0
+        self.written: list[Path] = []
+
+    def on_validation_epoch_start(self, trainer, pl_module):
+        if not trainer.sanity_checking:
+            self.runs += 1
+
+    def _due(self, trainer) -> bool:
+        return (not trainer.sanity_checking and trainer.is_global_zero and bool(trainer.loggers)
+                and self.runs % self.every_n_val == 0)
+
+    def on_validation_batch_end(self, trainer, pl_module, outputs, batch, batch_idx, dataloader_idx=0):
+        if batch_idx != 0 or dataloader_idx != 0 or not self._due(trainer):
+            return
+        n = min(self.num_images, len(batch["state"]))
+        with torch.no_grad():
+            pred = pl_module(batch["raster"][:n], batch["state"][:n])
+        img = prediction_grid(batch["raster"][:n].cpu().numpy(), self.ctx, pred["traj"].float().cpu().numpy(),
+                              pred["logits"].float().softmax(-1).cpu().numpy(),
+                              batch["future"][:n].float().cpu().numpy(),
+                              batch["future_valid"][:n].cpu().numpy(), cols=self.cols)
+        step = int(trainer.global_step)
+        to_png = False
+        for logger in trainer.loggers:
+            experiment = getattr(logger, "experiment", None)
+            if hasattr(experiment, "add_image"):          # TensorBoard (torch.utils.tensorboard or tensorboardX)
+                experiment.add_image("val/predictions", img, step, dataformats="HWC")
+            else:
+                to_png = True
+        if to_png and self.dirpath is not None:
+            path = self.dirpath / f"step{step:07d}.png"
+            path.parent.mkdir(parents=True, exist_ok=True)
+            write_png(path, img)
+            self.written.append(path)
