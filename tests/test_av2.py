@@ -65,3 +65,48 @@ def test_bad_files_are_named(av2_dir, tmp_path):
         AV2Source(tmp_path / "nowhere")
     with pytest.raises(FileNotFoundError, match="no AV2 scenarios"):
         AV2Source(tmp_path)
+
+
+def test_centerline_from_boundaries_by_hand():
+    from mtp.data.sources.av2 import centerline_from_boundaries
+
+    # a straight 2 m-wide lane; the left boundary has uneven points and a repeated one
+    left = np.array([[0.0, 1.0], [1.0, 1.0], [1.0, 1.0], [9.0, 1.0]])
+    right = np.array([[0.0, -1.0], [9.0, -1.0]])
+    c = centerline_from_boundaries(left, right, n=4)
+    assert np.allclose(c, [[0, 0], [3, 0], [6, 0], [9, 0]])
+    # a cul-de-sac: one boundary is a single point, the centre pivots round it
+    c = centerline_from_boundaries(np.array([[0.0, 0.0]]), np.array([[2.0, 0.0], [2.0, 2.0], [0.0, 2.0]]))
+    assert np.allclose(c, [[1, 0], [1, 1], [0, 1]])
+
+
+def test_maps_without_stored_centerlines_get_them_from_the_boundaries(av2_dir, tmp_path):
+    """Sensor / Lidar / TbV map files store no centerline: computed as av2 does, within a few
+    decimetres of the ones the forecasting files store, and the scenario loads and renders."""
+    import json
+
+    from mtp.data.raster import RasterConfig, SceneRasterizer
+
+    shutil.copytree(av2_dir / FIXTURE, tmp_path / FIXTURE)
+    path = tmp_path / FIXTURE / f"log_map_archive_{FIXTURE}.json"
+    raw = json.loads(path.read_text())
+    for ls in raw["lane_segments"].values():
+        del ls["centerline"]
+    path.write_text(json.dumps(raw))
+    stored, computed = load_map(av2_dir / FIXTURE / f"log_map_archive_{FIXTURE}.json"), load_map(path)
+    assert stored.lanes.keys() == computed.lanes.keys()
+    gaps = []
+    for lid, lane in stored.lanes.items():
+        c = computed.lanes[lid].centerline
+        assert c.shape == (10, 2)
+        assert np.allclose(c[[0, -1]], lane.centerline[[0, -1]], atol=0.5)       # same ends, same direction
+        dense = c[:-1, None] + np.linspace(0, 1, 50)[None, :, None] * np.diff(c, axis=0)[:, None]  # the polyline
+        gaps.append(np.min(np.linalg.norm(lane.centerline[:, None] - dense.reshape(1, -1, 2), axis=-1), axis=1).max())
+    assert np.median(gaps) < 0.1 and np.max(gaps) < 0.5
+    scene = AV2Source(tmp_path).load(FIXTURE)
+    img = SceneRasterizer(scene, RasterConfig()).render(scene.focal_track, 49)
+    assert img.any()
+    del raw["lane_segments"][next(iter(raw["lane_segments"]))]["left_lane_boundary"]
+    path.write_text(json.dumps(raw))
+    with pytest.raises(AV2FormatError, match="missing 'left_lane_boundary'"):
+        load_map(path)

@@ -6,6 +6,10 @@ Layout: ``<root>/<split>/<scenario_id>/scenario_<scenario_id>.parquet`` plus
 scenarios stop at step 49: they have no future and yield no samples.
 
 AV2 has no box sizes; each object type gets a fixed nominal box (``BOX_SIZE_M``).
+
+The map schema is shared by the Motion Forecasting, Sensor, Lidar and TbV datasets; only some map
+files store each lane's ``centerline``. Where it is missing it is computed from the lane's left and
+right boundaries as av2's map API does (:func:`centerline_from_boundaries`).
 """
 from __future__ import annotations
 
@@ -38,6 +42,34 @@ def _xy(points: list[dict], where: str) -> np.ndarray:
         raise AV2FormatError(f"{where}: expected a list of {{x, y}} points ({e})") from e
 
 
+CENTERLINE_POINTS = 10   # av2's NUM_CENTERLINE_INTERP_PTS: points of a centerline computed from the boundaries
+
+
+def _resample_by_chord(points: np.ndarray, n: int) -> np.ndarray:
+    """``n`` points equally spaced in arc length along a (P, 2) polyline, both ends kept (the
+    chordal parameterisation av2's ``interp_arc`` uses); repeated consecutive points are dropped first."""
+    keep = np.r_[True, np.any(np.diff(points, axis=0) != 0, axis=1)]
+    points = points[keep]
+    if len(points) == 1:
+        return np.repeat(points, n, axis=0)
+    s = np.r_[0.0, np.cumsum(np.linalg.norm(np.diff(points, axis=0), axis=1))]
+    t = np.linspace(0.0, s[-1], n)
+    return np.stack([np.interp(t, s, points[:, 0]), np.interp(t, s, points[:, 1])], axis=1)
+
+
+def centerline_from_boundaries(left: np.ndarray, right: np.ndarray, n: int = CENTERLINE_POINTS) -> np.ndarray:
+    """A lane's centerline from its (M, 2) left and (N, 2) right boundaries, as av2's map API computes
+    it for map files that store none (``compute_midpoint_line``): both boundaries resampled to ``n``
+    points equally spaced in arc length and averaged pairwise. A boundary of one point (a cul-de-sac)
+    is a pivot: the midpoints between it and every point of the other boundary."""
+    if len(left) == 0 or len(right) == 0:
+        raise ValueError("a lane boundary has no points")
+    if len(left) == 1 or len(right) == 1:
+        pivot, arc = (left, right) if len(left) == 1 else (right, left)
+        return 0.5 * (pivot + arc)
+    return 0.5 * (_resample_by_chord(left, n) + _resample_by_chord(right, n))
+
+
 def load_map(path: Path) -> VectorMap:
     try:
         raw = json.loads(Path(path).read_text())
@@ -49,9 +81,19 @@ def load_map(path: Path) -> VectorMap:
     lanes = {}
     for key, ls in raw["lane_segments"].items():
         where = f"{path}: lane_segments[{key}]"
+        for field in ("id", "left_lane_boundary", "right_lane_boundary"):
+            if field not in ls:
+                raise AV2FormatError(f"{where}: missing '{field}'")
+        left, right = _xy(ls["left_lane_boundary"], where), _xy(ls["right_lane_boundary"], where)
+        if "centerline" in ls:
+            centre = _xy(ls["centerline"], where)
+        else:   # the Sensor, Lidar and TbV maps store none: computed as av2 computes it
+            try:
+                centre = centerline_from_boundaries(left, right)
+            except ValueError as e:
+                raise AV2FormatError(f"{where}: no centerline and {e}") from e
         lanes[int(ls["id"])] = LaneSegment(
-            id=int(ls["id"]), centerline=_xy(ls["centerline"], where),
-            left_boundary=_xy(ls["left_lane_boundary"], where), right_boundary=_xy(ls["right_lane_boundary"], where),
+            id=int(ls["id"]), centerline=centre, left_boundary=left, right_boundary=right,
             successors=tuple(int(s) for s in ls.get("successors") or ()),
             predecessors=tuple(int(s) for s in ls.get("predecessors") or ()),
             is_intersection=bool(ls.get("is_intersection", False)))
