@@ -82,6 +82,8 @@ class DatasetSpec:
 
     def to_dict(self) -> dict:
         d = asdict(self)
+        if not d["raster"].get("traffic_lights"):      # off: the rasters (and hashes) of before the option
+            d["raster"].pop("traffic_lights", None)
         d["schema_version"] = SCHEMA_VERSION
         return json.loads(json.dumps(d, sort_keys=True, default=list))
 

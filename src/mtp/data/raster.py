@@ -11,7 +11,9 @@ Layers draw in a fixed order onto an RGB uint8 image: drivable area, crosswalks,
 centerlines coloured by their direction relative to the actor, for lane-following rasters the
 lane path to follow (``followed_lane``: light pink over the RGB layers, or its own 4th channel),
 other actors' boxes with their history fading out, and the target actor (with its history) in
-its own colour.
+its own colour. With ``traffic_lights`` (off by default; the paper has no such layer) the lanes a
+signal controls are drawn over the lane layer in the signal's colour at t (sources with signal
+states: WOMD).
 Drawing uses OpenCV with ``SHIFT`` fractional bits, i.e. sub-pixel vertex positions.
 """
 from __future__ import annotations
@@ -22,7 +24,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from mtp.data.scene import Scene
+from mtp.data.scene import LIGHT_CAUTION, LIGHT_GO, LIGHT_STOP, Scene
 from mtp.geometry import actor_from_world, box_corners, wrap_angle
 
 SHIFT = 4  # fractional bits of OpenCV vertex coordinates: 1/16 px
@@ -32,6 +34,7 @@ ACTOR_RGB = (255, 190, 0)
 TARGET_RGB = (255, 255, 255)
 FOLLOWED_LANE_RGB = (255, 182, 193)  # light pink, as in the paper's lane-following figure
 FOLLOWED_LANE_MODES = ("none", "overlay", "channel")
+LIGHT_RGB = {LIGHT_STOP: (255, 0, 0), LIGHT_CAUTION: (255, 215, 0), LIGHT_GO: (0, 230, 0)}
 LANE_HUE_BINS = 36  # relative lane direction quantised to 10 degrees
 LANE_CELL_M = 8.0   # grid cell (m) of the per-cell lane and area candidate lists
 
@@ -122,6 +125,7 @@ class RasterConfig:
     channels: int = 3
     followed_lane: str = "none"       # none | overlay | channel (lane-following rasters)
     followed_lane_width_m: float = 2.0
+    traffic_lights: bool = False      # draw each controlled lane in its signal's colour at t (not in the paper)
 
     def __post_init__(self):
         if self.followed_lane not in FOLLOWED_LANE_MODES:
@@ -158,6 +162,11 @@ class SceneRasterizer:
         self.seg_mid = self.segments.mean(axis=1)
         self.seg_half = 0.5 * np.linalg.norm(d[order], axis=1)
         self._lane_cells: dict = {}
+        # Traffic-light layer: the controlled lanes' simplified centre lines, in TrafficLights column order.
+        lights = scene.traffic_lights if cfg.traffic_lights else None
+        self.light_state = None if lights is None else lights.state
+        self.light_lanes = [] if lights is None else [
+            _simplify(m.lanes[int(lid)].centerline, tol) if int(lid) in m.lanes else None for lid in lights.lane_ids]
         self.drivable = self._polygons(_union(m.drivable_areas, 0.5 * cfg.resolution))
         self.crosswalks = self._polygons(_union(m.crosswalks, 0.5 * cfg.resolution))
         tr = scene.tracks
@@ -300,6 +309,17 @@ class SceneRasterizer:
         for k in np.flatnonzero(self.valid_tn[window, track]):
             self._fill(img, px[k:k + 1], self.target_colors[first + k])
 
+    def _light_layer(self, img, M, t: int) -> None:
+        """Each lane a traffic light controls, in red / yellow / green by its state at t, one px wider
+        than the lane layer (unknown states are not drawn)."""
+        if self.light_state is None or t >= len(self.light_state):
+            return
+        for code, rgb in LIGHT_RGB.items():
+            lanes = [self._to_px(M, self.light_lanes[k]) for k in np.flatnonzero(self.light_state[t] == code)
+                     if self.light_lanes[k] is not None]
+            if lanes:
+                cv2.polylines(img, lanes, False, rgb, self.cfg.lane_thickness + 1, self.line, SHIFT)
+
     def _followed_lane_layer(self, img, M, path_world: np.ndarray, color) -> None:
         width = max(int(round(self.cfg.followed_lane_width_m / self.cfg.resolution)), 1)
         cv2.polylines(img, [self._to_px(M, path_world)], False, color, width, self.line, SHIFT)
@@ -325,6 +345,7 @@ class SceneRasterizer:
         self._area_layer(img, M, centre, self.drivable, DRIVABLE_RGB)
         self._area_layer(img, M, centre, self.crosswalks, CROSSWALK_RGB)
         self._lane_layer(img, M, centre, heading)
+        self._light_layer(img, M, t)
         if mode == "overlay":
             self._followed_lane_layer(img, M, lane_path, FOLLOWED_LANE_RGB)
         self._actor_layers(img, M, track, t)

@@ -39,11 +39,34 @@ class LaneSegment:
 
 @dataclass(frozen=True)
 class VectorMap:
-    """Lane graph plus area polygons, all (P, 2) world-frame arrays."""
+    """Lane graph plus area polygons, all (P, 2) world-frame arrays.
+
+    road_edges, road_lines: (P, 2) polylines where the source has them (WOMD, ScenarioNet); stop_signs:
+    (K, 2) positions. Kept for users of the Scene; the paper's raster draws none of them.
+    """
 
     lanes: dict[int, LaneSegment]
     drivable_areas: list[np.ndarray]
     crosswalks: list[np.ndarray]
+    road_edges: list[np.ndarray] = field(default_factory=list)
+    road_lines: list[np.ndarray] = field(default_factory=list)
+    stop_signs: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
+
+
+# Traffic-light states, per controlled lane and step (TrafficLights.state).
+LIGHT_UNKNOWN, LIGHT_STOP, LIGHT_CAUTION, LIGHT_GO = 0, 1, 2, 3
+LIGHT_NAMES = ("unknown", "stop", "caution", "go")
+
+
+@dataclass(frozen=True)
+class TrafficLights:
+    """Traffic-light states over the scene: ``lane_ids`` (L,) the lanes the signals control (ids of
+    ``VectorMap.lanes``), ``state`` (T, L) int8 ``LIGHT_*`` codes (red = stop, yellow = caution,
+    green = go; arrows and flashing lights map to the same three; a signal not reported at a step
+    is unknown)."""
+
+    lane_ids: np.ndarray
+    state: np.ndarray
 
 
 @dataclass
@@ -100,6 +123,8 @@ class Scene:
         upcoming maneuver in (left, straight, right) order; None for real data.
     in_junction: (N, T) bool, the true position is inside an intersection (on a connector
         lane); None for real data.
+    traffic_lights: per-step signal states of the lanes they control, where the source has them
+        (WOMD ``dynamic_map_states``); None otherwise.
     """
 
     id: str
@@ -111,4 +136,5 @@ class Scene:
     current_step: int | None = None
     maneuver_probs: np.ndarray | None = None
     in_junction: np.ndarray | None = None
+    traffic_lights: TrafficLights | None = None
     meta: dict = field(default_factory=dict)

@@ -118,9 +118,10 @@ def validate_scene(scene: Scene, cfg: ValidationConfig = ValidationConfig()) -> 
         raise SceneError(f"scene {scene.id}: {'; '.join(issues[:2])}{more}")
     bad_lanes = {key for _, kind, key in map_issues if kind == "lane"}
     bad_polys = {kind: {key for _, k, key in map_issues if k == kind} for kind in ("drivable_areas", "crosswalks")}
-    vmap = VectorMap({lid: lane for lid, lane in scene.map.lanes.items() if lid not in bad_lanes},
-                     [p for i, p in enumerate(scene.map.drivable_areas) if i not in bad_polys["drivable_areas"]],
-                     [p for i, p in enumerate(scene.map.crosswalks) if i not in bad_polys["crosswalks"]])
+    vmap = dataclasses.replace(
+        scene.map, lanes={lid: lane for lid, lane in scene.map.lanes.items() if lid not in bad_lanes},
+        drivable_areas=[p for i, p in enumerate(scene.map.drivable_areas) if i not in bad_polys["drivable_areas"]],
+        crosswalks=[p for i, p in enumerate(scene.map.crosswalks) if i not in bad_polys["crosswalks"]])
     tracks = scene.tracks
     if track_issues:
         rows = [n for _, n in track_issues]
