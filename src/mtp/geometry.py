@@ -36,6 +36,15 @@ def transform_points(matrix: np.ndarray, points: np.ndarray) -> np.ndarray:
     return points @ matrix[:2, :2].T + matrix[:2, 2]
 
 
+def offset_polyline(line: np.ndarray, d: float) -> np.ndarray:
+    """A (P, 2) polyline shifted ``d`` metres to its left (negative: right) along its vertex normals."""
+    if len(line) < 2:
+        return np.array(line, dtype=np.float64, copy=True)
+    t = np.gradient(np.asarray(line, np.float64), axis=0)
+    t /= np.maximum(np.linalg.norm(t, axis=1, keepdims=True), 1e-9)
+    return line + d * np.stack([-t[:, 1], t[:, 0]], axis=1)
+
+
 def polyline_length(points: np.ndarray) -> float:
     return float(np.linalg.norm(np.diff(points, axis=0), axis=1).sum())
 

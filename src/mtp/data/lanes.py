@@ -78,6 +78,7 @@ class LaneGraph:
         self.seg_index = np.concatenate([np.arange(len(c) - 1) for _, c in lines]) if lines else np.zeros(0, int)
         d = self.seg_b - self.seg_a
         self.seg_heading = np.arctan2(d[:, 1], d[:, 0])
+        self.connected = any(lane.successors for lane in lanes_map.lanes.values())
 
 
 def _graph(lanes) -> LaneGraph:
@@ -126,6 +127,9 @@ def candidate_paths(lanes: LaneGraph | VectorMap, position, heading: float, spee
     """The scored candidate lane paths of one actor (empty when it is on no lane). Pass a
     :class:`LaneGraph` when asking for many actors of one scene."""
     g = _graph(lanes)
+    if len(g.seg_a) and not g.connected:
+        raise ValueError("lane following needs lane successors, and this map has none (no lane connectivity, as "
+                         "in ScenarioNet's nuScenes files): use a source with a lane graph (AV2, WOMD)")
     need = cfg.horizon_s * max(float(speed), cfg.min_speed_mps) * cfg.length_factor + cfg.margin_m
     found: dict[tuple, Candidate] = {}
     for lid, score, i, point in associate(g, position, heading, cfg):

@@ -36,6 +36,7 @@ from mtp.data.scene import (CYCLIST, LIGHT_CAUTION, LIGHT_GO, LIGHT_STOP, OTHER,
 from mtp.data.sources import womd_schema as W
 from mtp.data.sources.base import SceneSource
 from mtp.data.sources.tfrecord import TFRecordError, read_record, record_offsets
+from mtp.geometry import offset_polyline
 
 log = logging.getLogger(__name__)
 
@@ -57,15 +58,6 @@ def _offsets(path: str) -> tuple:
 
 def _xy(points) -> np.ndarray:
     return np.array([(p.x, p.y) for p in points], np.float64).reshape(-1, 2)
-
-
-def _offset_polyline(line: np.ndarray, d: float) -> np.ndarray:
-    """``line`` shifted ``d`` metres to its left (negative: right), along the vertex normals."""
-    if len(line) < 2:
-        return line.copy()
-    t = np.gradient(line, axis=0)
-    t /= np.maximum(np.linalg.norm(t, axis=1, keepdims=True), 1e-9)
-    return line + d * np.stack([-t[:, 1], t[:, 0]], axis=1)
 
 
 def parse_scenario(data: bytes, where: str):
@@ -117,7 +109,7 @@ def scenario_map(msg) -> VectorMap:
             c = _xy(ln.polyline)
             if len(c) < 2:
                 continue
-            left, right = _offset_polyline(c, LANE_HALF_WIDTH_M), _offset_polyline(c, -LANE_HALF_WIDTH_M)
+            left, right = offset_polyline(c, LANE_HALF_WIDTH_M), offset_polyline(c, -LANE_HALF_WIDTH_M)
             junction = not ln.left_boundaries and not ln.right_boundaries and bool(ln.entry_lanes) and bool(
                 ln.exit_lanes)
             lanes[int(f.id)] = LaneSegment(int(f.id), c, left, right, tuple(int(x) for x in ln.exit_lanes),
