@@ -193,6 +193,8 @@ class MTPDataModule(L.LightningDataModule):
             if split not in self.datasets:
                 files = [s["file"] for s in self.manifest["shards"] if s["split"] == split]
                 self.datasets[split] = ShardDataset([self.shard_dir / f for f in files])
+        if "all" not in self.datasets:     # every split together (evaluating on a handful of real scenes)
+            self.datasets["all"] = ShardDataset([self.shard_dir / s["file"] for s in self.manifest["shards"]])
 
     def _rank_world(self) -> tuple[int, int]:
         if self.trainer is not None:

@@ -109,7 +109,7 @@ def evaluate_model(model: torch.nn.Module, datamodule, metrics: MetricCollection
     out = {"metrics": M.summary(metrics, results), "results": results, "model": info, "split": split,
            "samples": seen, "shard_dir": str(datamodule.shard_dir),
            "dataset": {"name": manifest["config"]["name"], "config_hash": manifest["config_hash"],
-                       "source": manifest["config"]["source"], "split_samples": manifest["splits"][split]["samples"]},
+                       "source": manifest["config"]["source"], "split_samples": len(ds)},
            "seconds": round(seconds, 2), "samples_per_second": round(seen / max(seconds, 1e-9), 1), **extra}
     if hasattr(model, "evaluation_notes"):
         out.update(model.evaluation_notes())

@@ -104,8 +104,8 @@ def check_shards(shard_dir: Path, run: DictConfig, check_raster: bool = True) ->
 
 def _evaluate(model, run: DictConfig, info: dict, cfg: DictConfig, out_dir: Path, split: str, check_raster: bool,
               lane_following: bool = False) -> dict:
-    if split not in SPLITS:
-        raise ValueError(f"split must be one of {', '.join(SPLITS)}, got '{split}'")
+    if split not in (*SPLITS, "all"):
+        raise ValueError(f"split must be one of {', '.join(SPLITS)} or all, got '{split}'")
     settings = cfg.evaluation
     with open_dict(run):
         run.data.loader.batch_size = int(settings.batch_size)
