@@ -36,13 +36,17 @@ def transform_points(matrix: np.ndarray, points: np.ndarray) -> np.ndarray:
     return points @ matrix[:2, :2].T + matrix[:2, 2]
 
 
-def offset_polyline(line: np.ndarray, d: float) -> np.ndarray:
-    """A (P, 2) polyline shifted ``d`` metres to its left (negative: right) along its vertex normals."""
+def lane_sides(line: np.ndarray, half_width: float) -> tuple[np.ndarray, np.ndarray]:
+    """The (P, 2) polyline shifted ``half_width`` metres to its left and to its right, along the vertex
+    normals (central differences inside, one-sided at the ends): a lane's boundaries from its centre line."""
+    line = np.asarray(line, np.float64)
     if len(line) < 2:
-        return np.array(line, dtype=np.float64, copy=True)
-    t = np.gradient(np.asarray(line, np.float64), axis=0)
-    t /= np.maximum(np.linalg.norm(t, axis=1, keepdims=True), 1e-9)
-    return line + d * np.stack([-t[:, 1], t[:, 0]], axis=1)
+        return line.copy(), line.copy()
+    t = np.empty_like(line)
+    t[1:-1] = line[2:] - line[:-2]
+    t[0], t[-1] = line[1] - line[0], line[-1] - line[-2]
+    n = np.stack([-t[:, 1], t[:, 0]], axis=1) * (half_width / np.maximum(np.hypot(t[:, 0], t[:, 1]), 1e-9))[:, None]
+    return line + n, line - n
 
 
 def polyline_length(points: np.ndarray) -> float:

@@ -34,7 +34,7 @@ from mtp.data.scene import (CYCLIST, LIGHT_CAUTION, LIGHT_GO, LIGHT_STOP, OTHER,
                             Scene, TrafficLights, Tracks, VectorMap)
 from mtp.data.sources.base import SceneSource
 from mtp.data.sources.safe_pickle import load_data_pickle
-from mtp.geometry import offset_polyline
+from mtp.geometry import lane_sides
 
 log = logging.getLogger(__name__)
 
@@ -116,8 +116,8 @@ def scenario_map(d: dict, where: str) -> VectorMap:
             if poly is not None and len(poly) >= 3:
                 areas.append(_arr(poly, w + ".polygon", 2)[:, :2].astype(np.float64))
             else:
-                areas.append(np.concatenate([offset_polyline(c, LANE_HALF_WIDTH_M),
-                                             offset_polyline(c, -LANE_HALF_WIDTH_M)[::-1]]))
+                left, right = lane_sides(c, LANE_HALF_WIDTH_M)
+                areas.append(np.concatenate([left, right[::-1]]))
         elif kind == "CROSSWALK" and f.get("polygon") is not None:
             crosswalks.append(_arr(f["polygon"], w + ".polygon", 2)[:, :2].astype(np.float64))
         elif kind.startswith("ROAD_LINE") and f.get("polyline") is not None:
@@ -131,8 +131,7 @@ def scenario_map(d: dict, where: str) -> VectorMap:
         c, f = lanes[lid]
         succ = tuple(numeric[str(s)] for s in (f.get("exit_lanes") or ()) if str(s) in numeric)
         pred = tuple(numeric[str(s)] for s in (f.get("entry_lanes") or ()) if str(s) in numeric)
-        segs[lid] = LaneSegment(lid, c, offset_polyline(c, LANE_HALF_WIDTH_M), offset_polyline(c, -LANE_HALF_WIDTH_M),
-                                succ, pred)
+        segs[lid] = LaneSegment(lid, c, *lane_sides(c, LANE_HALF_WIDTH_M), succ, pred)
     return VectorMap(segs, [a for a in areas if len(a) >= 3], [c for c in crosswalks if len(c) >= 3],
                      road_edges=edges, road_lines=lines,
                      stop_signs=np.array(stops, np.float64).reshape(-1, 2)), numeric

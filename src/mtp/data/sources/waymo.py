@@ -36,7 +36,7 @@ from mtp.data.scene import (CYCLIST, LIGHT_CAUTION, LIGHT_GO, LIGHT_STOP, OTHER,
 from mtp.data.sources import womd_schema as W
 from mtp.data.sources.base import SceneSource
 from mtp.data.sources.tfrecord import TFRecordError, read_record, record_offsets
-from mtp.geometry import offset_polyline
+from mtp.geometry import lane_sides
 
 log = logging.getLogger(__name__)
 
@@ -109,7 +109,7 @@ def scenario_map(msg) -> VectorMap:
             c = _xy(ln.polyline)
             if len(c) < 2:
                 continue
-            left, right = offset_polyline(c, LANE_HALF_WIDTH_M), offset_polyline(c, -LANE_HALF_WIDTH_M)
+            left, right = lane_sides(c, LANE_HALF_WIDTH_M)
             junction = not ln.left_boundaries and not ln.right_boundaries and bool(ln.entry_lanes) and bool(
                 ln.exit_lanes)
             lanes[int(f.id)] = LaneSegment(int(f.id), c, left, right, tuple(int(x) for x in ln.exit_lanes),
