@@ -1,6 +1,7 @@
 # python src/render_examples.py [out=docs/img/rasters.png] [raster=cpu]
 # A grid of example rasters from the synthetic world (a left turn, straight, a right turn)
-# and Argoverse 2, ground-truth future drawn in green through the render context.
+# and the real samples (Argoverse 2, Waymo Open Motion, nuScenes via ScenarioNet), ground-truth
+# future drawn in green through the render context.
 defaults:
   - paths: default
   - hydra: default
@@ -12,4 +13,9 @@ horizon: 60
 per_maneuver: 2   # synthetic examples of each maneuver
 av2_root: ${paths.sample_data}/av2-forecasting   # skipped when missing
 av2_examples: 4   # scenarios; the test-split one has no future and is skipped
+womd_root: ${paths.sample_data}/womd/motion_data_one_scenario.tfrecord   # skipped when missing
+womd_examples: 3  # the fastest actors of the scenario
+nuscenes_root: ${paths.sample_data}/nuscenes-scenarionet                 # skipped when missing
+nuscenes_examples: 3
+cols: 3
 out: ${paths.root_dir}/docs/img/rasters.png

@@ -54,8 +54,10 @@ def test_every_option_of_every_group_composes_and_builds(group, option, tmp_path
         over = ["loss=mtp"] + over
     if group not in ("backbone", "experiment", "debug", "raster"):
         over.append("debug=tiny")
-    if group == "data" and option == "av2":
-        over.append(f"data.root={sample_data('av2-forecasting')}")
+    roots = {"av2": sample_data("av2-forecasting"), "waymo": sample_data("womd") / "motion_data_one_scenario.tfrecord",
+             "scenarionet": sample_data("nuscenes-scenarionet")}
+    if group == "data" and option in roots:
+        over.append(f"data.root={roots[option]}")
     if group == "trainer" and option == "ddp":
         over.append("trainer.devices=2")
     cfg = compose("train", over)

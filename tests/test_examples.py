@@ -7,7 +7,7 @@ def test_example_grid_has_synthetic_and_av2_panels(tmp_path, av2_dir):
     from mtp.evaluation.pictures import write_png
 
     cfg = compose("render_examples", debug_overrides(tmp_path, workers=False) + [f"av2_root={av2_dir}", "per_maneuver=1",
-                                                                 "av2_examples=2"])
+                                                                 "av2_examples=2", "womd_examples=0", "nuscenes_examples=0"])
     image = example_grid(cfg)
     path = tmp_path / "grid.png"
     write_png(path, image)

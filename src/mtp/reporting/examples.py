@@ -1,4 +1,5 @@
-"""Example rasters for the docs: synthetic maneuvers and real Argoverse 2 actors."""
+"""Example rasters for the docs: synthetic maneuvers and real Argoverse 2, Waymo Open Motion and nuScenes
+(ScenarioNet) actors."""
 from __future__ import annotations
 
 from pathlib import Path
@@ -50,7 +51,25 @@ def example_grid(cfg: DictConfig) -> np.ndarray:
                 row = int(np.argmax(fields["track_index"] == scene.focal_track))
                 images.append(_example(scene, fields, row, spec.raster))
                 labels.append(f"AV2 {sid[:8]} {MANEUVER_NAMES[int(fields['maneuver'][row])]}")
+    for name, key, count in (("WOMD", "womd_root", "womd_examples"), ("nuScenes", "nuscenes_root", "nuscenes_examples")):
+        root, wanted = Path(str(cfg.get(key, ""))), int(cfg.get(count, 0))
+        if not wanted or not root.exists():
+            continue
+        if name == "WOMD":
+            from mtp.data.sources.waymo import WaymoSource as Source
+        else:
+            from mtp.data.sources.scenarionet import ScenarioNetSource as Source
+        source = Source(root)
+        ids = source.scene_ids()
+        per_scene = -(-wanted // len(ids))
+        for sid in ids:
+            scene = source.load(sid)
+            fields = cut_samples(scene, spec.samples)
+            for row in np.argsort(-fields["state"][:, 0])[:min(per_scene, wanted)]:   # the fastest actors
+                images.append(_example(scene, fields, int(row), spec.raster))
+                labels.append(f"{name} {MANEUVER_NAMES[int(fields['maneuver'][row])]} {len(images)}")
+                wanted -= 1
     order = sorted(range(len(images)), key=lambda k: labels[k])
-    cols = 3
+    cols = int(cfg.get("cols", 3))
     return grid([images[k] for k in order], [labels[k] for k in order], cols=cols,
                 scale=max(1, 300 // spec.raster.size))
