@@ -105,22 +105,19 @@ def prediction_grid(rasters, ctx: RenderContext, traj, probs, future=None, futur
     return grid(pics, labels, cols=min(cols, len(pics)))
 
 
-def _scene_extent(scene: Scene, t: int, predictions: dict | None, margin_m: float) -> tuple[np.ndarray, np.ndarray]:
+def scene_extent(scene: Scene, t: int, predictions: list[dict], margin_m: float = 15.0):
+    """A square world-frame view (lower, upper corner) around the predicted actors' tracks and modes of
+    every dict in ``predictions`` (one per GIF frame, or one), else the actors valid at ``t``."""
     tr = scene.tracks
-    pts = []
-    if predictions is not None and len(predictions["traj"]):
-        pts.append(np.asarray(predictions["traj"]).reshape(-1, 2))
-        rows = [tr.ids.index(str(i)) for i in predictions["track_id"]]
-        pts.append(tr.position[rows][tr.valid[rows]])
-    else:
-        pts.append(tr.position[:, t][tr.valid[:, t]])
-    pts = np.concatenate(pts) if pts else np.zeros((0, 2))
+    pts = [np.asarray(p["traj"]).reshape(-1, 2) for p in predictions if len(p["traj"])]
+    rows = sorted({tr.ids.index(str(i)) for p in predictions for i in p["track_id"]})
+    pts.append(tr.position[rows][tr.valid[rows]] if rows else tr.position[:, t][tr.valid[:, t]])
+    pts = np.concatenate(pts)
     pts = pts[np.isfinite(pts).all(axis=1)]
     if not len(pts):
         pts = np.concatenate([ln.centerline for ln in scene.map.lanes.values()]) if scene.map.lanes else np.zeros((1, 2))
     lo, hi = pts.min(axis=0) - margin_m, pts.max(axis=0) + margin_m
-    half = 0.5 * float(max(hi - lo))
-    mid = 0.5 * (lo + hi)
+    half, mid = 0.5 * float(max(hi - lo)), 0.5 * (lo + hi)
     return mid - half, mid + half
 
 
@@ -176,7 +173,8 @@ def scene_figure(scene: Scene, t: int, predictions: dict | None = None, title: s
                 xy = np.asarray(predictions["traj"][k, mode])
                 ax.plot(xy[:, 0], xy[:, 1], color=cmap(p), lw=0.8 + 2.5 * p, zorder=8 + p)
                 ax.plot(xy[-1, 0], xy[-1, 1], "o", color=cmap(p), ms=3 + 3 * p, zorder=8 + p)
-    lo_xy, hi_xy = extent if extent is not None else _scene_extent(scene, t, predictions, margin_m)
+    lo_xy, hi_xy = extent if extent is not None else scene_extent(
+        scene, t, [] if predictions is None else [predictions], margin_m)
     ax.set_xlim(lo_xy[0], hi_xy[0])
     ax.set_ylim(lo_xy[1], hi_xy[1])
     ax.set_aspect("equal")

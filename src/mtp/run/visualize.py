@@ -14,10 +14,9 @@ import logging
 from pathlib import Path
 
 import matplotlib.pyplot as plt
-import numpy as np
 from omegaconf import DictConfig
 
-from mtp.evaluation.pictures import figure_rgb, scene_figure, write_gif, write_png
+from mtp.evaluation.pictures import figure_rgb, scene_extent, scene_figure, write_gif, write_png
 from mtp.run.builders import build_source, checkpoint_run, load_checkpoint
 from mtp.run.predict import Predictor
 
@@ -32,19 +31,6 @@ def default_step(scene, predictor: Predictor) -> int:
     T = scene.tracks.num_steps
     t = T - 1 - predictor.horizon
     return int(t) if t >= predictor.samples.history_steps else T // 2
-
-
-def _extent(frames: list[dict], scene, margin_m: float = 15.0):
-    pts = [np.asarray(p["traj"]).reshape(-1, 2) for p in frames if len(p["traj"])]
-    tr = scene.tracks
-    rows = sorted({tr.ids.index(str(i)) for p in frames for i in p["track_id"]})
-    if rows:
-        pts.append(tr.position[rows][tr.valid[rows]])
-    pts = np.concatenate(pts) if pts else tr.position[tr.valid]
-    pts = pts[np.isfinite(pts).all(axis=1)]
-    lo, hi = pts.min(axis=0) - margin_m, pts.max(axis=0) + margin_m
-    half, mid = 0.5 * float(max(hi - lo)), 0.5 * (lo + hi)
-    return mid - half, mid + half
 
 
 def visualize(cfg: DictConfig) -> dict:
@@ -88,7 +74,7 @@ def visualize(cfg: DictConfig) -> dict:
         frames = [(k, p) for k, p in frames if len(p["traj"])]
         if not frames:
             raise ValueError(f"gif: no step of scene {sid} has an actor to predict")
-        extent = _extent([p for _, p in frames], scene)
+        extent = scene_extent(scene, frames[0][0], [p for _, p in frames])
         images = []
         for k, p in frames:
             fig = scene_figure(scene, k, p, title=f"{scene.source} {sid}  t = {k} ({k * scene.dt:.1f} s)  {label}",
