@@ -1,4 +1,5 @@
 # python src/precompute.py [data=av2 data.root=<dir>] [raster=cpu] [workers=N] [verify=true] [overwrite=true]
+#   [slice=i/n: task i of n of a cluster array renders its shards; a run without slice= then writes the manifest]
 defaults:
   - paths: default
   - hydra: default
@@ -11,3 +12,4 @@ workers: 2      # rendering processes
 overwrite: false  # delete the dataset folder and rebuild it
 verify: false     # check every shard's bytes against its CRCs (and the manifest against the shards);
                   # re-render exactly the bad or missing shards
+slice: null       # 'i/n' (from 0): this task's shards only, no manifest (docs/DATA.md, precompute on a cluster)

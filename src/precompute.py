@@ -1,5 +1,6 @@
 """Render every sample once into shards: python src/precompute.py [data=av2 data.root=<dir>] [raster=cpu]
-[verify=true: check every shard and repair what is bad] [overwrite=true: rebuild]"""
+[verify=true: check every shard and repair what is bad] [overwrite=true: rebuild]
+[slice=i/n: task i of n of an array renders its slice; the same command without it writes the manifest]"""
 from omegaconf import DictConfig
 
 from mtp.cli import entry
@@ -12,6 +13,10 @@ def main(cfg: DictConfig) -> None:
 
     out = ensure_dataset(cfg)
     m = read_manifest(out)
+    if cfg.get("slice") and not (m or {}).get("complete"):
+        print(f"slice {cfg.slice} of {out} done; when every task has finished, run the same command without "
+              f"slice= to check the shards and write the manifest")
+        return
     print(f"dataset: {out}")
     for split, c in m["splits"].items():
         print(f"  {split:5s} {c['samples']:7d} samples from {c['scenes']:4d} scenes  maneuvers {c['maneuvers']}")

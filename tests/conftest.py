@@ -48,13 +48,13 @@ def synthetic_scene():
     return SyntheticSource(**DEBUG_WORLD).load("synth-000001")
 
 
-def compose(config_name: str, overrides: list[str]):
+def compose(config_name: str, overrides: list[str], return_hydra_config: bool = False):
     """A config composed as Hydra's app would (``paths.run_dir`` must be given where it is read)."""
     from hydra import compose as hydra_compose
     from hydra import initialize_config_dir
 
     with initialize_config_dir(config_dir=str(ROOT / "conf"), version_base="1.3"):
-        return hydra_compose(config_name=config_name, overrides=overrides)
+        return hydra_compose(config_name=config_name, overrides=overrides, return_hydra_config=return_hydra_config)
 
 
 def debug_overrides(tmp_path: Path, workers: bool = True, **extra) -> list[str]:

@@ -75,24 +75,37 @@ def test_same_config_same_weights_and_metrics(tmp_path, shared_data_dir):
 
 @pytest.mark.slow
 def test_ddp_two_processes_cpu(tmp_path):
+    """Lightning's ddp: rank 1 is the script started again, into the same run folder."""
     r = cli("train.py", *DEBUG_CLI, "trainer=ddp", "trainer.devices=2", "trainer.max_steps=3",
             "trainer.limit_val_batches=2", f"paths.data_dir={tmp_path}/data", f"hydra.run.dir={tmp_path}/run")
     assert r.returncode == 0, r.stderr[-3000:]
     state = torch.load(tmp_path / "run" / "checkpoints" / "last.ckpt", weights_only=False)
     assert state["global_step"] == 3
     assert json.loads((tmp_path / "run" / "train_metrics.json").read_text())["global_step"] == 3
+    assert (tmp_path / "run" / "train_rank1.log").exists()          # rank 1 ran this job, logged beside it
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["data", "run"]   # and nowhere else
+
+
+@pytest.mark.slow
+def test_ddp_spawn_two_processes_cpu(tmp_path):
+    r = cli("train.py", *DEBUG_CLI, "trainer=ddp_spawn", "trainer.devices=2", "trainer.max_steps=2",
+            "trainer.limit_val_batches=1", f"paths.data_dir={tmp_path}/data", f"hydra.run.dir={tmp_path}/run")
+    assert r.returncode == 0, r.stderr[-3000:]
+    assert json.loads((tmp_path / "run" / "train_metrics.json").read_text())["global_step"] == 2
 
 
 @pytest.mark.slow
 def test_multirun_with_ddp(tmp_path):
+    """Each job of a sweep starts its own ranks with its own values, in its own folder."""
     r = cli("train.py", "-m", *DEBUG_CLI, "modes=1,2", "trainer=ddp", "trainer.devices=2", "trainer.max_steps=2",
             "trainer.limit_val_batches=1", f"paths.data_dir={tmp_path}/data", f"hydra.sweep.dir={tmp_path}/sweep")
     assert r.returncode == 0, r.stderr[-3000:]
     for job in ("0", "1"):
         run = tmp_path / "sweep" / job
-        assert (run / "checkpoints" / "last.ckpt").exists()
+        assert (run / "checkpoints" / "last.ckpt").exists() and (run / "train_rank1.log").exists()
         saved = torch.load(run / "checkpoints" / "last.ckpt", weights_only=False)["mtp_config"]
         assert saved["modes"] == int(job) + 1
+    assert sorted(p.name for p in (tmp_path / "sweep").iterdir() if p.is_dir()) == ["0", "1"]
 
 
 def test_finished_run_is_skipped_and_interrupted_run_resumes(tmp_path, shared_data_dir):

@@ -30,5 +30,8 @@ store:
 loader:
   batch_size: 64
   num_workers: 2
+  mix_shards: 32        # training order: shuffle the samples of 32 shards at a time together (1: shard by
+                        # shard, 0: the whole split); a rank reads only its windows' shards
+  prefetch_factor: null # batches each worker keeps ready (null: torch's default, 2)
   pin_memory: false
   seed: ${oc.select:seed,0}   # shuffling; follows the run seed

@@ -1,6 +1,7 @@
 _target_: lightning.Trainer
 accelerator: auto
 devices: 1
+num_nodes: 1                  # > 1: launched by torchrun or SLURM (docs/TRAINING.md, scaling)
 max_epochs: 20
 precision: 32-true            # bf16-mixed + model.channels_last: 2.5x faster on CPU at 300x300 (docs/BENCHMARKS.md)
 log_every_n_steps: 50

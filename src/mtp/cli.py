@@ -70,11 +70,52 @@ def entry(config_name: str):
     def decorate(fn):
         @functools.wraps(fn)
         def main(cfg):
+            hydra_cfg = HydraConfig.get()
             with open_dict(cfg):
-                cfg.paths.run_dir = HydraConfig.get().runtime.output_dir
+                cfg.paths.run_dir = hydra_cfg.runtime.output_dir
+            _record_rank_command(hydra_cfg)
             return fn(cfg)
 
         return hydra.main(version_base="1.3", config_path=str(REPO_ROOT / "conf"), config_name=config_name)(
             clear_errors(main))
 
     return decorate
+
+
+CONFIG_FLAGS = ("-cd", "--config-dir", "-cn", "--config-name", "-cp", "--config-path")
+
+
+def rank_argv(argv: list[str], task_overrides: list[str], run_dir: str) -> list[str]:
+    """The command line (without the interpreter) that runs one job of ``argv`` alone in
+    ``run_dir``: the script, its config flags, the job's own overrides (one job's values in a
+    sweep), a single run (``hydra.mode=RUN``) and no second ``.hydra/`` folder."""
+    keep, i = [os.path.abspath(argv[0])], 1
+    while i < len(argv):
+        arg = argv[i]
+        if arg in CONFIG_FLAGS and i + 1 < len(argv):
+            keep += [arg, argv[i + 1]]
+            i += 1
+        elif arg.split("=", 1)[0] in CONFIG_FLAGS:
+            keep.append(arg)
+        i += 1
+    return keep + list(task_overrides) + [f'hydra.run.dir="{run_dir}"', "hydra.output_subdir=null", "hydra.mode=RUN"]
+
+
+def _record_rank_command(hydra_cfg) -> None:
+    """For Lightning-launched DDP ranks (:class:`mtp.run.distributed.DDPStrategy`): this job's
+    command in ``$MTP_RANK_ARGV``. Under torchrun or srun every process composes its own config,
+    so a run folder named by the second it started would differ between ranks: refused."""
+    import json
+
+    from hydra.types import RunMode
+
+    from mtp.run.distributed import RANK_ARGV_ENV, externally_launched_world
+
+    overrides = list(hydra_cfg.overrides.task)
+    world = externally_launched_world()
+    explicit = any(o.split("=", 1)[0].lstrip("+~") == "hydra.run.dir" for o in hydra_cfg.overrides.hydra)
+    if world > 1 and hydra_cfg.mode == RunMode.RUN and not explicit:
+        raise ValueError(f"{world} processes were launched together (torchrun / srun); give them one run "
+                         f"folder: hydra.run.dir=outputs/train/<name> (a time-stamped folder differs between ranks)")
+    os.environ[RANK_ARGV_ENV] = json.dumps({"argv": rank_argv(sys.argv, overrides, hydra_cfg.runtime.output_dir),
+                                           "job_name": hydra_cfg.job.name})

@@ -20,9 +20,11 @@ index              int64 (B,)          sample index within its split
 scene_id, track_id list[str]
 =================  ==================  ============================================
 
-Order and partition: samples are read shard by shard. Training shuffles the shard order
-and the rows inside each shard every epoch (seeded), then gives each DDP rank its own
-contiguous, equally long part (the remainder is dropped, so no sample repeats). Evaluation
+Order and partition: training shuffles the shard order every epoch (seeded), then the samples of
+each window of ``mix_shards`` consecutive shards together (a shuffle buffer over K shards: a batch
+mixes up to K shards' scenes; K = 1 walks shard by shard, 0 shuffles the whole split), then gives
+each DDP rank its own contiguous, equally long part (the remainder is dropped, so no sample
+repeats). A rank therefore reads only the shards of its own windows. Evaluation
 splits the fixed order into contiguous parts that differ by at most one sample, so every
 sample is seen exactly once across ranks. Trainers must therefore run with
 ``use_distributed_sampler=False`` (the ``trainer`` configs do).
@@ -33,6 +35,7 @@ epoch's order, so the rest of the epoch sees exactly the batches an uninterrupte
 """
 from __future__ import annotations
 
+from collections import OrderedDict
 from pathlib import Path
 
 import lightning as L
@@ -46,19 +49,70 @@ STRING_FIELDS = ("scene_id", "track_id")
 
 
 class ShardDataset(Dataset):
-    """Map-style view over the shards of one split; rasters are read on demand."""
+    """Map-style view over the shards of one split; rasters are read on demand.
 
-    def __init__(self, paths: list[Path]):
-        self.shards = [Shard(p) for p in paths]
-        self.sizes = np.array([len(s) for s in self.shards], np.int64)
+    Nothing is read at construction when ``sizes`` (samples per shard, from the manifest) is given:
+    a shard's metadata (its per-sample fields, about 0.7 KiB a sample) is read when one of its
+    samples is first asked for, and at most ``max_open`` shards stay open (least recently used
+    closed first). A loader worker or DDP rank therefore holds only the shards of its own part of
+    the order (``ShardBlockSampler``: a window of ``mix_shards`` shards at a time), never the split.
+    """
+
+    def __init__(self, paths: list[Path], sizes=None, max_open: int | None = 64):
+        self.paths = [Path(p) for p in paths]
+        self.max_open = max_open
+        self._open: OrderedDict[int, Shard] = OrderedDict()
+        self._fields: tuple | None = None
+        if sizes is None:
+            sizes = [len(self.shard(k)) for k in range(len(self.paths))]
+        if len(sizes) != len(self.paths):
+            raise ValueError(f"{len(sizes)} shard sizes for {len(self.paths)} shards")
+        self.sizes = np.array(sizes, np.int64)
         self.starts = np.concatenate([[0], np.cumsum(self.sizes)])
-        if self.shards:
-            keys = [set(s.fields) for s in self.shards]
-            if any(k != keys[0] for k in keys):
-                raise ShardError(f"shards of one split have different fields: {paths[0]} vs others")
 
     def __len__(self) -> int:
         return int(self.starts[-1])
+
+    def __getstate__(self):       # a worker process opens what it reads itself
+        state = self.__dict__.copy()
+        state["_open"] = OrderedDict()
+        return state
+
+    def shard(self, k: int) -> Shard:
+        """Shard ``k``, opened (and checked against the manifest's sample count) on first use."""
+        shard = self._open.get(k)
+        if shard is not None:
+            self._open.move_to_end(k)
+            return shard
+        shard = Shard(self.paths[k])
+        if hasattr(self, "sizes") and len(shard) != self.sizes[k]:
+            raise ShardError(f"{self.paths[k]}: holds {len(shard)} samples, the manifest says {self.sizes[k]}; "
+                             f"repair the dataset with `python src/precompute.py verify=true ...`")
+        keys = tuple(sorted(shard.fields))
+        if self._fields is None:
+            self._fields = keys
+        elif keys != self._fields:
+            raise ShardError(f"{self.paths[k]}: fields {list(keys)} differ from the split's other shards "
+                             f"{list(self._fields)}")
+        self._open[k] = shard
+        while self.max_open and len(self._open) > self.max_open:
+            _, old = self._open.popitem(last=False)
+            old.close()
+        return shard
+
+    @property
+    def open_shards(self) -> list[int]:
+        """Indices of the shards this process holds open (most recently used last)."""
+        return list(self._open)
+
+    def fields(self, keys) -> dict[str, np.ndarray]:
+        """Per-sample ``keys`` of every sample in order (each shard read once; for reports)."""
+        parts = {k: [] for k in keys}
+        for s in range(len(self.paths)):
+            shard = self.shard(s)
+            for k in keys:
+                parts[k].append(shard.fields[k])
+        return {k: np.concatenate(v) if v else np.zeros(0) for k, v in parts.items()}
 
     def _locate(self, index: np.ndarray):
         if len(index) and (index.min() < 0 or index.max() >= len(self)):
@@ -70,13 +124,15 @@ class ShardDataset(Dataset):
         """A whole batch at once: fields gathered with one fancy index per shard, rasters decoded."""
         index = np.asarray(indices, np.int64)
         shard, row = self._locate(index)
-        rasters = torch.from_numpy(np.stack([self.shards[s].raster(int(r)) for s, r in zip(shard, row)]))
+        groups = [(s, np.flatnonzero(shard == s)) for s in np.unique(shard)]
+        opened = {int(s): self.shard(int(s)) for s, _ in groups}
+        rasters = torch.from_numpy(np.stack([opened[int(s)].raster(int(r)) for s, r in zip(shard, row)])) \
+            if len(index) else torch.zeros(0, dtype=torch.uint8)
         batch = {"raster": rasters, "index": torch.from_numpy(index)}
         if not len(index):
             return batch
-        groups = [(s, np.flatnonzero(shard == s)) for s in np.unique(shard)]
-        for key in self.shards[shard[0]].fields:
-            parts = [self.shards[s].fields[key][row[pos]] for s, pos in groups]
+        for key in opened[int(shard[0])].fields:
+            parts = [opened[int(s)].fields[key][row[pos]] for s, pos in groups]
             arr = parts[0] if len(parts) == 1 else np.concatenate(parts)
             if len(parts) > 1:  # back to the sampler's order
                 arr = arr[np.argsort(np.concatenate([pos for _, pos in groups]), kind="stable")]
@@ -97,12 +153,17 @@ def collate(batch):
 
 
 class ShardBlockSampler(Sampler):
-    """Shard-local sample order, partitioned over DDP ranks (see the module docstring)."""
+    """The sample order, partitioned over DDP ranks (see the module docstring). ``mix_shards``
+    K: training shuffles the shards, then the samples of each window of K consecutive shards
+    together (K = 1: shard by shard; 0: the whole split at once)."""
 
     def __init__(self, sizes: np.ndarray, shuffle: bool, seed: int = 0, rank: int = 0, world_size: int = 1,
-                 drop_last: bool = True):
+                 drop_last: bool = True, mix_shards: int = 1):
         if not 0 <= rank < world_size:
             raise ValueError(f"rank {rank} outside world size {world_size}")
+        if mix_shards < 0:
+            raise ValueError(f"data.loader.mix_shards must be >= 0 (0: the whole split), got {mix_shards}")
+        self.mix = int(mix_shards) or max(len(sizes), 1)
         self.sizes, self.shuffle, self.seed = np.asarray(sizes, np.int64), shuffle, seed
         self.rank, self.world, self.drop_last = rank, world_size, drop_last
         self.epoch = 0
@@ -120,8 +181,12 @@ class ShardBlockSampler(Sampler):
         if not self.shuffle:
             return np.arange(starts[-1])
         rng = np.random.default_rng([self.seed, self.epoch])
-        return np.concatenate([starts[s] + rng.permutation(self.sizes[s]) for s in rng.permutation(len(self.sizes))]
-                              + [np.zeros(0, np.int64)])
+        shards = rng.permutation(len(self.sizes))
+        windows = []
+        for w in range(0, len(shards), self.mix):   # mix = 1 draws exactly the shard-by-shard order
+            rows = np.concatenate([starts[s] + np.arange(self.sizes[s]) for s in shards[w:w + self.mix]])
+            windows.append(rows[rng.permutation(len(rows))])
+        return np.concatenate(windows + [np.zeros(0, np.int64)])
 
     def _part(self) -> np.ndarray:
         order = self._order()
@@ -164,7 +229,8 @@ class MTPDataModule(L.LightningDataModule):
     """Streams a precomputed dataset from ``shard_dir`` (made by ``src/precompute.py``)."""
 
     def __init__(self, shard_dir: str, batch_size: int = 64, num_workers: int = 2, pin_memory: bool = False,
-                 seed: int = 0, persistent_workers: bool = True, eval_batch_size: int | None = None):
+                 seed: int = 0, persistent_workers: bool = True, eval_batch_size: int | None = None,
+                 mix_shards: int = 1, prefetch_factor: int | None = None):
         super().__init__()
         if batch_size < 1:
             raise ValueError(f"data.loader.batch_size must be >= 1, got {batch_size}")
@@ -172,6 +238,9 @@ class MTPDataModule(L.LightningDataModule):
         self.batch_size, self.eval_batch_size = batch_size, eval_batch_size or batch_size
         self.num_workers, self.pin_memory, self.seed = num_workers, pin_memory, seed
         self.persistent_workers = persistent_workers and num_workers > 0
+        if mix_shards < 0:
+            raise ValueError(f"data.loader.mix_shards must be >= 0 (0: the whole split), got {mix_shards}")
+        self.mix_shards, self.prefetch_factor = int(mix_shards), prefetch_factor
         self.manifest: dict | None = None
         self.datasets: dict[str, ShardDataset] = {}
 
@@ -189,12 +258,22 @@ class MTPDataModule(L.LightningDataModule):
 
     def setup(self, stage: str | None = None) -> None:
         self.manifest = self._read_manifest()
-        for split in ("train", "val", "test"):
+        # Shards are opened when read: a window of mix_shards at a time (twice that kept), or all
+        # of them when the order mixes the whole split (mix_shards=0).
+        keep = None if self.mix_shards == 0 else max(2 * self.mix_shards, 8)
+        for row in self.manifest["shards"]:   # a stat each: a missing or cut file fails here, not mid-epoch
+            path = self.shard_dir / row["file"]
+            size = path.stat().st_size if path.is_file() else None
+            if size is None:
+                raise ShardError(f"{path}: shard file is missing (listed in {self.shard_dir}/manifest.json)")
+            if "bytes" in row and size != row["bytes"]:
+                raise ShardError(f"{path}: truncated or corrupt shard ({size} bytes, the manifest says "
+                                 f"{row['bytes']}); repair with `python src/precompute.py verify=true ...`")
+        for split in ("train", "val", "test", "all"):   # all: every split together (a handful of real scenes)
             if split not in self.datasets:
-                files = [s["file"] for s in self.manifest["shards"] if s["split"] == split]
-                self.datasets[split] = ShardDataset([self.shard_dir / f for f in files])
-        if "all" not in self.datasets:     # every split together (evaluating on a handful of real scenes)
-            self.datasets["all"] = ShardDataset([self.shard_dir / s["file"] for s in self.manifest["shards"]])
+                rows = [s for s in self.manifest["shards"] if split in ("all", s["split"])]
+                self.datasets[split] = ShardDataset([self.shard_dir / s["file"] for s in rows],
+                                                    sizes=[s["samples"] for s in rows], max_open=keep)
 
     def _rank_world(self) -> tuple[int, int]:
         if self.trainer is not None:
@@ -212,10 +291,12 @@ class MTPDataModule(L.LightningDataModule):
         train = split == "train" if training is None else training
         rank, world = self._rank_world()
         sampler = ShardBlockSampler(ds.sizes, shuffle=train, seed=self.seed, rank=rank, world_size=world,
-                                    drop_last=train)
+                                    drop_last=train, mix_shards=self.mix_shards)
         kwargs = dict(batch_size=self.batch_size if train else self.eval_batch_size, sampler=sampler,
                       num_workers=self.num_workers, collate_fn=collate, pin_memory=self.pin_memory,
                       persistent_workers=self.persistent_workers, drop_last=train)
+        if self.num_workers > 0 and self.prefetch_factor:
+            kwargs["prefetch_factor"] = self.prefetch_factor
         if train:
             return ResumableLoader(ds, progress=self._trained_batches, **kwargs)
         return DataLoader(ds, **kwargs)

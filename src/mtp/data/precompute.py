@@ -282,15 +282,35 @@ def _existing(out_dir: Path, job: ShardJob, spec: DatasetSpec) -> dict | None:
         return None
 
 
+def parse_slice(text) -> tuple[int, int] | None:
+    """``"i/n"`` (task i of n, counted from 0) -> (i, n); None for None."""
+    if text is None:
+        return None
+    try:
+        i, n = (int(x) for x in str(text).split("/"))
+    except ValueError:
+        raise ValueError(f"slice must be 'i/n' (task i of n, from 0), e.g. slice=0/4, got '{text}'") from None
+    if n < 1 or not 0 <= i < n:
+        raise ValueError(f"slice={text}: needs n >= 1 and 0 <= i < n")
+    return i, n
+
+
 def precompute(source, spec: DatasetSpec, out_dir: Path, workers: int = 2, overwrite: bool = False,
-               progress: bool = True, verify: bool = False) -> dict:
+               progress: bool = True, verify: bool = False, part: tuple[int, int] | None = None) -> dict:
     """Make (or finish, or with ``verify`` check and repair) the dataset in ``out_dir``; returns the
     manifest. ``overwrite`` deletes the folder first and rebuilds it. Shards kept from an earlier
-    run always pass their checksums (every raster's, when finishing an interrupted run or verifying)."""
-    from tqdm import tqdm
+    run always pass their checksums (every raster's, when finishing an interrupted run or verifying).
 
+    ``part=(i, n)``: one task of a cluster array renders only its slice of the shards (every n-th
+    shard from the i-th; each shard's content depends on its scenes alone) and writes no manifest;
+    it returns what it did. A run without ``part`` afterwards checks every shard and writes the
+    manifest, the same as a single run over the same scenes (anything a failed task left out it
+    renders then)."""
     out_dir = Path(out_dir)
     wanted = spec.hash()
+    if part is not None and overwrite:
+        raise ValueError("overwrite=true with slice=: the tasks of an array would delete each other's shards; "
+                         "delete the dataset folder before the array starts")
     if overwrite and out_dir.exists():
         shutil.rmtree(out_dir)
     try:
@@ -307,8 +327,8 @@ def precompute(source, spec: DatasetSpec, out_dir: Path, workers: int = 2, overw
     if manifest is not None and manifest.get("complete") and not verify:
         return manifest
     out_dir.mkdir(parents=True, exist_ok=True)
-    for tmp in out_dir.glob(".*.tmp-*"):  # left by a killed run; never read
-        tmp.unlink()
+    for tmp in out_dir.glob(".*.tmp-*") if part is None else ():  # left by a killed run (the tasks of
+        tmp.unlink()                                               # an array write theirs at once)
 
     found = source.scene_ids()
     ids = found[:spec.max_scenes] if spec.max_scenes else found
@@ -318,35 +338,15 @@ def precompute(source, spec: DatasetSpec, out_dir: Path, workers: int = 2, overw
     jobs = plan(splits, spec.scenes_per_shard)
     base = {"schema_version": SCHEMA_VERSION, "config_hash": wanted, "config": spec.to_dict(),
             "scene_splits": splits, "shard_files": [j.file for j in jobs]}
+    if part is not None:
+        return _precompute_part(source, spec, out_dir, jobs[part[0]::part[1]], part, workers, progress)
     atomic_write_json(out_dir / "manifest.json", {**base, "complete": False})
 
     # Whatever is on disk: checked byte by byte against its CRCs when finishing an interrupted run or verifying.
     recorded = {s["file"]: s for s in (manifest or {}).get("shards", [])}
-    done, todo = {}, []
-    with tqdm(total=len(jobs), desc=f"check {spec.name}", unit="shard", disable=not progress or not jobs) as bar:
-        for job in jobs:
-            summary = _existing(out_dir, job, spec)
-            if summary is None:
-                todo.append(job)
-            else:
-                done[job.file] = summary
-                if job.file in recorded and {k: recorded[job.file].get(k) for k in summary} != summary:
-                    log.warning("%s: the manifest's entry did not match the shard; corrected", job.file)
-            bar.update()
+    done, todo = _check_existing(out_dir, jobs, spec, progress, recorded)
     start = time.time()
-    with tqdm(total=len(jobs), initial=len(done), desc=f"precompute {spec.name}", unit="shard",
-              disable=not progress) as bar:
-        args = [(source, spec, str(out_dir), job) for job in todo]
-        if workers > 1 and len(todo) > 1:
-            with mp.get_context("spawn").Pool(min(workers, len(todo))) as pool:
-                for summary in pool.imap_unordered(_run_job, args):
-                    done[summary["file"]] = summary
-                    bar.update()
-        else:
-            for a in args:
-                summary = _run_job(a)
-                done[summary["file"]] = summary
-                bar.update()
+    done.update(_render(source, spec, out_dir, todo, workers, progress, len(jobs), len(done)))
     shards = [done[j.file] for j in jobs]
     totals = _totals(shards)
     n = sum(t["samples"] for t in totals.values())
@@ -379,6 +379,62 @@ def precompute(source, spec: DatasetSpec, out_dir: Path, workers: int = 2, overw
     return manifest
 
 
+def _render(source, spec: DatasetSpec, out_dir: Path, todo: list[ShardJob], workers: int, progress: bool,
+            total: int, initial: int = 0) -> dict:
+    """Render ``todo`` with ``workers`` processes; {file: manifest entry}."""
+    from tqdm import tqdm
+
+    done = {}
+    with tqdm(total=total, initial=initial, desc=f"precompute {spec.name}", unit="shard", disable=not progress) as bar:
+        args = [(source, spec, str(out_dir), job) for job in todo]
+        if workers > 1 and len(todo) > 1:
+            with mp.get_context("spawn").Pool(min(workers, len(todo))) as pool:
+                for summary in pool.imap_unordered(_run_job, args):
+                    done[summary["file"]] = summary
+                    bar.update()
+        else:
+            for a in args:
+                summary = _run_job(a)
+                done[summary["file"]] = summary
+                bar.update()
+    return done
+
+
+def _check_existing(out_dir: Path, jobs: list[ShardJob], spec: DatasetSpec, progress: bool,
+                    recorded: dict | None = None) -> tuple[dict, list[ShardJob]]:
+    """({file: entry} of the shards on disk that pass every check, the jobs left to render);
+    ``recorded``: the manifest's entries, corrected where they differ from the shard."""
+    from tqdm import tqdm
+
+    done, todo = {}, []
+    with tqdm(total=len(jobs), desc=f"check {spec.name}", unit="shard", disable=not progress or not jobs) as bar:
+        for job in jobs:
+            summary = _existing(out_dir, job, spec)
+            if summary is None:
+                todo.append(job)
+            else:
+                done[job.file] = summary
+                if job.file in (recorded or {}) and {k: recorded[job.file].get(k) for k in summary} != summary:
+                    log.warning("%s: the manifest's entry did not match the shard; corrected", job.file)
+            bar.update()
+    return done, todo
+
+
+def _precompute_part(source, spec: DatasetSpec, out_dir: Path, mine: list[ShardJob], part: tuple[int, int],
+                     workers: int, progress: bool) -> dict:
+    """One task's slice (see :func:`precompute`): keep its shards that pass their checksums, render
+    the rest. Returns {slice, shards, rendered, samples, skipped_scenes}."""
+    kept, todo = _check_existing(out_dir, mine, spec, progress)
+    start = time.time()
+    made = _render(source, spec, out_dir, todo, workers, progress, len(mine), len(kept))
+    rows = {**kept, **made}
+    log.info("slice %d/%d: %d shards (%d rendered, %d already there) in %.1f s", *part, len(mine), len(made),
+             len(kept), time.time() - start)
+    return {"slice": f"{part[0]}/{part[1]}", "shards": [j.file for j in mine], "rendered": sorted(made),
+            "samples": sum(r["samples"] for r in rows.values()),
+            "skipped_scenes": {sid: why for r in rows.values() for sid, why in r["skipped_scenes"].items()}}
+
+
 def check_failures(manifest: dict, shard_dir: Path, strict: bool, max_failed_fraction: float) -> None:
     """Raise :class:`DatasetErrors` when scenes were skipped and ``strict``, or when more than
     ``max_failed_fraction`` of the scenes found were."""
@@ -395,13 +451,19 @@ def check_failures(manifest: dict, shard_dir: Path, strict: bool, max_failed_fra
 
 
 def ensure(spec: DatasetSpec, out_dir: Path, make_source, workers: int = 2, overwrite: bool = False,
-           progress: bool = True, verify: bool = False, strict: bool = False, max_failed_fraction: float = 0.05) -> dict:
+           progress: bool = True, verify: bool = False, strict: bool = False, max_failed_fraction: float = 0.05,
+           part: tuple[int, int] | None = None) -> dict:
     """The manifest of a complete dataset for ``spec`` in ``out_dir``, precomputing it (with the
     source ``make_source()`` builds) unless it is already there (``verify``: checked and repaired,
     ``overwrite``: rebuilt). Runs of a parallel sweep that need the same shards wait on a file lock
     beside the folder, so the shards are made once. Skipped scenes are an error under ``strict`` or
-    beyond ``max_failed_fraction`` (:func:`check_failures`), every time the dataset is asked for."""
+    beyond ``max_failed_fraction`` (:func:`check_failures`), every time the dataset is asked for.
+    ``part=(i, n)``: only task i of n's shards, and what it did instead of a manifest (:func:`precompute`)."""
     out_dir = Path(out_dir)
+    if part is not None:     # a task of an array: no lock (the tasks run at once), no manifest
+        out_dir.mkdir(parents=True, exist_ok=True)
+        return precompute(make_source(), spec, out_dir, workers=workers, overwrite=overwrite, progress=progress,
+                          part=part)
     out_dir.parent.mkdir(parents=True, exist_ok=True)
     with open(out_dir.parent / f".{out_dir.name}.lock", "w") as lock:
         fcntl.flock(lock, fcntl.LOCK_EX)

@@ -35,6 +35,8 @@ class TrajectoryPredictor(L.LightningModule):
             stepped every optimizer step.
         metrics: the validation metrics (``conf/metrics``), logged as ``val/<key>``.
         raster_size: S, checked against the backbone's smallest input.
+        channels_last: memory layout of the backbone (faster with bf16 on CPUs and tensor cores).
+        compile: ``torch.compile`` the backbone for training (in place; checkpoints unchanged).
         run_config: the resolved run config, saved in every checkpoint so ``eval.py`` can rebuild
             the exact model and raster setup.
     """
@@ -42,7 +44,7 @@ class TrajectoryPredictor(L.LightningModule):
     def __init__(self, backbone: nn.Module, head: Callable[..., MultiModalHead], loss: Loss,
                  optimizer: Callable, scheduler: Callable | None = None, metrics: MetricCollection | None = None,
                  raster_size: int = 300, state_scale=(10.0, 2.0, 0.5), channels_last: bool = False,
-                 run_config: dict | None = None):
+                 compile: bool = False, run_config: dict | None = None):
         super().__init__()
         self.save_hyperparameters(ignore=["backbone", "head", "loss", "optimizer", "scheduler", "metrics",
                                           "run_config"])
@@ -63,6 +65,14 @@ class TrajectoryPredictor(L.LightningModule):
         self.channels_last = False
         if channels_last:
             self.set_channels_last(True)
+        self.compile_backbone = compile
+
+    def setup(self, stage: str) -> None:
+        # torch.compile for training only (model.compile=true): in place, so the checkpoint's keys stay
+        # the plain module's and every checkpoint loads without it; the first steps pay for compiling.
+        if stage == "fit" and self.compile_backbone and not getattr(self, "_compiled", False):
+            self.backbone.compile()
+            self._compiled = True
 
     @property
     def modes(self) -> int:

@@ -62,7 +62,7 @@ def _test_split(res: dict):
 
 
 def _fields(ds, *keys) -> dict[str, np.ndarray]:
-    return {k: np.concatenate([s.fields[k] for s in ds.shards]) for k in keys}
+    return ds.fields(keys)
 
 
 def _turn_choice(ds, res: dict, lanes=None, within_m: float = 30.0):

@@ -24,7 +24,7 @@ from torchmetrics import MetricCollection
 
 from mtp.data.datamodule import MTPDataModule
 from mtp.data.lanes import LaneConfig
-from mtp.data.precompute import DatasetSpec, ensure
+from mtp.data.precompute import DatasetSpec, ensure, parse_slice
 from mtp.data.validate import ValidatedSource, ValidationConfig
 from mtp.models.baselines import BASELINES, create_baseline
 from mtp.models.lane_following import LaneFollowingModel
@@ -163,11 +163,13 @@ def shard_dir(cfg: DictConfig) -> Path:
 
 
 def ensure_dataset(cfg: DictConfig, progress: bool = True) -> Path:
-    """Precompute the shards for ``cfg`` unless a complete set is already on disk; returns their folder."""
+    """Precompute the shards for ``cfg`` unless a complete set is already on disk; returns their folder.
+    ``cfg.slice`` (``"i/n"``, precompute only): task i of n renders its slice and writes no manifest."""
     out = shard_dir(cfg)
     ensure(dataset_spec(cfg), out, lambda: instantiate(cfg.data.source), workers=int(cfg.get("workers", 2)),
            overwrite=bool(cfg.get("overwrite", False)), progress=progress, verify=bool(cfg.get("verify", False)),
-           strict=bool(cfg.data.get("strict", False)), max_failed_fraction=float(cfg.data.get("max_failed_fraction", 0.05)))
+           strict=bool(cfg.data.get("strict", False)), max_failed_fraction=float(cfg.data.get("max_failed_fraction", 0.05)),
+           part=parse_slice(cfg.get("slice")))
     return out
 
 

@@ -1,6 +1,7 @@
 """Training callbacks of our own (Lightning's are configured in ``conf/callbacks/`` directly)."""
 from __future__ import annotations
 
+import io
 from pathlib import Path
 
 import lightning as L
@@ -68,3 +69,41 @@ class ValidationPictures(L.Callback):
             path.parent.mkdir(parents=True, exist_ok=True)
             write_png(path, img)
             self.written.append(path)
+
+
+class SampleLog(L.Callback):
+    """Which samples each rank trained and validated on: ``<dirpath>/rank<global rank>.pt`` holds
+    ``{"train": {epoch: [batch indices, ...]}, "val": {epoch: [...]}}`` (``index`` of each batch, as
+    lists of ints), written at the end of every training epoch and of fit. For checking a data order
+    or a DDP partition (``+callbacks.samples._target_=mtp.run.callbacks.SampleLog
+    +callbacks.samples.dirpath='${paths.run_dir}/samples'``); the sanity check is left out. Without
+    ``dirpath``: ``<trainer.default_root_dir>/samples``."""
+
+    def __init__(self, dirpath: str | None = None):
+        self.dirpath = Path(dirpath) if dirpath else None
+        self.seen: dict[str, dict[int, list[list[int]]]] = {"train": {}, "val": {}}
+
+    def _add(self, kind: str, trainer, batch) -> None:
+        self.seen[kind].setdefault(int(trainer.current_epoch), []).append(batch["index"].tolist())
+
+    def on_train_batch_end(self, trainer, pl_module, outputs, batch, batch_idx):
+        self._add("train", trainer, batch)
+
+    def on_validation_batch_end(self, trainer, pl_module, outputs, batch, batch_idx, dataloader_idx=0):
+        if not trainer.sanity_checking:
+            self._add("val", trainer, batch)
+
+    def _write(self, trainer) -> None:
+        from mtp.data.store import atomic_write_bytes
+
+        folder = self.dirpath or Path(trainer.default_root_dir) / "samples"
+        folder.mkdir(parents=True, exist_ok=True)
+        buf = io.BytesIO()
+        torch.save(self.seen, buf)
+        atomic_write_bytes(folder / f"rank{trainer.global_rank}.pt", [buf.getvalue()])
+
+    def on_train_epoch_end(self, trainer, pl_module):
+        self._write(trainer)
+
+    def on_fit_end(self, trainer, pl_module):
+        self._write(trainer)

@@ -93,7 +93,7 @@ def load_checkpoint(path, trusted=()) -> tuple[dict, DictConfig]:
 # What decides a model and its inputs: a run may only resume from a checkpoint that agrees on these.
 RESUME_KEYS = ("modes", "horizon", "model", "loss", "backbone", "raster", "data")
 RESUME_IGNORE = ("data.loader", "data.store.dir", "model.optimizer", "model.scheduler", "model.metrics",
-                 "model.channels_last")
+                 "model.channels_last", "model.compile")
 
 
 def config_differences(saved: dict, current: dict, keys=RESUME_KEYS, ignore=RESUME_IGNORE) -> list[str]:

@@ -14,6 +14,7 @@ from mtp.data.store import atomic_write_json, atomic_write_text, read_manifest
 from mtp.run.builders import (build_baseline, build_datamodule, build_metrics, build_model, build_trainer, dataset_spec,
                               ensure_dataset, instantiate, run_config)
 from mtp.run.checkpoints import CheckpointMismatch, config_differences, read_checkpoint
+from mtp.run.distributed import ProcessGroupScope, check_trainer, is_launch_leader
 from mtp.run.evaluate import evaluate_baseline, evaluate_checkpoint
 
 log = logging.getLogger(__name__)
@@ -34,6 +35,7 @@ def check_config(cfg: DictConfig) -> None:
             raise ValueError(f"data.loader.{key} is {cfg.data.loader[key]}")
     if not cfg.get("label"):
         raise ValueError("label: every run needs a row label (set by loss/method configs, or label=<name>)")
+    check_trainer(cfg.trainer)             # devices that exist, a launcher for num_nodes, gloo for CPU DDP
     dataset_spec(cfg)                      # samples, raster (sizes, actor_position, followed lane), store
     instantiate(cfg.data.source)           # the source's own settings (a dataset folder must exist)
     build_metrics(cfg.metrics, cfg)
@@ -103,6 +105,8 @@ def train(cfg: DictConfig) -> dict:
                   "shard_dir": str(shards), "seed": cfg.seed, "test": test["metrics"]}
     else:
         result = _fit(cfg, model, shards, summary, resume)
+        if not is_launch_leader():         # a DDP rank > 0: rank 0 tests and writes the summary
+            return result
         if cfg.get("test_after_fit"):
             ckpt = result["best_checkpoint"] or result["last_checkpoint"]
             result["test"] = evaluate_checkpoint(ckpt, cfg, run_dir)["metrics"]
@@ -159,15 +163,20 @@ def _fit(cfg: DictConfig, model, shards: Path, summary: Path, resume) -> dict:
     _check_splits(shards)
     datamodule = build_datamodule(cfg, shards)
     ckpt_path, step, auto = resume if resume is not None else (None, 0, False)
-    if auto:   # the CSV log of this folder continues; rows after the checkpoint are logged again
+    leader = is_launch_leader()      # DDP ranks > 0 leave the run folder to rank 0
+    if auto and leader:   # the CSV log of this folder continues; rows after the checkpoint are logged again
         log.info("resuming the interrupted run in %s from %s (step %d)", summary.parent, ckpt_path, step)
         _trim_csv(summary.parent / "metrics.csv", step)
-    else:      # a fresh run in this folder: an old log is not its own
+    elif leader:          # a fresh run in this folder: an old log is not its own
         (summary.parent / "metrics.csv").unlink(missing_ok=True)
-    summary.unlink(missing_ok=True)  # a resumed run in the same directory must not read the old one
+    if leader:
+        summary.unlink(missing_ok=True)  # a resumed run in the same directory must not read the old one
     trainer = build_trainer(cfg)
     trainer.callbacks.append(RunSummary(summary, shard_dir=str(shards), seed=cfg.seed))
-    trainer.fit(model, datamodule, ckpt_path=ckpt_path, weights_only=True)
+    with ProcessGroupScope():        # the next job of a multirun starts its own ranks
+        trainer.fit(model, datamodule, ckpt_path=ckpt_path, weights_only=True)
+    if not trainer.is_global_zero:
+        return {"global_step": trainer.global_step, "metrics": {}, "rank": trainer.global_rank}
     result = json.loads(summary.read_text())
     log.info("training done: %s", json.dumps(result["metrics"]))
     return result
