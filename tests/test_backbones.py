@@ -68,6 +68,23 @@ def test_head_is_sized_by_the_pooled_width_not_num_features():
     assert out["traj"].shape == (2, 2, 5, 2)
 
 
+def test_kinematic_prior_adds_the_constant_velocity_rollout():
+    def build(prior):
+        torch.manual_seed(0)
+        return TrajectoryPredictor(ConvHeadNet(), partial(MultiModalHead, modes=2, horizon=5, hidden=(8,)), MTPLoss(),
+                                   optimizer=partial(torch.optim.Adam, lr=1e-3), raster_size=32,
+                                   kinematic_prior=prior).eval()
+    raster, state = torch.randint(0, 255, (2, 3, 32, 32), dtype=torch.uint8), torch.tensor([[8.0, 1.0, 0.1],
+                                                                                              [0.0, 0.0, 0.0]])
+    plain, prior = build("none")(raster, state), build("cv")(raster, state)
+    offset = prior["traj"] - plain["traj"]                    # same weights: the difference is the rollout
+    assert torch.allclose(offset[0, :, :, 0], 8.0 * 0.1 * torch.arange(1, 6.0).expand(2, 5))
+    assert torch.all(offset[0, :, :, 1] == 0) and torch.all(offset[1] == 0)   # along +x only; at rest none
+    assert torch.equal(prior["logits"], plain["logits"])
+    with pytest.raises(ValueError, match="kinematic_prior"):
+        build("ukf")
+
+
 def test_backbone_kwargs_reach_the_backbone(tmp_path):
     from mtp.run.builders import build_model
 

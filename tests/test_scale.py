@@ -89,6 +89,20 @@ def test_loader_mixes_shards_and_opens_only_its_window(tmp_path):
     assert steps == len(ds) // 8 and len(ds.open_shards) <= max(2 * 2, 8)
 
 
+def test_a_rank_opens_only_the_shards_of_its_part(tmp_path):
+    over = {"data.store.scenes_per_shard": 1, "data.source.num_scenes": 12}
+    out = ensure_dataset(compose("precompute", debug_overrides(tmp_path, **over)), progress=False)
+    dm = MTPDataModule(str(out), batch_size=8, num_workers=0, mix_shards=2)
+    dm.setup()
+    ds = dm.datasets["train"]
+    ds.max_open = None                                   # keep every shard it opens, to see them all
+    part = list(ShardBlockSampler(ds.sizes, True, seed=0, rank=1, world_size=2, mix_shards=2))
+    for i in range(0, len(part), 8):
+        ds.__getitems__(part[i:i + 8])
+    needed = set((np.searchsorted(ds.starts, part, side="right") - 1).tolist())
+    assert set(ds.open_shards) == needed and len(needed) < len(ds.sizes)
+
+
 # --- launch checks ----------------------------------------------------------------------------------
 
 def _trainer(**kw):

@@ -148,3 +148,12 @@ def test_parallel_sweep_rows_share_one_precompute(tmp_path):
     logs = [p.read_text() for p in (tmp_path / "sweeps" / "table1_cpu").glob("*/train.log")]
     assert len(logs) == 2 and sum(log.count("precomputing synthetic") for log in logs) == 1
     assert len(list((tmp_path / "sweeps" / "table1_cpu").glob("*/metrics.json"))) == 2
+
+
+def test_checkpoints_from_before_a_new_setting_still_resume():
+    from mtp.run.checkpoints import config_differences
+
+    old = {"model": {"hidden": [8]}, "modes": 3}
+    assert config_differences(old, {"model": {"hidden": [8], "kinematic_prior": "none"}, "modes": 3}) == []
+    assert config_differences(old, {"model": {"hidden": [8], "kinematic_prior": "cv"}, "modes": 3}) == [
+        "model.kinematic_prior: 'none' -> 'cv'"]

@@ -31,7 +31,7 @@ class MultiModalHead(nn.Module):
             raise ValueError(f"modes must be >= 1, got {modes}")
         if horizon < 1:
             raise ValueError(f"horizon must be >= 1, got {horizon}")
-        self.modes, self.horizon, self.covariance = modes, horizon, covariance
+        self.modes, self.horizon, self.covariance, self.dt = modes, horizon, covariance, dt
         layers, width = [], in_features + state_dim
         for h in hidden:
             layers += [nn.Linear(width, h), nn.ReLU(inplace=True)] + ([nn.Dropout(dropout)] if dropout else [])

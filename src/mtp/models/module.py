@@ -37,6 +37,9 @@ class TrajectoryPredictor(L.LightningModule):
         raster_size: S, checked against the backbone's smallest input.
         channels_last: memory layout of the backbone (faster with bf16 on CPUs and tensor cores).
         compile: ``torch.compile`` the backbone for training (in place; checkpoints unchanged).
+        kinematic_prior: ``none`` (the paper: the head's outputs are the trajectories) or ``cv``: the
+            head predicts every mode as an offset from the constant-velocity rollout of the actor's
+            speed along its heading (+x of the actor frame, 10 Hz steps), which is added to it.
         run_config: the resolved run config, saved in every checkpoint so ``eval.py`` can rebuild
             the exact model and raster setup.
     """
@@ -44,7 +47,7 @@ class TrajectoryPredictor(L.LightningModule):
     def __init__(self, backbone: nn.Module, head: Callable[..., MultiModalHead], loss: Loss,
                  optimizer: Callable, scheduler: Callable | None = None, metrics: MetricCollection | None = None,
                  raster_size: int = 300, state_scale=(10.0, 2.0, 0.5), channels_last: bool = False,
-                 compile: bool = False, run_config: dict | None = None):
+                 compile: bool = False, kinematic_prior: str = "none", run_config: dict | None = None):
         super().__init__()
         self.save_hyperparameters(ignore=["backbone", "head", "loss", "optimizer", "scheduler", "metrics",
                                           "run_config"])
@@ -66,6 +69,11 @@ class TrajectoryPredictor(L.LightningModule):
         if channels_last:
             self.set_channels_last(True)
         self.compile_backbone = compile
+        if kinematic_prior not in ("none", "cv"):
+            raise ValueError(f"model.kinematic_prior must be none or cv, got '{kinematic_prior}'")
+        self.kinematic_prior = kinematic_prior
+        steps = torch.arange(1, self.head.horizon + 1, dtype=torch.float32) * getattr(self.head, "dt", 0.1)
+        self.register_buffer("prior_time", steps, persistent=False)   # (H,) seconds after t
 
     def setup(self, stage: str) -> None:
         # torch.compile for training only (model.compile=true): in place, so the checkpoint's keys stay
@@ -92,7 +100,12 @@ class TrajectoryPredictor(L.LightningModule):
         # The head regresses metres out to ~100 m: keep it in fp32 even under bf16 autocast
         # (bf16 keeps 8 significant bits: a 60 m end point would land on a 0.25 m grid).
         with torch.autocast(raster.device.type, enabled=False):
-            return self.head(features.float(), state.float() / self.state_scale)
+            out = self.head(features.float(), state.float() / self.state_scale)
+            if self.kinematic_prior == "cv":   # offsets from the constant-velocity rollout (B, 1, H, 2)
+                along = state[:, :1].float() * self.prior_time[None, :]
+                prior = torch.stack([along, torch.zeros_like(along)], -1)[:, None]
+                out = {**out, "traj": out["traj"] + prior}
+            return out
 
     def _step(self, batch):
         pred = self(batch["raster"], batch["state"])

@@ -96,13 +96,20 @@ RESUME_IGNORE = ("data.loader", "data.store.dir", "model.optimizer", "model.sche
                  "model.channels_last", "model.compile")
 
 
+# Settings added after checkpoints were first written: a saved config without one had its default.
+ADDED_DEFAULTS = {"model.kinematic_prior": "none"}
+
+
 def config_differences(saved: dict, current: dict, keys=RESUME_KEYS, ignore=RESUME_IGNORE) -> list[str]:
-    """``key: saved -> current`` for every leaf of ``keys`` that differs (``ignore``d subtrees aside)."""
+    """``key: saved -> current`` for every leaf of ``keys`` that differs (``ignore``d subtrees aside;
+    a setting of :data:`ADDED_DEFAULTS` missing from ``saved`` counts as its default)."""
     out = []
 
     def walk(a, b, path):
         if any(path == i or path.startswith(i + ".") for i in ignore):
             return
+        if a is None and path in ADDED_DEFAULTS:
+            a = ADDED_DEFAULTS[path]
         if isinstance(a, dict) and isinstance(b, dict):
             for k in sorted(set(a) | set(b)):
                 walk(a.get(k), b.get(k), f"{path}.{k}" if path else k)

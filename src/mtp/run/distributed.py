@@ -91,7 +91,7 @@ def check_trainer(trainer, env=None) -> None:
     num_nodes = int(trainer.get("num_nodes", 1) or 1)
     if num_nodes < 1:
         raise ValueError(f"trainer.num_nodes must be >= 1, got {num_nodes}")
-    if devices is not None and devices == 0 or (devices is not None and devices < -1):
+    if devices is not None and (devices == 0 or devices < -1):
         raise ValueError(f"trainer.devices must be >= 1 or -1 (all), got {trainer.get('devices')}")
     if accelerator in ("gpu", "cuda"):
         have = torch.cuda.device_count()
