@@ -77,7 +77,10 @@ def main():
             break
     mem = fit(cfg, InMemory(cached), a.steps, a.warmup)
     shards = fit(cfg, dm, a.steps, a.warmup)
-    print(f"in-memory {mem:7.1f} samples/s   shards {shards:7.1f} samples/s   ratio {shards / mem:.2f}   "
+    gpu = ""
+    if torch.cuda.is_available():
+        gpu = f"   {torch.cuda.get_device_name()}: peak {torch.cuda.max_memory_allocated() / 2 ** 30:.2f} GiB allocated"
+    print(f"in-memory {mem:7.1f} samples/s   shards {shards:7.1f} samples/s   ratio {shards / mem:.2f}{gpu}   "
           f"({' '.join(a.overrides)})")
 
 

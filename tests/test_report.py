@@ -41,3 +41,52 @@ def test_report_errors(tmp_path):
     assert r.returncode == 2 and "no such sweep folder" in r.stderr
     r = cli("report.py", str(tmp_path))
     assert r.returncode == 2 and "no */metrics.json" in r.stderr
+
+
+def _fake_result(label: str, seed: int, at_6s: float) -> dict:
+    """A metrics.json with just what the tables read (every error at_6s, others 1.0)."""
+    kinds = {k: {"at_1s": 1.0, "at_6s": at_6s, "average": 1.0} for k in ("displacement", "along", "cross")}
+    errors = {s: kinds for s in ("all", "left", "straight", "right")}
+    return {"model": {"label": label, "modes": 3, "kind": "checkpoint"}, "dataset": {"name": "synthetic"},
+            "split": "test", "samples": 10, "config": {"seed": seed, "report": {"order": 1 if label == "A" else 2}},
+            "results": {"trajectory": {"errors": {"selected": errors},
+                                       "slices": {m: {"share": 1 / 3, "samples": 3} for m in ("left", "straight", "right")}}}}
+
+
+def test_seeds_of_a_row_are_aggregated(tmp_path):
+    from mtp.reporting.report import write_report
+
+    sweep = tmp_path / "sweep"
+    for name, label, seed, v in (("a-seed0", "A", 0, 6.0), ("a-seed1", "A", 1, 7.0), ("a-seed2", "A", 2, 8.0),
+                                 ("b", "B", 0, 5.0)):
+        (sweep / name).mkdir(parents=True)
+        (sweep / name / "metrics.json").write_text(json.dumps(_fake_result(label, seed, v)))
+    md = write_report(sweep, tmp_path / "out", figures=False).read_text()
+    table1 = md.split("## Table I")[1].split("## Table II")[0]
+    a = next(line for line in table1.splitlines() if line.startswith("| A (n=3)"))
+    assert "| 7.00 ± 1.00 |" in a and "| 1.00 ± 0.00 |" in a   # mean ± sample std over the seeds
+    assert next(line for line in table1.splitlines() if line.startswith("| B |")).count("5.00") == 3
+    assert "4 runs, 2 rows" in md and r"$\pm$" in (tmp_path / "out" / "table1.tex").read_text()
+    table2 = md.split("## Table II")[1]
+    assert "| A (n=3) | 7.00 ± 1.00 |" in table2
+    (sweep / "a-again").mkdir()
+    (sweep / "a-again" / "metrics.json").write_text(json.dumps(_fake_result("A", 1, 9.0)))
+    with pytest.raises(ValueError, match=r"labelled \['A \(seed 1\)'\] with the same seed"):
+        write_report(sweep, tmp_path / "out2", figures=False)
+
+
+@pytest.mark.slow
+def test_seed_sweep_runs_each_row_per_seed_and_reports_the_spread(tmp_path):
+    r = cli("train.py", "-cd", "sweeps", "-cn", "table1_cpu_seeds", *DEBUG_CLI, "method=stp,mtp_angle-2", "seed=0,1",
+            "trainer.max_steps=2", "trainer.max_epochs=1", "trainer.limit_val_batches=1", "data.loader.num_workers=0",
+            f"paths.output_dir={tmp_path}", f"paths.data_dir={tmp_path}/data", timeout=600)
+    assert r.returncode == 0, r.stderr[-3000:]
+    sweep = tmp_path / "sweeps" / "table1_cpu_seeds"
+    assert sorted(p.name for p in sweep.iterdir() if p.is_dir()) == [
+        "mtp_angle-2-seed0", "mtp_angle-2-seed1", "stp-seed0", "stp-seed1"]
+    seeds = {json.loads((sweep / d / "metrics.json").read_text())["config"]["seed"] for d in ("stp-seed0", "stp-seed1")}
+    assert seeds == {0, 1}
+    r = cli("report.py", str(sweep), "--out", str(tmp_path / "report"), "--no-figures")
+    assert r.returncode == 0, r.stderr[-3000:]
+    md = (tmp_path / "report" / "report.md").read_text()
+    assert "| STP (n=2) |" in md and "| MTP-angle M=2 (n=2) |" in md and " ± " in md

@@ -20,13 +20,32 @@ def _trajectory(res: dict) -> dict:
 
 
 def _fmt(x) -> str:
+    """A cell: one number, or for several runs of a row (seeds) ``mean ± std`` (sample std)."""
+    if isinstance(x, (list, tuple)):
+        xs = [v for v in x if v is not None]
+        if len(xs) < 2:
+            return _fmt(xs[0] if xs else None)
+        mean = sum(xs) / len(xs)
+        std = (sum((v - mean) ** 2 for v in xs) / (len(xs) - 1)) ** 0.5
+        return f"{mean:.2f} ± {std:.2f}"
     return "—" if x is None else f"{x:.2f}"
+
+
+def _runs(res) -> list[dict]:
+    """A row's results: one evaluation, or a list of them (the seeds of one row)."""
+    return list(res) if isinstance(res, (list, tuple)) else [res]
+
+
+def _label(label: str, res) -> str:
+    n = len(_runs(res))
+    return label if n == 1 else f"{label} (n={n})"
 
 
 def table1_cells(rows: list[tuple[str, dict]], published: dict | None = None,
                  selection: str = "selected") -> tuple[list[str], list[list[str]]]:
     """Header and cells, one row per (label, result): every error kind at @1s, @6s and averaged
-    over the horizon (m). With ``published`` (label -> 3 kinds x 3 horizons, see
+    over the horizon (m). A result may be a list of results (one row's seeds): each cell is then
+    their mean ± standard deviation and the label says ``(n=…)``. With ``published`` (label -> 3 kinds x 3 horizons, see
     :mod:`mtp.reporting.paper`) each of our cells is followed by the published one."""
     head = ["Method"]
     for kind in ERROR_KINDS:
@@ -34,11 +53,13 @@ def table1_cells(rows: list[tuple[str, dict]], published: dict | None = None,
             head += [f"{KIND_TITLES[kind]} {h}"] + (["paper"] if published is not None else [])
     cells = []
     for label, res in rows:
-        err, pub = _trajectory(res)["errors"][selection]["all"], (published or {}).get(label)
-        line = [label]
+        errs = [_trajectory(r)["errors"][selection]["all"] for r in _runs(res)]
+        pub = (published or {}).get(label)
+        line = [_label(label, res)]
         for k, kind in enumerate(ERROR_KINDS):
             for j, (key, _) in enumerate(HORIZONS):
-                line += [_fmt(err[kind].get(key))] + ([_fmt(pub[k][j] if pub else None)] if published is not None else [])
+                line += [_fmt([e[kind].get(key) for e in errs])]
+                line += [_fmt(pub[k][j] if pub else None)] if published is not None else []
         cells.append(line)
     return head, cells
 
@@ -48,7 +69,7 @@ def table2_cells(rows: list[tuple[str, dict]], published: dict | None = None,
     """Header and cells, one row per (label, result): displacement @6s (m) per maneuver slice and
     overall; the header gives each slice's share of the samples (of the first result). With
     ``published`` (label -> left, straight, right) each slice is followed by the published value."""
-    slices = _trajectory(rows[0][1])["slices"] if rows else {}
+    slices = _trajectory(_runs(rows[0][1])[0])["slices"] if rows else {}
     head = ["Method"]
     for m in MANEUVERS:
         head += [f"{m.capitalize()} ({100 * slices[m]['share']:.1f}%)" if slices else m]
@@ -56,13 +77,14 @@ def table2_cells(rows: list[tuple[str, dict]], published: dict | None = None,
     head.append("All")
     cells = []
     for label, res in rows:
-        traj, pub = _trajectory(res), (published or {}).get(label)
-        err = traj["errors"][selection]
-        line = [label]
+        trajs, pub = [_trajectory(r) for r in _runs(res)], (published or {}).get(label)
+        errs = [t["errors"][selection] for t in trajs]
+        line = [_label(label, res)]
         for i, m in enumerate(MANEUVERS):
-            line += [_fmt(err[m]["displacement"].get("at_6s")) if traj["slices"][m]["samples"] else "—"]
+            vals = [e[m]["displacement"].get("at_6s") for e, t in zip(errs, trajs) if t["slices"][m]["samples"]]
+            line += [_fmt(vals) if vals else "—"]
             line += [_fmt(pub[i] if pub else None)] if published is not None else []
-        cells.append(line + [_fmt(err["all"]["displacement"].get("at_6s"))])
+        cells.append(line + [_fmt([e["all"]["displacement"].get("at_6s") for e in errs])])
     return head, cells
 
 

@@ -12,7 +12,7 @@ from pathlib import Path
 from mtp.data.store import atomic_write_text
 from mtp.evaluation.tables import markdown, table1_cells, table2_cells
 from mtp.reporting import paper
-from mtp.reporting.runs import collect, report_settings
+from mtp.reporting.runs import by_row, collect, report_settings
 
 log = logging.getLogger(__name__)
 
@@ -33,7 +33,7 @@ def _lf_notes(rows) -> list[str]:
 
 def latex(head, cells, caption: str) -> str:
     cols = "l" + "r" * (len(head) - 1)
-    esc = lambda s: s.replace("%", r"\%").replace("_", r"\_")  # noqa: E731
+    esc = lambda s: s.replace("%", r"\%").replace("_", r"\_").replace("±", r"$\pm$")  # noqa: E731
     body = [" & ".join(esc(h) for h in head) + r" \\", r"\hline"]
     body += [" & ".join(esc(c) for c in line) + r" \\" for line in cells]
     return "\n".join([r"\begin{table}[t]", r"\centering", f"\\caption{{{caption}}}", f"\\begin{{tabular}}{{{cols}}}",
@@ -43,17 +43,24 @@ def latex(head, cells, caption: str) -> str:
 def write_report(sweep_dir: Path, out_dir: Path | None = None, figures: bool = True) -> Path:
     """Write ``report.md``, ``table1.tex``, ``table2.tex`` and the figures into ``out_dir``
     (default: the sweep folder). Returns the Markdown path."""
-    rows = collect(sweep_dir)
+    runs = collect(sweep_dir)
     out_dir = Path(out_dir or sweep_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
+    grouped = by_row(runs)                                  # the seeds of a row together
+    rows = [(label, results[0], paths[0]) for label, results, paths in grouped]   # figures: each row's first seed
     plain = [(label, res) for label, res, _ in rows]
-    second = [(label, res) for label, res in plain if report_settings(res)["table2"]] or plain
-    t1, t2 = table1_cells(plain, paper.TABLE1), table2_cells(second, paper.TABLE2)
+    seeds = [(label, results) for label, results, _ in grouped]
+    second = [(label, res) for label, res in seeds if report_settings(res[0])["table2"]] or seeds
+    t1, t2 = table1_cells(seeds, paper.TABLE1), table2_cells(second, paper.TABLE2)
     first = rows[0][1]
     atomic_write_text(out_dir / "table1.tex", latex(*t1, "Prediction errors (m): ours, then the paper's published"))
     atomic_write_text(out_dir / "table2.tex", latex(*t2, "Displacement @6s (m) per maneuver: ours, then the paper's"))
+    n_seeds = sorted({len(results) for _, results, _ in grouped})
+    spread = ("" if n_seeds == [1] else f" Rows with several runs (seeds) show mean ± standard deviation over them, "
+              f"n per row in its label; the figures use each row's first seed.")
     lines = [f"# Report: {Path(sweep_dir).name}", "",
-             f"{len(rows)} runs on {first['dataset']['name']} {first['split']} ({first['samples']} samples). "
+             f"{len(runs)} runs, {len(rows)} rows, on {first['dataset']['name']} {first['split']} "
+             f"({first['samples']} samples).{spread} "
              "Columns marked *paper* are the numbers Cui et al. (ICRA 2019) published for their own data "
              "(7.8M samples of Uber ATG driving logs), transcribed from the paper; they are for orientation, not "
              "a like-for-like comparison.", "", "## Table I — errors (m) of the paper's selected mode", "",

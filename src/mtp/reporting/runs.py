@@ -1,7 +1,8 @@
 """A sweep's runs: each run folder's ``metrics.json``, and how the run's config asks to be shown.
 
 A sweep folder holds one folder per run with the ``metrics.json`` of
-:func:`mtp.evaluation.evaluate_model` (``outputs/sweeps/<sweep>/<row>/``). The row label and the
+:func:`mtp.evaluation.evaluate_model` (``outputs/sweeps/<sweep>/<row>/``, or one per row and seed,
+``<row>-seed<k>/``: runs of one label with different seeds are one row of the report). The row label and the
 ``report`` settings come from the run config saved there (``label``; ``report.order``,
 ``report.table2``, ``report.figures``: ``conf/train.yaml``, set per row by ``conf/method/*.yaml``).
 """
@@ -35,8 +36,24 @@ def collect(sweep_dir: Path) -> list[tuple[str, dict, Path]]:
         rows.append((label, res, path.parent))
     if not rows:
         raise FileNotFoundError(f"{sweep_dir}: no */metrics.json (has the sweep finished a run?)")
-    labels = [r[0] for r in rows]
-    dup = sorted({x for x in labels if labels.count(x) > 1})
+    keys = [(r[0], run_seed(r[1])) for r in rows]
+    dup = sorted({f"{label} (seed {seed})" for label, seed in keys if keys.count((label, seed)) > 1})
     if dup:
-        raise ValueError(f"{sweep_dir}: several runs are labelled {dup}; report one sweep at a time")
-    return sorted(rows, key=lambda r: (report_settings(r[1])["order"], r[0]))
+        raise ValueError(f"{sweep_dir}: several runs are labelled {dup} with the same seed; report one sweep at a time")
+    return sorted(rows, key=lambda r: (report_settings(r[1])["order"], r[0], run_seed(r[1])))
+
+
+def run_seed(res: dict) -> int:
+    """The training seed of an evaluation's run (0 where the config does not say)."""
+    return int((res.get("config") or {}).get("seed") or 0)
+
+
+def by_row(rows: list[tuple[str, dict, Path]]) -> list[tuple[str, list[dict], list[Path]]]:
+    """``collect``'s runs grouped by label (the seeds of one row together, in seed order), rows in
+    report order."""
+    out: dict[str, tuple[list, list]] = {}
+    for label, res, path in rows:
+        out.setdefault(label, ([], []))
+        out[label][0].append(res)
+        out[label][1].append(path)
+    return [(label, results, paths) for label, (results, paths) in out.items()]
