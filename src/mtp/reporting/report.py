@@ -56,8 +56,8 @@ def write_report(sweep_dir: Path, out_dir: Path | None = None, figures: bool = T
     atomic_write_text(out_dir / "table1.tex", latex(*t1, "Prediction errors (m): ours, then the paper's published"))
     atomic_write_text(out_dir / "table2.tex", latex(*t2, "Displacement @6s (m) per maneuver: ours, then the paper's"))
     n_seeds = sorted({len(results) for _, results, _ in grouped})
-    spread = ("" if n_seeds == [1] else f" Rows with several runs (seeds) show mean ± standard deviation over them, "
-              f"n per row in its label; the figures use each row's first seed.")
+    spread = ("" if n_seeds == [1] else " Rows with several runs (seeds) show mean ± standard deviation over them, "
+              "n per row in its label; the figures use each row's first seed.")
     lines = [f"# Report: {Path(sweep_dir).name}", "",
              f"{len(runs)} runs, {len(rows)} rows, on {first['dataset']['name']} {first['split']} "
              f"({first['samples']} samples).{spread} "
