@@ -90,3 +90,45 @@ def test_seed_sweep_runs_each_row_per_seed_and_reports_the_spread(tmp_path):
     assert r.returncode == 0, r.stderr[-3000:]
     md = (tmp_path / "report" / "report.md").read_text()
     assert "| STP (n=2) |" in md and "| MTP-angle M=2 (n=2) |" in md and " ± " in md
+
+
+def _runs(label, values, ece=None):
+    out = []
+    for seed, v in enumerate(values):
+        res = _fake_result(label, seed, v)
+        if ece is not None:
+            res["results"]["mode_calibration"] = {"ece": ece[seed]}
+        out.append(res)
+    return out
+
+
+def test_findings_follow_the_paired_two_standard_error_rule():
+    from mtp.reporting.findings import HOLDS, INCONCLUSIVE, NOT, better, findings
+
+    stp, mtp = _runs("STP", [8.0, 8.4, 7.9]), _runs("MTP-angle M=3", [6.0, 6.3, 5.8])
+    verdict, text = better(mtp, stp)
+    # differences 2.0, 2.1, 2.1: mean 2.067, sd 0.0577, SE 0.0333 -> far beyond 2 SE
+    assert verdict == "a" and text == "+2.07 ± 0.03 m (n=3)"
+    assert better(stp, mtp)[0] == "b"
+    noisy = _runs("MTP-angle M=3", [6.0, 9.0, 7.5])          # differences 2.0, -0.6, 0.4: within 2 SE
+    assert better(noisy, stp)[0] == "neither"
+    assert better(mtp[:1], stp[:1])[0] == "unknown"            # one seed: no standard error
+
+    def verdict_of(rows, k):
+        return findings(rows)[k][1]
+
+    assert verdict_of({"STP": stp, "MTP-angle M=3": mtp}, 0) == HOLDS
+    assert verdict_of({"STP": stp, "MTP-angle M=3": noisy}, 0) == INCONCLUSIVE
+    assert verdict_of({"STP": mtp, "MTP-angle M=3": stp}, 0) == NOT
+    assert verdict_of({"STP": stp[:1], "MTP-angle M=3": mtp[:1]}, 0) == INCONCLUSIVE
+    # 3: M = 3 must beat M = 2 and M = 4 of the same distance.
+    rows = {"MTP-disp M=2": _runs("x", [7.0, 7.2, 7.1]), "MTP-disp M=3": _runs("x", [6.0, 6.1, 6.0]),
+            "MTP-disp M=4": _runs("x", [6.5, 6.8, 6.6])}
+    assert verdict_of(rows, 2) == HOLDS
+    rows["MTP-disp M=4"] = _runs("x", [5.0, 5.2, 5.1])
+    assert verdict_of(rows, 2) == NOT
+    # 5: mode ECE against 0.05.
+    calibrated = {"MTP-angle M=3": _runs("x", [6, 6, 6], ece=[0.02, 0.025, 0.03])}
+    assert verdict_of(calibrated, 4) == HOLDS
+    assert verdict_of({"MTP-angle M=3": _runs("x", [6, 6, 6], ece=[0.09, 0.1, 0.11])}, 4) == NOT
+    assert verdict_of({}, 3) == INCONCLUSIVE and "rows missing" in findings({})[3][2]

@@ -12,6 +12,7 @@ from pathlib import Path
 from mtp.data.store import atomic_write_text
 from mtp.evaluation.tables import markdown, table1_cells, table2_cells
 from mtp.reporting import paper
+from mtp.reporting.findings import markdown as findings_markdown
 from mtp.reporting.runs import by_row, collect, report_settings
 
 log = logging.getLogger(__name__)
@@ -64,7 +65,8 @@ def write_report(sweep_dir: Path, out_dir: Path | None = None, figures: bool = T
              "Columns marked *paper* are the numbers Cui et al. (ICRA 2019) published for their own data "
              "(7.8M samples of Uber ATG driving logs), transcribed from the paper; they are for orientation, not "
              "a like-for-like comparison.", "", "## Table I — errors (m) of the paper's selected mode", "",
-             markdown(*t1), "", *_lf_notes(plain), "## Table II — displacement @6s (m) per maneuver", "", markdown(*t2), ""]
+             markdown(*t1), "", *_lf_notes(plain), "## Table II — displacement @6s (m) per maneuver", "", markdown(*t2), "",
+             *findings_markdown(dict(seeds))]
     if figures:
         from mtp.reporting.figures import (
             calibration_figure,
