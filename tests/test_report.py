@@ -132,3 +132,14 @@ def test_findings_follow_the_paired_two_standard_error_rule():
     assert verdict_of(calibrated, 4) == HOLDS
     assert verdict_of({"MTP-angle M=3": _runs("x", [6, 6, 6], ece=[0.09, 0.1, 0.11])}, 4) == NOT
     assert verdict_of({}, 3) == INCONCLUSIVE and "rows missing" in findings({})[3][2]
+
+
+def test_error_against_modes_figure_has_error_bars(tmp_path):
+    from mtp.reporting.figures import error_vs_modes_figure
+
+    grouped = [("STP", _runs("STP", [8.0, 8.4]), None), ("MTP-angle M=2", _runs("a", [7.0, 7.5]), None),
+               ("MTP-angle M=3", _runs("a", [6.0, 6.6]), None), ("ME M=3", _runs("m", [8.1, 8.2]), None)]
+    caption = error_vs_modes_figure(grouped, tmp_path / "m.png")
+    assert (tmp_path / "m.png").read_bytes()[:4] == b"\x89PNG" and "2 per row" in caption
+    with pytest.raises(FileNotFoundError, match="no MTP rows"):
+        error_vs_modes_figure([("STP", _runs("STP", [8.0]), None)], tmp_path / "n.png")

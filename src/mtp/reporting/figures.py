@@ -189,3 +189,41 @@ def lane_following_figure(rows, path: Path) -> str:
     return (f"{sample['scene_id']}, track {sample['track_id']}, t = {int(sample['t'])}: the same actor rendered with "
             f"{which} candidate lanes (light pink) and the LF model's trajectory for each "
             "(blue; the number is the lane's probability); green is what it did.")
+
+
+def error_vs_modes_figure(grouped, path: Path) -> str:
+    """@6s displacement of the selected mode against M per loss (M = 1 is STP, shared by all), mean ±
+    standard deviation over each row's seeds as error bars: the paper's "M = 3 is best" at a glance.
+    ``grouped``: :func:`mtp.reporting.runs.by_row`. Raises FileNotFoundError without MTP rows."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    def at_6s(res):
+        return res["results"]["trajectory"]["errors"]["selected"]["all"]["displacement"]["at_6s"]
+
+    by_label = {label: [at_6s(r) for r in results] for label, results, _ in grouped}
+    losses = [name for name in ("ME", "MDN", "MTP-disp", "MTP-angle")
+              if any(label.startswith(f"{name} M=") for label in by_label)]
+    if not any(name.startswith("MTP") for name in losses):
+        raise FileNotFoundError("no MTP rows to plot the error against M")
+    fig, ax = plt.subplots(figsize=(5.5, 3.8), dpi=120)
+    seeds = sorted({len(v) for v in by_label.values()})
+    for k, name in enumerate(losses):
+        points = [(1, by_label["STP"])] if "STP" in by_label else []
+        points += [(m, by_label[f"{name} M={m}"]) for m in range(2, 9) if f"{name} M={m}" in by_label]
+        ms = np.array([m for m, _ in points], float) + (k - (len(losses) - 1) / 2) * 0.04   # side by side
+        mean = np.array([np.mean(v) for _, v in points])
+        std = np.array([np.std(v, ddof=1) if len(v) > 1 else 0.0 for _, v in points])
+        ax.errorbar(ms, mean, yerr=std, marker="o", capsize=3, label=name)
+    ax.set_xlabel("modes M (1 = STP)")
+    ax.set_ylabel("displacement @6s (m)")
+    ax.set_xticks(sorted({m for label in by_label for m in range(1, 9) if label.endswith(f"M={m}")} | {1}))
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+    return (f"Displacement @6s of the selected mode against the number of modes, per loss; bars: standard "
+            f"deviation over the seeds of each row ({'/'.join(str(s) for s in seeds)} per row; none with one).")

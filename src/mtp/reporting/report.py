@@ -76,6 +76,13 @@ def write_report(sweep_dir: Path, out_dir: Path | None = None, figures: bool = T
         )
 
         lines += ["## Figures", ""]
+        from mtp.reporting.figures import error_vs_modes_figure
+
+        try:
+            made = error_vs_modes_figure(grouped, out_dir / "error_vs_modes.png")
+            lines += ["### Error against M", "", "![Error against M](error_vs_modes.png)", "", made, ""]
+        except FileNotFoundError as e:
+            log.warning("error_vs_modes.png skipped: %s", e)
         for name, title, make in (("calibration.png", "Calibration", calibration_figure),
                                   ("mode_count.png", "Outputs of M = 1…4 on one scene", mode_count_figure),
                                   ("two_vs_one_mode.png", "Two modes vs one, at T and T + 3 s", multimodal_figure),
