@@ -81,6 +81,10 @@ def test_kinematic_prior_adds_the_constant_velocity_rollout():
     assert torch.allclose(offset[0, :, :, 0], 8.0 * 0.1 * torch.arange(1, 6.0).expand(2, 5))
     assert torch.all(offset[0, :, :, 1] == 0) and torch.all(offset[1] == 0)   # along +x only; at rest none
     assert torch.equal(prior["logits"], plain["logits"])
+    from mtp.models.module import ExportedPredictor
+
+    traj, probs = ExportedPredictor(build("cv"))(raster, state)     # what export traces carries the prior
+    assert torch.allclose(traj, prior["traj"]) and torch.allclose(probs, prior["logits"].softmax(-1))
     with pytest.raises(ValueError, match="kinematic_prior"):
         build("ukf")
 

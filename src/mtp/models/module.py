@@ -19,6 +19,13 @@ from mtp.models.head import MultiModalHead
 from mtp.models.losses import Loss
 
 
+def add_cv_prior(traj: torch.Tensor, state: torch.Tensor, times: torch.Tensor) -> torch.Tensor:
+    """``traj`` (B, M, H, 2) plus the constant-velocity rollout of each actor's speed ``state[:, 0]``
+    (m/s) along +x of its frame at ``times`` (H,) seconds: the modes as offsets from it."""
+    along = state[:, :1].float() * times[None, :]                       # (B, H)
+    return traj + torch.stack([along, torch.zeros_like(along)], -1)[:, None]
+
+
 class TrajectoryPredictor(L.LightningModule):
     """Multimodal trajectory predictor.
 
@@ -101,10 +108,8 @@ class TrajectoryPredictor(L.LightningModule):
         # (bf16 keeps 8 significant bits: a 60 m end point would land on a 0.25 m grid).
         with torch.autocast(raster.device.type, enabled=False):
             out = self.head(features.float(), state.float() / self.state_scale)
-            if self.kinematic_prior == "cv":   # offsets from the constant-velocity rollout (B, 1, H, 2)
-                along = state[:, :1].float() * self.prior_time[None, :]
-                prior = torch.stack([along, torch.zeros_like(along)], -1)[:, None]
-                out = {**out, "traj": out["traj"] + prior}
+            if self.kinematic_prior == "cv":
+                out = {**out, "traj": add_cv_prior(out["traj"], state, self.prior_time)}
             return out
 
     def _step(self, batch):
@@ -155,8 +160,11 @@ class ExportedPredictor(nn.Module):
         super().__init__()
         self.backbone, self.head = model.backbone, model.head
         self.register_buffer("state_scale", model.state_scale.clone())
+        self.prior = getattr(model, "kinematic_prior", "none") == "cv"
+        self.register_buffer("prior_time", model.prior_time.clone())
 
     def forward(self, raster: torch.Tensor, state: torch.Tensor):
         features = self.backbone(raster.float() / 255.0)
         out = self.head(features.float(), state.float() / self.state_scale)
-        return out["traj"], out["logits"].softmax(dim=-1)
+        traj = add_cv_prior(out["traj"], state, self.prior_time) if self.prior else out["traj"]
+        return traj, out["logits"].softmax(dim=-1)
