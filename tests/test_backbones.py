@@ -89,6 +89,28 @@ def test_kinematic_prior_adds_the_constant_velocity_rollout():
         build("ukf")
 
 
+def test_input_ablations_state_only_and_raster_only():
+    from mtp.models.module import ExportedPredictor
+
+    def build(inputs):
+        return TrajectoryPredictor(ConvHeadNet(), partial(MultiModalHead, modes=2, horizon=5, hidden=(8,)), MTPLoss(),
+                                   optimizer=partial(torch.optim.Adam, lr=1e-3), raster_size=32, inputs=inputs).eval()
+    raster, state = torch.randint(0, 255, (3, 3, 32, 32), dtype=torch.uint8), torch.rand(3, 3)
+    state_only, raster_only = build(["state"]), build(["raster"])
+    assert state_only.head.mlp[0].in_features == 3 and raster_only.head.mlp[0].in_features == 160
+    calls = []
+    state_only.backbone.register_forward_hook(lambda *a: calls.append(1))
+    out = state_only(raster, state)
+    assert not calls and out["traj"].shape == (3, 2, 5, 2)                 # the backbone is not run
+    assert torch.equal(state_only(torch.zeros_like(raster), state)["traj"], out["traj"])   # raster ignored
+    assert torch.equal(raster_only(raster, torch.zeros_like(state))["traj"], raster_only(raster, state)["traj"])
+    for model in (state_only, raster_only):
+        traj, _ = ExportedPredictor(model)(raster, state)
+        assert torch.allclose(traj, model(raster, state)["traj"])
+    with pytest.raises(ValueError, match="model.inputs"):
+        build(["lidar"])
+
+
 def test_backbone_kwargs_reach_the_backbone(tmp_path):
     from mtp.run.builders import build_model
 

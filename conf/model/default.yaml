@@ -26,5 +26,6 @@ metrics: ${metrics}             # validation metrics: the evaluation's own
 raster_size: ${raster.size}
 state_scale: [10.0, 2.0, 0.5]   # speed m/s, acceleration m/s², heading rate rad/s -> order 1
 channels_last: false
+inputs: [raster, state]         # what the head sees (ablations: [state] or [raster]); the paper: both
 kinematic_prior: none           # cv: modes are offsets from the constant-velocity rollout (not the paper)
 compile: false                  # torch.compile the backbone for training (CUDA; the first steps compile)

@@ -47,6 +47,9 @@ class TrajectoryPredictor(L.LightningModule):
         kinematic_prior: ``none`` (the paper: the head's outputs are the trajectories) or ``cv``: the
             head predicts every mode as an offset from the constant-velocity rollout of the actor's
             speed along its heading (+x of the actor frame, 10 Hz steps), which is added to it.
+        inputs: what the head sees, ``raster`` and/or ``state`` (the paper: both). Without ``raster``
+            the backbone is not run (a state-only model); without ``state`` the head gets the
+            pooled raster features alone. For ablations (docs/TRAINING.md).
         run_config: the resolved run config, saved in every checkpoint so ``eval.py`` can rebuild
             the exact model and raster setup.
     """
@@ -54,7 +57,8 @@ class TrajectoryPredictor(L.LightningModule):
     def __init__(self, backbone: nn.Module, head: Callable[..., MultiModalHead], loss: Loss,
                  optimizer: Callable, scheduler: Callable | None = None, metrics: MetricCollection | None = None,
                  raster_size: int = 300, state_scale=(10.0, 2.0, 0.5), channels_last: bool = False,
-                 compile: bool = False, kinematic_prior: str = "none", run_config: dict | None = None):
+                 compile: bool = False, kinematic_prior: str = "none", inputs=("raster", "state"),
+                 run_config: dict | None = None):
         super().__init__()
         self.save_hyperparameters(ignore=["backbone", "head", "loss", "optimizer", "scheduler", "metrics",
                                           "run_config"])
@@ -66,7 +70,11 @@ class TrajectoryPredictor(L.LightningModule):
         if not isinstance(loss, Loss):
             raise ValueError(f"loss: {type(loss).__name__} is not an mtp.models.losses.Loss")
         self.loss = loss
-        self.head = head(in_features=pooled_width(backbone), state_dim=len(state_scale),
+        self.inputs = tuple(inputs)
+        if not self.inputs or set(self.inputs) - {"raster", "state"}:
+            raise ValueError(f"model.inputs must name raster and/or state, got {list(inputs)}")
+        self.head = head(in_features=pooled_width(backbone) if "raster" in self.inputs else 0,
+                         state_dim=len(state_scale) if "state" in self.inputs else 0,
                          covariance="cov" in loss.outputs)
         self.register_buffer("state_scale", torch.tensor(state_scale, dtype=torch.float32), persistent=False)
         self.optimizer_factory, self.scheduler_factory = optimizer, scheduler
@@ -103,11 +111,12 @@ class TrajectoryPredictor(L.LightningModule):
             raster = raster.float().div_(255.0)
         if self.channels_last:
             raster = raster.contiguous(memory_format=torch.channels_last)
-        features = self.backbone(raster)
+        features = self.backbone(raster) if "raster" in self.inputs else raster.new_zeros(len(raster), 0)
         # The head regresses metres out to ~100 m: keep it in fp32 even under bf16 autocast
         # (bf16 keeps 8 significant bits: a 60 m end point would land on a 0.25 m grid).
         with torch.autocast(raster.device.type, enabled=False):
-            out = self.head(features.float(), state.float() / self.state_scale)
+            state_in = state.float() / self.state_scale if "state" in self.inputs else state.new_zeros(len(state), 0)
+            out = self.head(features.float(), state_in.float())
             if self.kinematic_prior == "cv":
                 out = {**out, "traj": add_cv_prior(out["traj"], state, self.prior_time)}
             return out
@@ -162,9 +171,12 @@ class ExportedPredictor(nn.Module):
         self.register_buffer("state_scale", model.state_scale.clone())
         self.prior = getattr(model, "kinematic_prior", "none") == "cv"
         self.register_buffer("prior_time", model.prior_time.clone())
+        self.use_raster, self.use_state = "raster" in model.inputs, "state" in model.inputs
 
     def forward(self, raster: torch.Tensor, state: torch.Tensor):
-        features = self.backbone(raster.float() / 255.0)
-        out = self.head(features.float(), state.float() / self.state_scale)
+        B = raster.shape[0]
+        features = self.backbone(raster.float() / 255.0) if self.use_raster else state.new_zeros(B, 0).float()
+        state_in = state.float() / self.state_scale if self.use_state else state.new_zeros(B, 0).float()
+        out = self.head(features.float(), state_in)
         traj = add_cv_prior(out["traj"], state, self.prior_time) if self.prior else out["traj"]
         return traj, out["logits"].softmax(dim=-1)

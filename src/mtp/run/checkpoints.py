@@ -97,7 +97,7 @@ RESUME_IGNORE = ("data.loader", "data.store.dir", "model.optimizer", "model.sche
 
 
 # Settings added after checkpoints were first written: a saved config without one had its default.
-ADDED_DEFAULTS = {"model.kinematic_prior": "none"}
+ADDED_DEFAULTS = {"model.kinematic_prior": "none", "model.inputs": ["raster", "state"]}
 
 
 def config_differences(saved: dict, current: dict, keys=RESUME_KEYS, ignore=RESUME_IGNORE) -> list[str]:
