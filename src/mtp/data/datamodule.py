@@ -63,6 +63,7 @@ class ShardDataset(Dataset):
         self.max_open = max_open
         self._open: OrderedDict[int, Shard] = OrderedDict()
         self._fields: tuple | None = None
+        self.sizes = None
         if sizes is None:
             sizes = [len(self.shard(k)) for k in range(len(self.paths))]
         if len(sizes) != len(self.paths):
@@ -85,7 +86,7 @@ class ShardDataset(Dataset):
             self._open.move_to_end(k)
             return shard
         shard = Shard(self.paths[k])
-        if hasattr(self, "sizes") and len(shard) != self.sizes[k]:
+        if self.sizes is not None and len(shard) != self.sizes[k]:
             raise ShardError(f"{self.paths[k]}: holds {len(shard)} samples, the manifest says {self.sizes[k]}; "
                              f"repair the dataset with `python src/precompute.py verify=true ...`")
         keys = tuple(sorted(shard.fields))

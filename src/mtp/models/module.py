@@ -26,6 +26,24 @@ def add_cv_prior(traj: torch.Tensor, state: torch.Tensor, times: torch.Tensor) -
     return traj + torch.stack([along, torch.zeros_like(along)], -1)[:, None]
 
 
+def predict(backbone: nn.Module, head: nn.Module, raster: torch.Tensor, state: torch.Tensor,
+            state_scale: torch.Tensor, inputs=("raster", "state"), prior_time: torch.Tensor | None = None) -> dict:
+    """Head outputs for a float raster (B, C, S, S) in [0, 1] and the raw state (B, 3): the inputs
+    ``inputs`` names (the backbone is not run without ``raster``), the head in fp32 even under
+    autocast, the constant-velocity prior added when ``prior_time`` (H,) is given. The one forward
+    of :class:`TrajectoryPredictor` and :class:`ExportedPredictor`."""
+    B = state.shape[0]
+    features = backbone(raster) if "raster" in inputs else state.new_zeros(B, 0)
+    # The head regresses metres out to ~100 m: keep it in fp32 even under bf16 autocast
+    # (bf16 keeps 8 significant bits: a 60 m end point would land on a 0.25 m grid).
+    with torch.autocast(raster.device.type, enabled=False):
+        state_in = state.float() / state_scale if "state" in inputs else state.new_zeros(B, 0).float()
+        out = head(features.float(), state_in)
+        if prior_time is not None:
+            out = {**out, "traj": add_cv_prior(out["traj"], state, prior_time)}
+        return out
+
+
 class TrajectoryPredictor(L.LightningModule):
     """Multimodal trajectory predictor.
 
@@ -111,15 +129,8 @@ class TrajectoryPredictor(L.LightningModule):
             raster = raster.float().div_(255.0)
         if self.channels_last:
             raster = raster.contiguous(memory_format=torch.channels_last)
-        features = self.backbone(raster) if "raster" in self.inputs else raster.new_zeros(len(raster), 0)
-        # The head regresses metres out to ~100 m: keep it in fp32 even under bf16 autocast
-        # (bf16 keeps 8 significant bits: a 60 m end point would land on a 0.25 m grid).
-        with torch.autocast(raster.device.type, enabled=False):
-            state_in = state.float() / self.state_scale if "state" in self.inputs else state.new_zeros(len(state), 0)
-            out = self.head(features.float(), state_in.float())
-            if self.kinematic_prior == "cv":
-                out = {**out, "traj": add_cv_prior(out["traj"], state, self.prior_time)}
-            return out
+        return predict(self.backbone, self.head, raster, state, self.state_scale, self.inputs,
+                       self.prior_time if self.kinematic_prior == "cv" else None)
 
     def _step(self, batch):
         pred = self(batch["raster"], batch["state"])
@@ -169,14 +180,10 @@ class ExportedPredictor(nn.Module):
         super().__init__()
         self.backbone, self.head = model.backbone, model.head
         self.register_buffer("state_scale", model.state_scale.clone())
-        self.prior = getattr(model, "kinematic_prior", "none") == "cv"
+        self.prior, self.inputs = model.kinematic_prior == "cv", model.inputs
         self.register_buffer("prior_time", model.prior_time.clone())
-        self.use_raster, self.use_state = "raster" in model.inputs, "state" in model.inputs
 
     def forward(self, raster: torch.Tensor, state: torch.Tensor):
-        B = raster.shape[0]
-        features = self.backbone(raster.float() / 255.0) if self.use_raster else state.new_zeros(B, 0).float()
-        state_in = state.float() / self.state_scale if self.use_state else state.new_zeros(B, 0).float()
-        out = self.head(features.float(), state_in)
-        traj = add_cv_prior(out["traj"], state, self.prior_time) if self.prior else out["traj"]
-        return traj, out["logits"].softmax(dim=-1)
+        out = predict(self.backbone, self.head, raster.float() / 255.0, state, self.state_scale, self.inputs,
+                      self.prior_time if self.prior else None)
+        return out["traj"], out["logits"].softmax(dim=-1)

@@ -32,9 +32,7 @@ from lightning.pytorch.strategies.launchers.subprocess_script import _Subprocess
 
 log = logging.getLogger(__name__)
 RANK_ARGV_ENV = "MTP_RANK_ARGV"
-# Environment variables each launcher sets in every process it starts.
-LAUNCHERS = {"torchrun": ("TORCHELASTIC_RUN_ID",), "slurm": ("SLURM_NTASKS",),
-             "environment variables": ("MASTER_ADDR", "NODE_RANK", "WORLD_SIZE")}
+MANUAL_VARS = ("MASTER_ADDR", "NODE_RANK", "WORLD_SIZE")   # a launch by hand sets these on every node
 RANK_VARS = ("RANK", "LOCAL_RANK", "NODE_RANK", "SLURM_PROCID")
 
 
@@ -46,7 +44,7 @@ def launcher_environment(env=None) -> str | None:
         return "torchrun"
     if int(env.get("SLURM_NTASKS", "1") or 1) > 1 and env.get("SLURM_JOB_NAME") not in ("bash", "interactive"):
         return "slurm"
-    if all(env.get(k) for k in LAUNCHERS["environment variables"]):
+    if all(env.get(k) for k in MANUAL_VARS):
         return "environment variables"
     return None
 

@@ -105,7 +105,7 @@ def train(cfg: DictConfig) -> dict:
                   "shard_dir": str(shards), "seed": cfg.seed, "test": test["metrics"]}
     else:
         result = _fit(cfg, model, shards, summary, resume)
-        if not is_launch_leader():         # a DDP rank > 0: rank 0 tests and writes the summary
+        if "rank" in result:               # a DDP rank > 0: rank 0 tests and writes the summary
             return result
         if cfg.get("test_after_fit"):
             ckpt = result["best_checkpoint"] or result["last_checkpoint"]
