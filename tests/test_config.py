@@ -19,6 +19,7 @@ def options(group: str) -> list[str]:
 
 
 CASES = [(g, o) for g in sorted(set(GROUPS)) for o in options(g)]
+ADDED = {"ablation"}   # conf/ablation: one change each, appended to any run (+ablation=<name>)
 
 
 def build_all(cfg, tmp_path):
@@ -49,7 +50,8 @@ def build_all(cfg, tmp_path):
 @pytest.mark.parametrize("group,option", CASES, ids=[f"{g}={o}" for g, o in CASES])
 def test_every_option_of_every_group_composes_and_builds(group, option, tmp_path):
     """One composition per option, on the tiny preset where the option leaves room for it."""
-    over = [f"{group}={option}", f"paths.run_dir={tmp_path}", f"paths.data_dir={tmp_path}/data"]
+    added = group in ADDED                        # not in train.yaml's defaults: a run adds it with +group=
+    over = [f"{'+' if added else ''}{group}={option}", f"paths.run_dir={tmp_path}", f"paths.data_dir={tmp_path}/data"]
     if group == "loss/distance":
         over = ["loss=mtp"] + over
     if group not in ("backbone", "experiment", "debug", "raster"):
@@ -61,6 +63,8 @@ def test_every_option_of_every_group_composes_and_builds(group, option, tmp_path
     if group == "trainer" and option == "ddp":
         over.append("trainer.devices=2")
     cfg = compose("train", over)
+    if added:                                     # an ablation names its change in the row label
+        assert cfg.label.startswith(f"M={cfg.modes}, ")
     # Options that need an optional package are refused with a clear error where it is missing.
     optional = {("logger", "tensorboard"): ("tensorboard", ModuleNotFoundError, "tensorboard"),
                 ("backbone", "timm"): ("timm", ValueError, r"timm/ backbones need timm \(pip install -e '.\[timm\]'\)")}

@@ -143,3 +143,31 @@ def test_error_against_modes_figure_has_error_bars(tmp_path):
     assert (tmp_path / "m.png").read_bytes()[:4] == b"\x89PNG" and "2 per row" in caption
     with pytest.raises(FileNotFoundError, match="no MTP rows"):
         error_vs_modes_figure([("STP", _runs("STP", [8.0]), None)], tmp_path / "n.png")
+
+
+def _cal(count, confidence, frequency, ece):
+    return {"bin_edges": [0.0, 0.5, 1.0], "count": count, "confidence": confidence, "frequency": frequency, "ece": ece}
+
+
+def test_calibration_pooled_over_seeds_by_hand(tmp_path):
+    from mtp.reporting.figures import calibration_figure, pooled_calibration
+
+    a = {"results": {"mode_calibration": _cal([10, 30], [0.2, 0.8], [0.1, 0.9], 0.1)}, "model": {"modes": 3}}
+    b = {"results": {"mode_calibration": _cal([30, 0], [0.4, None], [0.5, None], 0.1)}, "model": {"modes": 3}}
+    p = pooled_calibration([a, b])
+    # bin 0: 40 predictions, confidence (10*0.2 + 30*0.4)/40 = 0.35, frequency (10*0.1 + 30*0.5)/40 = 0.4,
+    # spread of the seeds' frequencies std(0.1, 0.5) = 0.2828; bin 1: only seed a (30 at 0.8 / 0.9), no spread.
+    assert p["count"] == [40, 30] and p["runs"] == 2
+    assert p["confidence"][0] == pytest.approx(0.35) and p["frequency"][0] == pytest.approx(0.4)
+    assert p["frequency_std"][0] == pytest.approx(0.28284, abs=1e-5) and p["frequency_std"][1] is None
+    assert p["confidence"][1] == pytest.approx(0.8) and p["frequency"][1] == pytest.approx(0.9)
+    # pooled ECE = (40 * |0.35 - 0.4| + 30 * |0.8 - 0.9|) / 70 = 5 / 70
+    assert p["ece"] == pytest.approx(5 / 70) and "0.100 ± 0.000" in p["ece_note"]
+    assert pooled_calibration([a])["frequency_std"] is None and pooled_calibration([{"results": {}}]) is None
+    other = {"results": {"mode_calibration": {**_cal([1], [0.1], [0.1], 0.0), "bin_edges": [0.0, 1.0]}}}
+    with pytest.raises(ValueError, match="different probability bins"):
+        pooled_calibration([a, other])
+    caption = calibration_figure([("MTP-angle M=3 (n=2)", [a, b], None)], tmp_path / "c.png")
+    assert (tmp_path / "c.png").read_bytes()[:4] == b"\x89PNG" and "pooled" in caption
+    with pytest.raises(FileNotFoundError, match="mode_calibration"):
+        calibration_figure([("STP", [{"results": {}, "model": {"modes": 1}}], None)], tmp_path / "d.png")

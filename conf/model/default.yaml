@@ -24,7 +24,8 @@ scheduler:                      # stepped every optimizer step
   gamma: 0.9
 metrics: ${metrics}             # validation metrics: the evaluation's own
 raster_size: ${raster.size}
-state_scale: [10.0, 2.0, 0.5]   # speed m/s, acceleration m/s², heading rate rad/s -> order 1
+state_scale: [1.0, 1.0, 1.0]    # the state enters the head in its own units (m/s, m/s², rad/s), as in the paper;
+                                # divided by (10, 2, 0.5) the head hardly used it (docs/RESULTS.md, the 1-s gap)
 channels_last: false
 inputs: [raster, state]         # what the head sees (ablations: [state] or [raster]); the paper: both
 kinematic_prior: none           # cv: modes are offsets from the constant-velocity rollout (not the paper)

@@ -27,17 +27,24 @@ def _centers(edges):
 def plot_calibration(path: Path, rows: list[tuple[str, dict]]) -> None:
     """From the ``mode_calibration`` and ``maneuver_calibration`` metrics of each result (``conf/metrics``).
     Left: the paper's calibration figure — predicted mode probability vs. how often that mode is
-    the best match (one line per result, y = x dashed). Right: predicted maneuver probability vs.
+    the best match (one line per result, y = x dashed; with ``frequency_std`` in a result's
+    ``mode_calibration``, as :func:`mtp.reporting.figures.pooled_calibration` writes, error bars). Right: predicted maneuver probability vs.
     the labelled frequency and, where known, the generator's true probability (first result)."""
     fig, (ax, bx) = plt.subplots(1, 2, figsize=(10, 4.4))
     for label, res in rows:
         cal = res["results"].get("mode_calibration")
         if cal is None:
             continue
-        pts = [(c, f) for c, f in zip(cal["confidence"], cal["frequency"]) if c is not None]
+        spread = cal.get("frequency_std") or [None] * len(cal["frequency"])
+        pts = [(c, f, s) for c, f, s in zip(cal["confidence"], cal["frequency"], spread) if c is not None]
         if pts:
             ece = cal["ece"]
-            ax.plot(*zip(*pts), "o-", label=f"{label} (ECE {ece:.3f})" if ece is not None else label)
+            name = f"{label} (ECE {ece:.3f}{cal.get('ece_note', '')})" if ece is not None else label
+            xs, ys, ss = zip(*pts)
+            if any(s is not None for s in ss):   # pooled over seeds: bars = std of the seeds' frequencies
+                ax.errorbar(xs, ys, yerr=[s or 0.0 for s in ss], fmt="o-", capsize=2, label=name)
+            else:
+                ax.plot(xs, ys, "o-", label=name)
     for a in (ax, bx):
         a.plot([0, 1], [0, 1], "k--", lw=1, label="y = x")
         a.set_xlim(0, 1), a.set_ylim(0, 1), a.set_aspect("equal"), a.grid(alpha=0.3)

@@ -50,7 +50,9 @@ class TrajectoryPredictor(L.LightningModule):
     ``forward(raster (B, C, S, S) uint8 or float in [0, 1], state (B, 3))`` returns the head's dict:
     ``traj`` (B, M, H, 2) in the actor frame at t (metres), ``logits`` (B, M), and ``cov``
     (B, M, H, 3) when the loss asks for it (MDN). The state (speed m/s, acceleration m/s²,
-    heading-change rate rad/s) is divided by ``state_scale`` before it enters the head.
+    heading-change rate rad/s) is divided by ``state_scale`` before it enters the head (default 1:
+    its own units, as in the paper; the former (10, 2, 0.5) left the state nearly unused by a head
+    that also sees the raster features, docs/RESULTS.md).
 
     Args:
         backbone: a module with the timm contract (:mod:`mtp.models.backbones`).
@@ -74,7 +76,7 @@ class TrajectoryPredictor(L.LightningModule):
 
     def __init__(self, backbone: nn.Module, head: Callable[..., MultiModalHead], loss: Loss,
                  optimizer: Callable, scheduler: Callable | None = None, metrics: MetricCollection | None = None,
-                 raster_size: int = 300, state_scale=(10.0, 2.0, 0.5), channels_last: bool = False,
+                 raster_size: int = 300, state_scale=(1.0, 1.0, 1.0), channels_last: bool = False,
                  compile: bool = False, kinematic_prior: str = "none", inputs=("raster", "state"),
                  run_config: dict | None = None):
         super().__init__()

@@ -29,11 +29,58 @@ from mtp.run.builders import build_source, dataset_spec, load_model
 GT_RGB, PRED_RGB = (40, 200, 60), (60, 140, 255)
 
 
-def calibration_figure(rows, path: Path) -> str:
-    multi = [(label, res) for label, res, _ in rows if res["model"]["modes"] > 1] or [(r[0], r[1]) for r in rows]
-    plot_calibration(path, multi)
+def pooled_calibration(results: list[dict]) -> dict | None:
+    """One row's ``mode_calibration`` pooled over its runs (seeds, scored on the same test split): per
+    probability bin the count-weighted mean confidence and frequency of all their predictions, the
+    standard deviation of the runs' own bin frequencies (``frequency_std``, None with one run or where
+    fewer than two runs fill the bin), and the pooled ECE (sum over bins of count x |confidence -
+    frequency| / all predictions), with the runs' own ECEs as mean ± std in ``ece_note``. None when no
+    run has the metric; runs whose bins differ are refused (ValueError)."""
+    cals = [c for c in ((r.get("results") or {}).get("mode_calibration") for r in results) if c]
+    if not cals:
+        return None
+    edges = cals[0]["bin_edges"]
+    if any(c["bin_edges"] != edges for c in cals):
+        raise ValueError("mode_calibration: the runs of one row use different probability bins")
+    conf, freq, std, count = [], [], [], []
+    for b in range(len(cals[0]["count"])):       # bins; bin_edges has one more entry
+        filled = [(c["count"][b], c["confidence"][b], c["frequency"][b]) for c in cals
+                  if c["count"][b] and c["confidence"][b] is not None]
+        n = sum(k for k, _, _ in filled)
+        count.append(n)
+        conf.append(sum(k * x for k, x, _ in filled) / n if n else None)
+        freq.append(sum(k * f for k, _, f in filled) / n if n else None)
+        std.append(float(np.std([f for _, _, f in filled], ddof=1)) if len(filled) > 1 else None)
+    total = sum(count)
+    ece = sum(n * abs(c - f) for n, c, f in zip(count, conf, freq) if n) / total if total else None
+    own = [c["ece"] for c in cals if c.get("ece") is not None]
+    note = f"; seeds {np.mean(own):.3f} ± {np.std(own, ddof=1):.3f}" if len(own) > 1 else ""
+    return {"bin_edges": edges, "confidence": conf, "frequency": freq, "count": count, "ece": ece,
+            "frequency_std": std if len(cals) > 1 else None, "ece_note": note, "runs": len(cals)}
+
+
+def calibration_figure(grouped, path: Path) -> str:
+    """The paper's calibration figure from ``grouped`` (:func:`mtp.reporting.runs.by_row`): one line per
+    multimodal row (every row if none is), its seeds pooled (:func:`pooled_calibration`), bars the
+    spread of the seeds' frequencies; the maneuver panel is the first row's first run."""
+    rows = [(label, results) for label, results, _ in grouped if results[0]["model"]["modes"] > 1] or \
+        [(label, results) for label, results, _ in grouped]
+    pooled = []
+    for label, results in rows:
+        cal = pooled_calibration(results)
+        if cal is not None:
+            first = results[0]["results"]
+            pooled.append((label, {"results": {"mode_calibration": cal,
+                                               "maneuver_calibration": first.get("maneuver_calibration")}}))
+    if not pooled:
+        raise FileNotFoundError("no run has the mode_calibration metric")
+    plot_calibration(path, pooled)
+    several = any(len(results) > 1 for _, results in rows)
     return ("Predicted mode probability against how often that mode is the best match (the model's own "
-            "distance), 10 bins; y = x is perfect calibration. Right: maneuver probabilities of the first run.")
+            "distance), 10 bins; y = x is perfect calibration." +
+            (" Each row's seeds are pooled (every prediction of every seed in its bin); bars: standard deviation "
+             "of the seeds' own frequencies per bin; ECE of the pooled bins, then the seeds' ECEs as mean ± std."
+             if several else "") + " Right: maneuver probabilities of the first run.")
 
 
 def _figure_runs(rows, modes: int) -> list[tuple[str, dict]]:

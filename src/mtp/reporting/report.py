@@ -58,7 +58,8 @@ def write_report(sweep_dir: Path, out_dir: Path | None = None, figures: bool = T
     atomic_write_text(out_dir / "table2.tex", latex(*t2, "Displacement @6s (m) per maneuver: ours, then the paper's"))
     n_seeds = sorted({len(results) for _, results, _ in grouped})
     spread = ("" if n_seeds == [1] else " Rows with several runs (seeds) show mean ± standard deviation over them, "
-              "n per row in its label; the figures use each row's first seed.")
+              "n per row in its label; the calibration figure pools them, the trajectory figures use each row's "
+              "first seed.")
     lines = [f"# Report: {Path(sweep_dir).name}", "",
              f"{len(runs)} runs, {len(rows)} rows, on {first['dataset']['name']} {first['split']} "
              f"({first['samples']} samples).{spread} "
@@ -83,7 +84,7 @@ def write_report(sweep_dir: Path, out_dir: Path | None = None, figures: bool = T
             lines += ["### Error against M", "", "![Error against M](error_vs_modes.png)", "", made, ""]
         except FileNotFoundError as e:
             log.warning("error_vs_modes.png skipped: %s", e)
-        for name, title, make in (("calibration.png", "Calibration", calibration_figure),
+        for name, title, make in (("calibration.png", "Calibration", lambda _, path: calibration_figure(grouped, path)),
                                   ("mode_count.png", "Outputs of M = 1…4 on one scene", mode_count_figure),
                                   ("two_vs_one_mode.png", "Two modes vs one, at T and T + 3 s", multimodal_figure),
                                   ("lane_following.png", "Lane following: one actor, two candidate lanes",
