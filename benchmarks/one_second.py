@@ -140,7 +140,7 @@ def plot(panels, path: Path) -> None:
         ax.set_xlabel("true forward 1-s distance (m)", fontsize=8)
     for ax in axes[:, 0]:
         ax.set_ylabel("predicted forward 1-s distance (m)", fontsize=8)
-    fig.tight_layout()
+    fig.tight_layout(h_pad=3.0)
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path)
     plt.close(fig)
