@@ -33,6 +33,7 @@ sys.path.insert(0, str(ROOT / "src"))
 
 from mtp.data.datamodule import MTPDataModule  # noqa: E402
 from mtp.evaluation.loop import device_for, forward_batches  # noqa: E402
+from mtp.models.baselines import create_baseline  # noqa: E402
 from mtp.run.builders import load_model  # noqa: E402
 
 STEP_1S = 9                       # index of t = 1 s in the 10 Hz future (t = 0.1 s is index 0)
@@ -55,7 +56,8 @@ def run_folder(path: Path) -> tuple[str, Path, str]:
 
 def collect(ckpt: str, shards: Path, split: str) -> dict[str, np.ndarray]:
     """Per sample of ``split``: predicted and true 1-s point (m, actor frame) and the CV point."""
-    model, _ = load_model(ckpt)
+    model, saved = load_model(ckpt)
+    baseline = create_baseline("cv", int(saved.horizon))      # the CV row of the tables, on the same samples
     dm = MTPDataModule(str(shards), batch_size=256, num_workers=0)
     dm.setup()
     pred, true, cv, valid = [], [], [], []
@@ -65,8 +67,7 @@ def collect(ckpt: str, shards: Path, split: str) -> dict[str, np.ndarray]:
         pred.append(traj[:, STEP_1S].numpy())
         true.append(batch["future"][:, STEP_1S].float().numpy())
         valid.append(batch["future_valid"][:, STEP_1S].bool().numpy())
-        speed = batch["state"][:, 0].float().numpy()
-        cv.append(np.stack([speed * (STEP_1S + 1) * 0.1, np.zeros_like(speed)], 1))
+        cv.append(baseline(None, batch["state"])["traj"][:, 0, STEP_1S].numpy())
     keep = np.concatenate(valid)
     return {k: np.concatenate(v)[keep] for k, v in (("pred", pred), ("true", true), ("cv", cv))}
 

@@ -39,6 +39,13 @@ def _ece(count: torch.Tensor, conf_sum: torch.Tensor, hit_sum: torch.Tensor) -> 
     return float(((conf_sum - hit_sum).abs()).sum() / n)  # Σ_b n_b/N |conf_b − freq_b|
 
 
+def reliability(edges: list, count: torch.Tensor, conf_sum: torch.Tensor, hit_sum: torch.Tensor) -> dict:
+    """The ``mode_calibration`` result from per-bin sums: predictions, their probabilities and their
+    hits per bin (also how runs are pooled: add their sums, :func:`mtp.reporting.figures.pooled_calibration`)."""
+    return {"bin_edges": list(edges), "count": [int(round(c)) for c in count.tolist()],
+            "confidence": _ratio(conf_sum, count), "frequency": _ratio(hit_sum, count), "ece": _ece(count, conf_sum, hit_sum)}
+
+
 class ModeCalibration(Metric):
     """Reliability of mode probabilities against "this mode is the best match" (see module doc).
     ``distance``: the model's own (its loss's) distance function; None is displacement."""
@@ -69,10 +76,7 @@ class ModeCalibration(Metric):
         self.hit_sum.index_add_(0, idx, hit.flatten())
 
     def compute(self) -> dict:
-        edges = torch.linspace(0, 1, self.bins + 1).tolist()
-        return {"bin_edges": edges, "count": [int(c) for c in self.count.tolist()],
-                "confidence": _ratio(self.conf_sum, self.count), "frequency": _ratio(self.hit_sum, self.count),
-                "ece": _ece(self.count, self.conf_sum, self.hit_sum)}
+        return reliability(torch.linspace(0, 1, self.bins + 1).tolist(), self.count, self.conf_sum, self.hit_sum)
 
     @staticmethod
     def summary(result: dict) -> dict[str, float]:

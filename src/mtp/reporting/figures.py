@@ -21,6 +21,7 @@ from mtp.data.lanes import LaneConfig, LaneGraph, candidate_paths, path_turn
 from mtp.data.raster import RenderContext
 from mtp.data.scene import STRAIGHT
 from mtp.evaluation.plots import plot_calibration
+from mtp.metrics.calibration import reliability
 from mtp.models.lane_following import LaneFollowingPredictor
 from mtp.reporting.runs import report_settings
 from mtp.evaluation.pictures import draw_trajectory, grid, write_png
@@ -30,33 +31,27 @@ GT_RGB, PRED_RGB = (40, 200, 60), (60, 140, 255)
 
 
 def pooled_calibration(results: list[dict]) -> dict | None:
-    """One row's ``mode_calibration`` pooled over its runs (seeds, scored on the same test split): per
-    probability bin the count-weighted mean confidence and frequency of all their predictions, the
-    standard deviation of the runs' own bin frequencies (``frequency_std``, None with one run or where
-    fewer than two runs fill the bin), and the pooled ECE (sum over bins of count x |confidence -
-    frequency| / all predictions), with the runs' own ECEs as mean ± std in ``ece_note``. None when no
-    run has the metric; runs whose bins differ are refused (ValueError)."""
+    """One row's ``mode_calibration`` pooled over its runs (seeds, scored on the same test split): the
+    runs' per-bin sums added (every prediction of every run in its bin) and the result recomputed as
+    the metric does (:func:`mtp.metrics.calibration.reliability`: count-weighted confidence and
+    frequency, ECE), plus ``frequency_std``, the standard deviation of the runs' own bin frequencies
+    (None with one run, or in a bin fewer than two runs fill), and the runs' own ECEs as mean ± std in
+    ``ece_note``. None when no run has the metric; runs whose bins differ are refused (ValueError)."""
     cals = [c for c in ((r.get("results") or {}).get("mode_calibration") for r in results) if c]
     if not cals:
         return None
     edges = cals[0]["bin_edges"]
     if any(c["bin_edges"] != edges for c in cals):
         raise ValueError("mode_calibration: the runs of one row use different probability bins")
-    conf, freq, std, count = [], [], [], []
-    for b in range(len(cals[0]["count"])):       # bins; bin_edges has one more entry
-        filled = [(c["count"][b], c["confidence"][b], c["frequency"][b]) for c in cals
-                  if c["count"][b] and c["confidence"][b] is not None]
-        n = sum(k for k, _, _ in filled)
-        count.append(n)
-        conf.append(sum(k * x for k, x, _ in filled) / n if n else None)
-        freq.append(sum(k * f for k, _, f in filled) / n if n else None)
-        std.append(float(np.std([f for _, _, f in filled], ddof=1)) if len(filled) > 1 else None)
-    total = sum(count)
-    ece = sum(n * abs(c - f) for n, c, f in zip(count, conf, freq) if n) / total if total else None
+    count = torch.tensor([c["count"] for c in cals], dtype=torch.float64)                  # (runs, bins)
+    conf, freq = ([[v or 0.0 for v in c[key]] for c in cals] for key in ("confidence", "frequency"))
+    out = reliability(edges, count.sum(0), (count * torch.tensor(conf, dtype=torch.float64)).sum(0),
+                      (count * torch.tensor(freq, dtype=torch.float64)).sum(0))
+    filled = [[c["frequency"][b] for c in cals if c["count"][b]] for b in range(count.shape[1])]
     own = [c["ece"] for c in cals if c.get("ece") is not None]
-    note = f"; seeds {np.mean(own):.3f} ± {np.std(own, ddof=1):.3f}" if len(own) > 1 else ""
-    return {"bin_edges": edges, "confidence": conf, "frequency": freq, "count": count, "ece": ece,
-            "frequency_std": std if len(cals) > 1 else None, "ece_note": note, "runs": len(cals)}
+    out.update(frequency_std=[float(np.std(f, ddof=1)) if len(f) > 1 else None for f in filled] if len(cals) > 1 else None,
+               ece_note=f"; seeds {np.mean(own):.3f} ± {np.std(own, ddof=1):.3f}" if len(own) > 1 else "", runs=len(cals))
+    return out
 
 
 def calibration_figure(grouped, path: Path) -> str:
