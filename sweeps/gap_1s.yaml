@@ -2,9 +2,8 @@
 # 2 epochs of cpu_small) with one thing changed at a time (conf/ablation/): the head's inputs
 # (state only, raster only), the state normalisation (unscaled), and, on one seed, training length
 # (6 epochs); the raster resolution was measured with today's defaults (sweeps/resolution_small.yaml).
-# The unchanged STP row is
-# the sweep's base (same config as table1_cpu_seeds' STP row then; its runs are kept in
-# outputs/sweeps/gap_1s/stp_scaled-seed<k>); docs/RESULTS.md has the commands and results. The finding
+# The unchanged STP row is the sweep's base (same config as table1_cpu_seeds' STP row then; its runs
+# are kept in outputs/sweeps/gap_1s/stp_scaled-seed<k>); docs/RESULTS.md has the commands and results. The finding
 # (unscaled state closes the gap) made (1, 1, 1) the model default on 2026-12-15; this file keeps the
 # diagnosis as it was run.
 #   python src/train.py -cd sweeps -cn gap_1s                   # inputs and normalisation, seeds 0, 1, 2
