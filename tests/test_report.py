@@ -75,6 +75,43 @@ def test_seeds_of_a_row_are_aggregated(tmp_path):
         write_report(sweep, tmp_path / "out2", figures=False)
 
 
+def test_report_splices_its_text_into_a_document_unedited(tmp_path):
+    """``--into``: the blocks between markers get the report's text, the rest of the document stays,
+    a second splice replaces the first, and a bad document fails before any work, in one line."""
+    from mtp.reporting.report import splice
+
+    sweep = tmp_path / "sweep"
+    for name, label, seed, v in (("a-seed0", "A", 0, 6.0), ("a-seed1", "A", 1, 7.0), ("b-seed0", "B", 0, 5.0),
+                                 ("b-seed1", "B", 1, 5.5)):
+        (sweep / name).mkdir(parents=True)
+        (sweep / name / "metrics.json").write_text(json.dumps(_fake_result(label, seed, v)))
+    doc = tmp_path / "RESULTS.md"
+    head, tail = "# Results\n\nOur words.\n\n", "\nOur reading, kept.\n"
+    doc.write_text(head + "<!-- report:table1 -->\nold table\n<!-- /report:table1 -->\n\nBetween.\n\n"
+                   "<!-- report:findings -->\n<!-- /report:findings -->\n" + tail)
+    r = cli("report.py", str(sweep), "--out", str(tmp_path / "out"), "--no-figures", "--into", str(doc))
+    assert r.returncode == 0, r.stderr
+    text = doc.read_text()
+    report = (tmp_path / "out" / "report.md").read_text()
+    table = text.split("<!-- report:table1 -->")[1].split("<!-- /report:table1 -->")[0].strip()
+    assert "old table" not in text and table.startswith("| Method |") and table in report
+    assert "| 6.50 ± 0.71 |" in next(line for line in table.splitlines() if line.startswith("| A (n=2) |"))
+    block = text.split("<!-- report:findings -->")[1].split("<!-- /report:findings -->")[0].strip()
+    assert block.startswith("A row is better than another") and block in report and "- **1." in block
+    assert text.startswith(head) and text.endswith(tail) and "\n\nBetween.\n\n" in text
+    again = tmp_path / "again.md"
+    again.write_text(text)
+    assert splice(again, {"table1": "new", "findings": "", "summary": "", "table2": ""}) == ["table1", "findings"]
+    assert again.read_text().count("<!-- report:table1 -->\n\nnew\n\n<!-- /report:table1 -->") == 1
+    for body, match in (("no markers\n", "no <!-- report:NAME -->"),
+                        ("<!-- report:table1 -->\nx\n", "has no <!-- /report:table1 -->"),
+                        ("<!-- report:tableX -->\n<!-- /report:tableX -->\n", "names no report section")):
+        doc.write_text(body)
+        r = cli("report.py", str(sweep), "--out", str(tmp_path / "out3"), "--no-figures", "--into", str(doc))
+        assert r.returncode == 2 and match in r.stderr and len(r.stderr.strip().splitlines()) == 1, r.stderr
+        assert doc.read_text() == body and not (tmp_path / "out3").exists()
+
+
 @pytest.mark.slow
 def test_seed_sweep_runs_each_row_per_seed_and_reports_the_spread(tmp_path):
     r = cli("train.py", "-cd", "sweeps", "-cn", "table1_cpu_seeds", *DEBUG_CLI, "method=stp,mtp_angle-2", "seed=0,1",

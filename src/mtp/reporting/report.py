@@ -7,6 +7,7 @@ Table II holds the rows with ``report.table2`` (the paper's: the MTP rows, plus 
 from __future__ import annotations
 
 import logging
+import re
 from pathlib import Path
 
 from mtp.data.store import atomic_write_text
@@ -41,9 +42,47 @@ def latex(head, cells, caption: str) -> str:
                       *body, r"\end{tabular}", r"\end{table}"])
 
 
-def write_report(sweep_dir: Path, out_dir: Path | None = None, figures: bool = True) -> Path:
+SECTIONS = ("summary", "table1", "table2", "findings")   # what --into can splice into a document
+
+
+def splice(target: Path, sections: dict[str, str], write: bool = True) -> list[str]:
+    """Replace the body of every ``<!-- report:NAME -->`` … ``<!-- /report:NAME -->`` block of the
+    Markdown file ``target`` with ``sections[NAME]`` (the report's text, unedited), atomically.
+    Returns the names replaced; a file without a block, a block without its end or an unknown NAME
+    is a one-line ``ValueError`` naming the file and the marker. ``write=False`` only checks."""
+    target = Path(target)
+    if not target.is_file():
+        raise FileNotFoundError(f"{target}: no such file to splice the report into")
+    text = target.read_text()
+    begin = re.compile(r"<!-- report:([\w-]+) -->")
+    out, pos, done = [], 0, []
+    for m in begin.finditer(text):
+        if m.start() < pos:
+            continue                                    # a begin marker inside a replaced block
+        name = m.group(1)
+        if name not in sections:
+            raise ValueError(f"{target}: <!-- report:{name} --> names no report section (one of {', '.join(sections)})")
+        end = text.find(f"<!-- /report:{name} -->", m.end())
+        if end < 0:
+            raise ValueError(f"{target}: <!-- report:{name} --> has no <!-- /report:{name} --> after it")
+        out += [text[pos:m.end()], "\n\n", sections[name].strip("\n"), "\n\n"]
+        pos = end
+        done.append(name)
+    if not done:
+        raise ValueError(f"{target}: no <!-- report:NAME --> ... <!-- /report:NAME --> block to fill "
+                         f"(NAME one of {', '.join(sections)})")
+    if write:
+        atomic_write_text(target, "".join(out) + text[pos:])
+    return done
+
+
+def write_report(sweep_dir: Path, out_dir: Path | None = None, figures: bool = True,
+                 into: Path | None = None) -> Path:
     """Write ``report.md``, ``table1.tex``, ``table2.tex`` and the figures into ``out_dir``
-    (default: the sweep folder). Returns the Markdown path."""
+    (default: the sweep folder); with ``into``, also splice its summary, tables and findings into
+    that Markdown file's ``<!-- report:NAME -->`` blocks (:func:`splice`). Returns the report's path."""
+    if into is not None:
+        splice(into, dict.fromkeys(SECTIONS, ""), write=False)   # a bad target fails before the work
     runs = collect(sweep_dir)
     out_dir = Path(out_dir or sweep_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -60,25 +99,30 @@ def write_report(sweep_dir: Path, out_dir: Path | None = None, figures: bool = T
     spread = ("" if n_seeds == [1] else " Rows with several runs (seeds) show mean ± standard deviation over them, "
               "n per row in its label; the calibration figure pools them, the trajectory figures use each row's "
               "first seed.")
-    lines = [f"# Report: {Path(sweep_dir).name}", "",
-             f"{len(runs)} runs, {len(rows)} rows, on {first['dataset']['name']} {first['split']} "
-             f"({first['samples']} samples).{spread} "
-             "Columns marked *paper* are the numbers Cui et al. (ICRA 2019) published for their own data "
-             "(7.8M samples of Uber ATG driving logs), transcribed from the paper; they are for orientation, not "
-             "a like-for-like comparison.", "", "## Table I — errors (m) of the paper's selected mode", "",
-             markdown(*t1), "", *_lf_notes(plain), "## Table II — displacement @6s (m) per maneuver", "", markdown(*t2), "",
-             *findings_markdown(dict(seeds))]
+    found = findings_markdown(dict(seeds))
+    sections = {
+        "summary": f"{len(runs)} runs, {len(rows)} rows, on {first['dataset']['name']} {first['split']} "
+                   f"({first['samples']} samples).{spread} "
+                   "Columns marked *paper* are the numbers Cui et al. (ICRA 2019) published for their own data "
+                   "(7.8M samples of Uber ATG driving logs), transcribed from the paper; they are for orientation, "
+                   "not a like-for-like comparison.",
+        "table1": "\n".join([markdown(*t1), "", *_lf_notes(plain)]),
+        "table2": markdown(*t2),
+        "findings": "\n".join(found[2:]),               # the rule and the five verdicts, without the heading
+    }
+    lines = [f"# Report: {Path(sweep_dir).name}", "", sections["summary"], "",
+             "## Table I — errors (m) of the paper's selected mode", "", sections["table1"], "",
+             "## Table II — displacement @6s (m) per maneuver", "", sections["table2"], "", *found]
     if figures:
         from mtp.reporting.figures import (
             calibration_figure,
+            error_vs_modes_figure,
             lane_following_figure,
             mode_count_figure,
             multimodal_figure,
         )
 
         lines += ["## Figures", ""]
-        from mtp.reporting.figures import error_vs_modes_figure
-
         try:
             made = error_vs_modes_figure(grouped, out_dir / "error_vs_modes.png")
             lines += ["### Error against M", "", "![Error against M](error_vs_modes.png)", "", made, ""]
@@ -98,4 +142,6 @@ def write_report(sweep_dir: Path, out_dir: Path | None = None, figures: bool = T
             lines += [f"### {title}", "", f"![{title}]({name})", "", made, ""]
     path = out_dir / "report.md"
     atomic_write_text(path, "\n".join(lines))
+    if into is not None:
+        log.info("spliced into %s: %s", into, ", ".join(splice(into, sections)))
     return path
