@@ -158,6 +158,11 @@ def test_findings_follow_the_paired_two_standard_error_rule():
     assert verdict_of({"STP": stp, "MTP-angle M=3": noisy}, 0) == INCONCLUSIVE
     assert verdict_of({"STP": mtp, "MTP-angle M=3": stp}, 0) == NOT
     assert verdict_of({"STP": stp[:1], "MTP-angle M=3": mtp[:1]}, 0) == INCONCLUSIVE
+    # 2: ME no better than STP and worse than MTP-angle M = 3; without the MTP row it is not decided.
+    me = _runs("ME M=3", [8.1, 8.3, 8.0])
+    assert verdict_of({"STP": stp, "ME M=3": me, "MTP-angle M=3": mtp}, 1) == HOLDS
+    assert verdict_of({"STP": stp, "ME M=3": me}, 1) == INCONCLUSIVE
+    assert "MTP-angle M=3 missing" in findings({"STP": stp, "ME M=3": me})[1][2]
     # 3: M = 3 must beat M = 2 and M = 4 of the same distance.
     rows = {"MTP-disp M=2": _runs("x", [7.0, 7.2, 7.1]), "MTP-disp M=3": _runs("x", [6.0, 6.1, 6.0]),
             "MTP-disp M=4": _runs("x", [6.5, 6.8, 6.6])}

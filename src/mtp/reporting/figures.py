@@ -198,7 +198,8 @@ def multimodal_figure(rows, path: Path) -> str:
             labels.append(f"{label}, {name}")
     write_png(path, grid(panels, labels, cols=2))
     return (f"The same turning actor ({f['scene_id'][first]}, track index {int(f['track_index'][first])}) at T and "
-            "3 s later: the two-mode model keeps both options, the single-mode model averages them.")
+            "3 s later, as in the paper's first figure: the two-mode model (upper row) and the single-mode model "
+            "(lower row); ground truth green, modes blue with their probability at the end.")
 
 
 def lane_following_figure(rows, path: Path) -> str:

@@ -90,6 +90,9 @@ def findings(rows: dict[str, list[dict]]) -> list[tuple[str, str, str]]:
             v, text = better(rows["MTP-angle M=3"], rows[label])
             outcomes.append({"a": "yes", "b": "no"}.get(v, "open"))
             parts.append(f"{label} − MTP-angle M=3 {text}")
+        elif get(label):                                   # half the finding is not a verdict
+            outcomes.append("open")
+            parts.append(f"{label} − MTP-angle M=3: MTP-angle M=3 missing")
     out.append(("2. ME and MDN fall back to single-mode quality (no better than STP, worse than MTP)",
                 _combine(outcomes), "; ".join(parts) or "rows missing"))
 
