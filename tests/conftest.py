@@ -48,6 +48,11 @@ def synthetic_scene():
     return SyntheticSource(**DEBUG_WORLD).load("synth-000001")
 
 
+def options(group: str) -> list[str]:
+    """The options of a config group: its yaml files in ``conf/<group>``, without the shared bases (``_*.yaml``)."""
+    return sorted(p.stem for p in (ROOT / "conf" / group).glob("*.yaml") if not p.stem.startswith("_"))
+
+
 def compose(config_name: str, overrides: list[str], return_hydra_config: bool = False):
     """A config composed as Hydra's app would (``paths.run_dir`` must be given where it is read)."""
     from hydra import compose as hydra_compose

@@ -6,16 +6,11 @@ from pathlib import Path
 
 import pytest
 import torch
-from conftest import ROOT, compose, sample_data, train_cfg
+from conftest import ROOT, compose, options, sample_data, train_cfg
 
 CONF = ROOT / "conf"
 GROUPS = sorted(str(p.parent.relative_to(CONF)) for p in CONF.glob("**/*.yaml") if p.parent != CONF
                 and p.parent.name != "hydra")
-
-
-def options(group: str) -> list[str]:
-    """The options of a group: its yaml files, without the shared bases (``_*.yaml``)."""
-    return sorted(p.stem for p in (CONF / group).glob("*.yaml") if not p.stem.startswith("_"))
 
 
 CASES = [(g, o) for g in sorted(set(GROUPS)) for o in options(g)]

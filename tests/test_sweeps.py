@@ -5,7 +5,7 @@ report groups the jobs into the rows the file means (one label per row, one run 
 import itertools
 
 import pytest
-from conftest import ROOT
+from conftest import ROOT, options
 from omegaconf import OmegaConf
 
 SWEEPS = ROOT / "sweeps"
@@ -20,12 +20,18 @@ def compose_sweep(name: str, overrides: list[str]):
                        return_hydra_config=True)
 
 
-def values(key: str, spec: str) -> list[str]:
-    """The values of one sweeper parameter: a comma list (quotes stripped) or ``glob(*)`` over a group."""
-    spec = str(spec).strip().strip('"').strip("'")
-    if spec == "glob(*)":
-        return sorted(p.stem for p in (ROOT / "conf" / key).glob("*.yaml") if not p.stem.startswith("_"))
-    return [v.strip() for v in spec.split(",")]
+def values(key: str, spec) -> list[str]:
+    """The values of one sweeper parameter as Hydra's override grammar reads them: a sweep
+    (``a,b``), a ``glob(...)`` over the group's options, or one value."""
+    from hydra.core.override_parser.overrides_parser import OverridesParser
+    from hydra.core.override_parser.types import Glob
+
+    override = OverridesParser.create().parse_overrides([f"{key}={spec}"])[0]
+    if isinstance(override.value(), Glob):
+        return override.value().filter(options(key))
+    if override.is_sweep_override():
+        return list(override.sweep_string_iterator())
+    return [override.get_value_element_as_str()]
 
 
 def jobs(name: str) -> list[list[str]]:
@@ -34,24 +40,29 @@ def jobs(name: str) -> list[list[str]]:
     return [list(job) for job in itertools.product(*axes)]
 
 
+def job_config(name: str, job: list[str]):
+    """(the job's config with Hydra's node, its run config resolved as a plain dict without it)."""
+    from hydra.core.hydra_config import HydraConfig
+
+    cfg = compose_sweep(name, job)
+    HydraConfig.instance().set_config(cfg)   # what resolves ${hydra:runtime.choices.*} in the folder name
+    return cfg, OmegaConf.to_container(OmegaConf.masked_copy(cfg, [k for k in cfg if k != "hydra"]), resolve=True)
+
+
 def test_every_sweep_file_is_found():
     assert {"table1", "table1_cpu", "table1_cpu_seeds", "gap_1s", "resolution_small"} <= set(FILES)
 
 
 @pytest.mark.parametrize("name", FILES)
 def test_sweep_composes_every_job_into_its_own_folder(name):
-    from hydra.core.hydra_config import HydraConfig
-
     folders, rows = {}, {}
     for job in jobs(name):
-        cfg = compose_sweep(name, job)
-        HydraConfig.instance().set_config(cfg)   # what resolves ${hydra:runtime.choices.*} in the folder name
+        cfg, body = job_config(name, job)
         folder = f"{cfg.hydra.sweep.dir}/{cfg.hydra.sweep.subdir}"
         assert folder not in folders, f"{name}: jobs {folders[folder]} and {job} share the folder {folder}"
         folders[folder] = job
         assert cfg.hydra.mode.name == "MULTIRUN", f"{name}: a sweep file runs as a multirun"
         assert cfg.test_after_fit, f"{name}: a sweep row is evaluated on the test split"
-        body = OmegaConf.to_container(OmegaConf.masked_copy(cfg, [k for k in cfg if k != "hydra"]), resolve=True)
         rows.setdefault(body["label"], []).append(body["seed"])
     assert folders
     for label, seeds in rows.items():
@@ -61,14 +72,8 @@ def test_sweep_composes_every_job_into_its_own_folder(name):
 def test_resolution_sweep_differs_only_in_the_raster():
     """``resolution_small``: the two jobs are the same STP run on 20 scenes with today's state scale
     but for the raster (0.47 m/px at 128 px against the paper's 0.2 m/px at 300 px, one 60 m view)."""
-    from hydra.core.hydra_config import HydraConfig
-
-    cfgs = {}
-    for job in jobs("resolution_small"):
-        cfg = compose_sweep("resolution_small", job)
-        HydraConfig.instance().set_config(cfg)
-        cfgs[dict(j.split("=", 1) for j in job)["ablation"]] = OmegaConf.to_container(
-            OmegaConf.masked_copy(cfg, [k for k in cfg if k != "hydra"]), resolve=True)
+    cfgs = {dict(j.split("=", 1) for j in job)["ablation"]: job_config("resolution_small", job)[1]
+            for job in jobs("resolution_small")}
     coarse, fine = cfgs["both_small"], cfgs["fine_small"]
     assert (coarse["raster"]["size"], fine["raster"]["size"]) == (128, 300)
     assert coarse["raster"]["size"] * coarse["raster"]["resolution"] == pytest.approx(

@@ -136,9 +136,8 @@ def findings(rows: dict[str, list[dict]]) -> list[tuple[str, str, str]]:
 
 
 def markdown(rows: dict[str, list[dict]]) -> list[str]:
-    """The findings as Markdown lines, with the rule."""
-    lines = ["## The paper's findings, by rule", "",
-             "A row is better than another when the paired difference of their errors over the seeds both have "
+    """The findings as Markdown lines: the rule, then one bullet per finding (no heading)."""
+    lines = ["A row is better than another when the paired difference of their errors over the seeds both have "
              "(same test split) exceeds twice its standard error; a finding holds when all its comparisons come "
              f"out its way, does not hold when one comes out the other way, else it is inconclusive; calibration: "
              f"mode ECE against {ECE_THRESHOLD} by the same two standard errors (mtp.reporting.findings). "

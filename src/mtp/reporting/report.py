@@ -99,7 +99,6 @@ def write_report(sweep_dir: Path, out_dir: Path | None = None, figures: bool = T
     spread = ("" if n_seeds == [1] else " Rows with several runs (seeds) show mean ± standard deviation over them, "
               "n per row in its label; the calibration figure pools them, the trajectory figures use each row's "
               "first seed.")
-    found = findings_markdown(dict(seeds))
     sections = {
         "summary": f"{len(runs)} run{'s' * (len(runs) != 1)}, {len(rows)} row{'s' * (len(rows) != 1)}, on {first['dataset']['name']} {first['split']} "
                    f"({first['samples']} samples).{spread} "
@@ -108,11 +107,12 @@ def write_report(sweep_dir: Path, out_dir: Path | None = None, figures: bool = T
                    "not a like-for-like comparison.",
         "table1": "\n".join([markdown(*t1), "", *_lf_notes(plain)]),
         "table2": markdown(*t2),
-        "findings": "\n".join(found[2:]),               # the rule and the five verdicts, without the heading
+        "findings": "\n".join(findings_markdown(dict(seeds))),
     }
     lines = [f"# Report: {Path(sweep_dir).name}", "", sections["summary"], "",
              "## Table I — errors (m) of the paper's selected mode", "", sections["table1"], "",
-             "## Table II — displacement @6s (m) per maneuver", "", sections["table2"], "", *found]
+             "## Table II — displacement @6s (m) per maneuver", "", sections["table2"], "",
+             "## The paper's findings, by rule", "", sections["findings"]]
     if figures:
         from mtp.reporting.figures import (
             calibration_figure,
