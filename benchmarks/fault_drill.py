@@ -15,11 +15,20 @@ scene per shard) in a temporary folder:
 4. train once for 300 steps (checkpoint every 20) as the reference, then ``--train-kills`` times:
    start the same run in a fresh folder, ``kill -9`` it after a random number of checkpoints, start the same
    command again (it resumes from the folder's ``last.ckpt``), and compare the final step and
-   weights with the reference.
+   weights with the reference;
+5. ``--gadgets``: the reference run's checkpoint with each gadget of ``tests/faults.py`` (module
+   attributes mtp re-exports — ``np.load``, ``torch.load``, ``Path``, ``shutil`` — mtp's own
+   side-effecting functions, Hydra's ``_args_``, an ``oc.decode`` interpolation) hidden in one of six
+   places of its saved config, opened by ``eval.py``, ``predict.py``, ``visualize.py`` and ``export.py``:
+   each must end with exit code 2 and one line naming the key, and no marker file may appear;
+6. ``--readers``: a real scene of each reader (AV2, WOMD, ScenarioNet, from ``../shared/data``) with a
+   NaN heading at a valid step, precomputed with ``on_error=skip_scene`` and ``drop``: the scene must
+   be skipped with its reason, or the track counted in ``dropped_elements``.
 
-"detected" counts faults the rerun noticed (an incomplete manifest, a bad checksum, a resume),
-"repaired" the runs whose result equals the reference, "samples lost" the samples missing from the
-repaired dataset.
+"detected" counts faults the rerun noticed (an incomplete manifest, a bad checksum, a resume, a
+refused checkpoint, a skipped or counted scene), "repaired" the runs whose result equals the reference
+(for gadgets and readers: handled as promised, nothing run, nothing silent), "samples lost" the
+samples missing from the repaired dataset.
 """
 import argparse
 import json
@@ -176,11 +185,70 @@ def training_kills(tmp: Path, n: int, rng: random.Random) -> dict:
             "samples lost": 0}
 
 
+sys.path.insert(0, str(ROOT / "tests"))
+
+
+def checkpoint_gadgets(tmp: Path, ckpt: Path, rng: random.Random) -> dict:
+    import faults
+    import torch
+
+    marker = tmp / "MARKER"
+    config = torch.load(ckpt, weights_only=True)["mtp_config"]
+    scripts = {"eval.py": [], "predict.py": ["evaluation.num_workers=0"], "visualize.py": ["scene=synth-000001"],
+               "export.py": ["format=torchscript"]}
+    injected = detected = handled = 0
+    for i, (name, node) in enumerate(faults.gadgets(tmp, marker, ckpt).items()):
+        for script, extra in scripts.items():
+            where = rng.choice(faults.PLACES)
+            bad = faults.checkpoint_with_config(ckpt, tmp / f"gadget{i}.ckpt", faults.place(config, where, node))
+            r = run([PY, str(ROOT / "src" / script), f"ckpt_path={bad}", f"hydra.run.dir={tmp}/g-{i}-{script}", *extra])
+            last = (r.stderr.strip().splitlines() or [""])[-1]
+            injected += 1
+            detected += r.returncode != 0
+            handled += r.returncode == 2 and last.startswith("error: ") and faults.named(where, last) and \
+                not faults.harmed(marker, tmp)
+    return {"fault": "checkpoint gadget (eval, predict, visualize, export)", "injected": injected,
+            "detected": detected, "repaired": handled, "samples lost": 0}
+
+
+def reader_nans(tmp: Path) -> list[dict]:
+    import faults
+
+    data = ROOT.parent / "shared" / "data"
+    rows = []
+    cases = {"av2": lambda root: (faults.av2_with_nan(data / "av2-forecasting", root), ["data=av2"], "heading"),
+             "waymo": lambda root: (faults.womd_with_nan(data / "womd" / "motion_data_one_scenario.tfrecord",
+                                                         root / "nan.tfrecord"), ["data=waymo"], "states.heading"),
+             "scenarionet": lambda root: (faults.scenarionet_with_nan(
+                 data / "nuscenes-scenarionet" / "sd_nuscenes_v1.0-mini_scene-0553.pkl",
+                 root / "sd_nuscenes_v1.0-mini_scene-0553.pkl"), ["data=scenarionet"], "state.heading")}
+    for kind, make in cases.items():
+        root = tmp / f"nan-{kind}"
+        root.mkdir()
+        (sid, _), data_cfg, field = make(root)
+        detected = handled = 0
+        for mode in ("skip_scene", "drop"):
+            out = tmp / f"nan-{kind}-{mode}"
+            r = run([PY, str(ROOT / "src" / "precompute.py"), *data_cfg, f"data.root={root}", "raster=debug",
+                     f"data.validation.on_error={mode}", "data.max_failed_fraction=1.0", "data.split.official=false",
+                     f"data.store.dir={out}", f"paths.data_dir={tmp}", "workers=1", f"hydra.run.dir={out}-h"])
+            m = json.loads((out / "manifest.json").read_text()) if r.returncode == 0 else {}
+            counted = (sid in m.get("skipped_scenes", {})) if mode == "skip_scene" else \
+                m.get("dropped_elements") == {"tracks": {f"{field}: non-finite": 1}}
+            detected += counted
+            handled += counted
+        rows.append({"fault": f"NaN heading at a valid step ({kind}: skip, drop)", "injected": 2,
+                     "detected": detected, "repaired": handled, "samples lost": 0})
+    return rows
+
+
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--kills", type=int, default=5)
     p.add_argument("--corruptions", type=int, default=5)
     p.add_argument("--train-kills", type=int, default=3)
+    p.add_argument("--gadgets", type=int, default=1, help="1: run the checkpoint gadgets (needs --train-kills)")
+    p.add_argument("--readers", type=int, default=1, help="1: run the reader NaN cases (needs ../shared/data)")
     p.add_argument("--seed", type=int, default=0)
     a = p.parse_args()
     rng = random.Random(a.seed)
@@ -195,6 +263,9 @@ def main() -> None:
         rows = [precompute_kills(tmp, ref, a.kills, clean_s, rng)] if a.kills else []
         rows += corruptions(tmp, ref, a.corruptions, rng) if a.corruptions else []
         rows += [training_kills(tmp, a.train_kills, rng)] if a.train_kills else []
+        if a.gadgets and a.train_kills:
+            rows.append(checkpoint_gadgets(tmp, tmp / "train-ref" / "checkpoints" / "last.ckpt", rng))
+        rows += reader_nans(tmp) if a.readers else []
     print("| fault | injected | detected | repaired | samples lost |\n|---|---:|---:|---:|---:|")
     for r in rows:
         print(f"| {r['fault']} | {r['injected']} | {r['detected']} | {r['repaired']} | {r['samples lost']} |")

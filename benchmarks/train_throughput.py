@@ -2,6 +2,8 @@
 
     python benchmarks/train_throughput.py [--steps 40] [--warmup 5] [train.yaml overrides ...]
 
+``trainer.precision=auto`` (the presets' default) is resolved for this machine as training resolves
+it (:func:`mtp.hardware.trainer_precision`); the line printed names the precision and the CPU.
 Both runs use the full Lightning loop (no validation, no logging or checkpoints), the same
 model config and batch size. The in-memory run cycles through batches taken from the same
 shards beforehand, so it measures the model alone; the ratio shards / in-memory says whether
@@ -20,6 +22,7 @@ import torch  # noqa: E402
 from hydra import compose, initialize_config_dir  # noqa: E402
 from torch.utils.data import DataLoader  # noqa: E402
 
+from mtp.hardware import describe_cpu, trainer_precision  # noqa: E402
 from mtp.run.builders import build_datamodule, build_model, ensure_dataset  # noqa: E402
 
 
@@ -52,7 +55,8 @@ def fit(cfg, datamodule, steps, warmup) -> float:
     torch.manual_seed(0)
     model = build_model(cfg)
     timer = Timer(warmup)
-    trainer = L.Trainer(accelerator=cfg.trainer.accelerator, devices=1, precision=cfg.trainer.precision,
+    precision = trainer_precision(cfg.trainer.precision, cfg.trainer.accelerator)
+    trainer = L.Trainer(accelerator=cfg.trainer.accelerator, devices=1, precision=precision,
                         max_steps=warmup + steps, limit_val_batches=0, logger=False, enable_checkpointing=False,
                         enable_progress_bar=False, enable_model_summary=False, callbacks=[timer],
                         use_distributed_sampler=False)
@@ -80,8 +84,9 @@ def main():
     gpu = ""
     if torch.cuda.is_available():
         gpu = f"   {torch.cuda.get_device_name()}: peak {torch.cuda.max_memory_allocated() / 2 ** 30:.2f} GiB allocated"
+    precision = trainer_precision(cfg.trainer.precision, cfg.trainer.accelerator)
     print(f"in-memory {mem:7.1f} samples/s   shards {shards:7.1f} samples/s   ratio {shards / mem:.2f}{gpu}   "
-          f"({' '.join(a.overrides)})")
+          f"precision {precision}   CPU {describe_cpu()}   ({' '.join(a.overrides)})")
 
 
 if __name__ == "__main__":

@@ -14,7 +14,7 @@ defaults:
 
 task_name: eval
 ckpt_path: null
-trusted_targets: []   # _target_ prefixes besides mtp's a checkpoint's config may build (docs/RELIABILITY.md)
+trusted_targets: []   # modules besides mtp whose classes a checkpoint may build at its extension points, e.g. [my_pkg.] (docs/RELIABILITY.md)
 split: test         # train | val | test | all (every split: e.g. a handful of real scenes of another source)
 shard_dir: null     # evaluate on this precomputed folder (its raster config must match the checkpoint's)
 horizon: 60         # baselines (a checkpoint keeps its own)

@@ -10,4 +10,4 @@ ckpt_path: ???
 format: onnx          # onnx | torchscript
 out: ${paths.run_dir}/model.${format}
 overwrite: false
-trusted_targets: []   # _target_ prefixes besides mtp's the checkpoint's config may build
+trusted_targets: []   # modules besides mtp whose classes a checkpoint may build at its extension points, e.g. [my_pkg.] (docs/RELIABILITY.md)

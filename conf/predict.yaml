@@ -19,4 +19,4 @@ format: parquet       # parquet (predictions.parquet) | av2 (also submission_av2
 out: ${paths.run_dir} # a folder; one that already holds predictions is refused unless overwrite=true
 overwrite: false
 workers: 2
-trusted_targets: []   # _target_ prefixes besides mtp's the checkpoint's config may build (docs/RELIABILITY.md)
+trusted_targets: []   # modules besides mtp whose classes a checkpoint may build at its extension points, e.g. [my_pkg.] (docs/RELIABILITY.md)

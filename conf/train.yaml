@@ -30,5 +30,5 @@ report:         # how the run shows up in a sweep report (src/report.py)
 workers: 2      # precompute processes, if the shards are missing
 overwrite: false
 ckpt_path: null # resume: path to a last.ckpt
-trusted_targets: []   # _target_ prefixes besides mtp's a checkpoint's config may build (docs/RELIABILITY.md)
+trusted_targets: []   # modules besides mtp whose classes a checkpoint may build at its extension points, e.g. [my_pkg.] (docs/RELIABILITY.md)
 test_after_fit: false

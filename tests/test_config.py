@@ -192,7 +192,7 @@ def test_a_new_metric_is_a_class_and_one_config_line(tmp_path, shared_data_dir, 
 
 # --- imports point one way -------------------------------------------------------------------------
 
-LAYERS = ["geometry", "data", "metrics", "models", "evaluation", "run", "reporting", "cli"]   # bottom to top
+LAYERS = ["geometry", "hardware", "data", "metrics", "models", "evaluation", "run", "reporting", "cli"]   # bottom to top
 
 
 def _imports(path: Path, module: str, is_pkg: bool) -> set[str]:

@@ -14,7 +14,9 @@ import numpy as np
 import pytest
 import torch
 
+import faults
 from conftest import DEBUG, ROOT, cli, compose, debug_overrides, eval_cfg, train_cfg
+from faults import Payload
 from mtp.data.precompute import DatasetErrors, DatasetSpec, check_failures, precompute
 from mtp.data.scene import LaneSegment
 from mtp.data.sources.synthetic import SyntheticSource
@@ -42,16 +44,6 @@ def deadline(seconds: int):
 
 
 # --- a checkpoint is data, never code -------------------------------------------------------------
-
-class Payload:
-    """Unpickling it would create a marker file."""
-
-    def __init__(self, marker):
-        self.marker = str(marker)
-
-    def __reduce__(self):
-        return (pathlib.Path.touch, (pathlib.Path(self.marker),))
-
 
 def _ckpt_with(tiny_ckpt, tmp_path, name, **changes) -> pathlib.Path:
     ckpt = torch.load(tiny_ckpt, weights_only=True)
@@ -101,6 +93,119 @@ def test_a_saved_config_may_only_build_mtp_classes(tmp_path, shared_data_dir, ti
     r = cli("eval.py", f"ckpt_path={bad}", f"paths.output_dir={tmp_path}")
     assert r.returncode == 2 and len(r.stderr.strip().splitlines()[-1]) < 400 and "refusing to build" in r.stderr
     assert not marker.exists()
+
+
+def _entry_points(tmp_path, data_dir, tiny_ckpt) -> dict:
+    """Every way a checkpoint is opened, each taking the checkpoint's path: eval, predict, visualize
+    and export (their functions, with the configs their scripts compose), the Python API and the
+    lane-following fallback."""
+    from omegaconf import open_dict
+
+    from mtp.run.builders import build_fallback, load_checkpoint
+    from mtp.run.export import export
+    from mtp.run.predict import Predictor, predict
+    from mtp.run.visualize import visualize
+
+    run = lambda name: [f"paths.run_dir={tmp_path / name}", f"paths.data_dir={data_dir}"]  # noqa: E731
+    configs = {"eval": (evaluate, eval_cfg(tmp_path / "e", data_dir, "ckpt_path=x")),
+               "predict": (predict, compose("predict", ["ckpt_path=x", "evaluation.num_workers=0", *run("p")])),
+               "visualize": (visualize, compose("visualize", ["ckpt_path=x", "scene=synth-000001", *run("v")])),
+               "export": (export, compose("export", ["ckpt_path=x", "format=torchscript", *run("x")]))}
+
+    def call(fn, cfg):
+        def go(path):
+            with open_dict(cfg):
+                cfg.ckpt_path = str(path)
+            fn(cfg)
+        return go
+
+    out = {name: call(fn, cfg) for name, (fn, cfg) in configs.items()}
+    out["Predictor.from_checkpoint"] = lambda path: Predictor.from_checkpoint(path)
+    out["evaluation.lane_fallback"] = lambda path: build_fallback(str(path), load_checkpoint(tiny_ckpt)[1])
+    return out
+
+
+def test_checkpoint_gadgets_are_refused_through_every_entry_point(tmp_path, shared_data_dir, tiny_ckpt):
+    """Issue 23's gadgets: module attributes mtp re-exports (np.load, torch.load, Path, shutil) and
+    mtp's own side-effecting functions, hidden in the loss label, the head, a metric, the data source,
+    the backbone or the loss, from a weights-only-clean checkpoint. Every one is refused by every
+    entry point before anything is built, naming the key; no marker file appears, no folder empties."""
+    marker = tmp_path / "MARKER"
+    config = torch.load(tiny_ckpt, weights_only=True)["mtp_config"]
+    gadgets = faults.gadgets(tmp_path, marker, tiny_ckpt)
+    entries = _entry_points(tmp_path, shared_data_dir, tiny_ckpt)
+    not_refused = []
+    for i, (name, node) in enumerate(gadgets.items()):
+        for j, (entry, open_ckpt) in enumerate(entries.items()):
+            where = faults.PLACES[(i + j) % len(faults.PLACES)]
+            bad = faults.checkpoint_with_config(tiny_ckpt, tmp_path / f"g{i}-{j}.ckpt", faults.place(config, where, node))
+            try:
+                open_ckpt(bad)
+            except UnsafeCheckpoint as e:
+                line = str(e)
+                if "\n" in line or not faults.named(where, line) or "nothing was run" not in line:
+                    not_refused.append(f"{name} in {where} via {entry}: unclear refusal: {line}")
+            except Exception as e:   # anything else means it got past the check
+                not_refused.append(f"{name} in {where} via {entry}: {type(e).__name__}: {e}")
+            else:
+                not_refused.append(f"{name} in {where} via {entry}: accepted")
+    assert not not_refused, "\n".join(not_refused)
+    assert not faults.harmed(marker, tmp_path)
+
+
+def test_every_gadget_is_refused_in_every_place(tmp_path, tiny_ckpt):
+    from mtp.run.checkpoints import load_checkpoint
+
+    marker = tmp_path / "MARKER"
+    config = torch.load(tiny_ckpt, weights_only=True)["mtp_config"]
+    for name, node in faults.gadgets(tmp_path, marker, tiny_ckpt).items():
+        for where in faults.PLACES:
+            bad = faults.checkpoint_with_config(tiny_ckpt, tmp_path / "g.ckpt", faults.place(config, where, node))
+            with pytest.raises(UnsafeCheckpoint, match="refusing") as e:
+                load_checkpoint(bad)
+            assert faults.named(where, str(e.value)), (name, where, str(e.value))
+    assert not faults.harmed(marker, tmp_path)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("script", ["eval.py", "predict.py", "visualize.py", "export.py"])
+def test_a_gadget_in_a_label_ends_every_script_with_one_line(tmp_path, tiny_ckpt, script):
+    """Hidden in model.loss.label, the gadget once left eval, predict and export at rc=0 with normal output."""
+    marker = tmp_path / "MARKER"
+    config = torch.load(tiny_ckpt, weights_only=True)["mtp_config"]
+    node = faults.gadgets(tmp_path, marker, tiny_ckpt)["atomic_write_text"]
+    bad = faults.checkpoint_with_config(tiny_ckpt, tmp_path / "bad.ckpt", faults.place(config, "model.loss.label", node))
+    extra = {"visualize.py": ["scene=synth-000001"], "export.py": ["format=torchscript"]}.get(script, [])
+    r = cli(script, f"ckpt_path={bad}", f"paths.output_dir={tmp_path}", *extra)
+    last = r.stderr.strip().splitlines()[-1]
+    assert r.returncode == 2 and "Traceback" not in r.stderr and last.startswith(f"error: {bad}: refusing")
+    assert faults.named("model.loss.label", last) and len(last) < 500
+    assert not faults.harmed(marker, tmp_path)
+
+
+def test_our_own_configs_pass_the_check_and_build(tmp_path):
+    """Every option of every group a checkpoint saves passes check_targets, and the model a checkpoint
+    of each loss and backbone would rebuild builds from the saved (plain) config."""
+    from conftest import options
+    from omegaconf import OmegaConf
+
+    from mtp.run.builders import build_model, run_config
+    from mtp.run.checkpoints import check_targets
+
+    roots = {"av2": "../shared/data/av2-forecasting", "waymo": "x", "scenarionet": "x"}
+    runs = [[f"{group}={name}"] + ([f"data.root={roots[name]}"] if group == "data" and name in roots else [])
+            for group in ("loss", "backbone", "data", "experiment", "method", "baseline", "trainer", "logger",
+                          "ablation") for name in options(group)]
+    runs += [["experiment=lane_following", "raster.followed_lane=channel", "raster.channels=4"], ["debug=tiny"]]
+    for over in runs:
+        over = [("+" + o) if o.startswith("ablation=") else o for o in over]
+        check_targets(run_config(compose("train", [f"paths.run_dir={tmp_path}", *over])), " ".join(over))
+    for loss in options("loss"):
+        for backbone in ("tiny_cnn", "mobilenetv2_050"):
+            saved = OmegaConf.create(run_config(compose("train", ["debug=tiny", f"paths.run_dir={tmp_path}",
+                                                                  f"loss={loss}", f"backbone={backbone}"])))
+            check_targets(OmegaConf.to_container(saved), loss)
+            assert build_model(saved).loss.__class__.__name__.endswith("Loss")
 
 
 def test_files_that_are_no_checkpoint_give_one_line_errors(tmp_path, shared_data_dir, tiny_ckpt):
@@ -238,29 +343,32 @@ def test_a_nan_lane_point_skips_its_scene_counted_and_never_hangs(tmp_path):
     _, drop = _spec(tmp_path, **{"data.validation.on_error": "drop"})
     with deadline(120):
         m = precompute(world, drop, tmp_path / "dropped", workers=1, progress=False)
-    assert not m["skipped_scenes"] and m["dropped_elements"] == {"lanes": 1} and m["dropped_samples"] == {}
+    assert not m["skipped_scenes"] and m["dropped_samples"] == {}
+    assert m["dropped_elements"] == {"lanes": {"centerline: non-finite": 1}}      # by kind, field and reason
 
 
-@pytest.mark.parametrize("what,message", [
-    ("far", r"track 0: position has a coordinate of 1e\+30 m"),
-    ("fast", r"track 1: velocity of 1e\+09 m/s"),
+@pytest.mark.parametrize("what,message,counted", [
+    ("far", r"track 0: position has a coordinate of 1e\+30 m", "position: out of range"),
+    ("fast", r"track 1: velocity of 1e\+09 m/s", "velocity: too fast"),
 ])
-def test_absurd_track_values_are_named(what, message):
+def test_absurd_track_values_are_named(what, message, counted):
     world = BrokenWorld("synth-000001", what, num_scenes=5, seed=3, duration_s=9.0, warmup_s=6.0, grid=(3, 3))
     scene = world.load("synth-000001")
     with pytest.raises(SceneError, match=f"scene synth-000001: {message}"):
         validate_scene(scene)
     kept, report = validate_scene(scene, ValidationConfig(on_error="drop"))
     row = 0 if what == "far" else 1
-    assert report["dropped"] == {"tracks": 1} and not kept.tracks.valid[row].any()
+    assert report["dropped"] == {"tracks": {counted: 1}} and not kept.tracks.valid[row].any()
     assert kept.tracks.valid.sum() == scene.tracks.valid.sum() - scene.tracks.valid[row].sum()
 
 
 def test_a_scenario_without_its_parquet_is_counted_and_moves_no_split(tmp_path, av2_dir):
     root = tmp_path / "av2"
     shutil.copytree(av2_dir, root, ignore=shutil.ignore_patterns("*.md"))
+    # ratios 6:1:1 leave no split of these 4 (and 3) scenes empty, so the small-set rule moves none
+    # (docs/DATA.md); with 3:1:1 the hash puts none of them in train and the rule fills it
     over = ["data=av2", f"data.root={root}", "raster=debug", f"paths.data_dir={tmp_path}/data", "workers=1",
-            "data.split.official=false", "data.max_failed_fraction=0.5"]
+            "data.split.official=false", "data.max_failed_fraction=0.5", "data.split.ratios=[6,1,1]"]
     before = read_manifest(ensure_dataset(compose("precompute", over), progress=False))
     gone = sorted(before["scene_splits"])[1]
     (root / gone / f"scenario_{gone}.parquet").unlink()
@@ -393,3 +501,179 @@ def test_precompute_cli_strict_exit_code_is_not_zero(tmp_path):
                         "raster=debug", f"paths.data_dir={tmp_path}/data", "workers=1", f"hydra.run.dir={tmp_path}/h"],
                        capture_output=True, text=True, timeout=120, env={**os.environ})
     assert r.returncode == 2 and "1 of 1 scenes were skipped" in r.stderr.strip().splitlines()[-1]
+
+
+# --- nothing vanishes: a bad number at a step a reader calls valid is counted or skips its scene -----------
+
+def _reader_case(kind, tmp_path):
+    """(data overrides, scene id, track id, the source's field name) of a real scene with a NaN heading
+    at a valid step, written by tests/faults.py into ``tmp_path/<kind>``."""
+    from conftest import sample_data
+
+    root = tmp_path / kind
+    root.mkdir()
+    if kind == "av2":
+        sid, tid = faults.av2_with_nan(sample_data("av2-forecasting"), root)
+        return ["data=av2", f"data.root={root}"], sid, tid, "heading"
+    if kind == "waymo":
+        sid, tid = faults.womd_with_nan(sample_data("womd") / "motion_data_one_scenario.tfrecord",
+                                        root / "nan.tfrecord")
+        return ["data=waymo", f"data.root={root}"], sid, tid, "states.heading"
+    src = sample_data("nuscenes-scenarionet") / "sd_nuscenes_v1.0-mini_scene-0553.pkl"
+    sid, tid = faults.scenarionet_with_nan(src, root / src.name)
+    return ["data=scenarionet", f"data.root={root}"], sid, tid, "state.heading"
+
+
+@pytest.mark.parametrize("kind", ["av2", "waymo", "scenarionet"])
+def test_a_nan_at_a_valid_step_is_never_silently_invalid(tmp_path, kind):
+    """AV2, WOMD and ScenarioNet alike: a NaN heading at a step the file marks valid reaches validation
+    (the readers once marked such steps invalid, and samples vanished with nothing counted). By default
+    the scene is skipped with the track and the file's field named; with on_error=drop the track goes
+    and the manifest counts it under the source's field name and the reason."""
+    data, sid, tid, field = _reader_case(kind, tmp_path)
+    common = data + ["raster=debug", f"paths.data_dir={tmp_path}/data", "workers=1", "data.split.official=false",
+                     "data.max_failed_fraction=1.0"]
+    skipped = read_manifest(ensure_dataset(compose("precompute", common), progress=False))
+    assert list(skipped["skipped_scenes"]) == [sid]
+    reason = skipped["skipped_scenes"][sid]
+    assert f"track {tid}: heading" in reason and "not finite at 1 valid steps" in reason
+    assert field == "heading" or f"heading ({field})" in reason
+    dropped = read_manifest(ensure_dataset(compose("precompute", common + ["data.validation.on_error=drop"]),
+                                           progress=False))
+    assert not dropped["skipped_scenes"] and dropped["scenes"]["used"] == dropped["scenes"]["asked"]
+    assert dropped["dropped_elements"] == {"tracks": {f"{field}: non-finite": 1}}
+    assert sum(s["samples"] for s in dropped["splits"].values()) > 0
+
+
+def test_a_rerun_checks_the_shards_before_it_vouches(tmp_path):
+    """A complete dataset with a shard missing, cut short or of another size is not vouched for by a
+    plain rerun: it says which and names verify=true, which repairs it."""
+    over = debug_overrides(tmp_path, **{"data.store.dir": tmp_path / "ds", "data.store.scenes_per_shard": 1})
+    out = ensure_dataset(compose("precompute", over), progress=False)
+    clean = _shards(out)
+    names = sorted(clean)
+    for damage in ("delete", "truncate", "append"):
+        path = out / names[1]
+        if damage == "delete":
+            path.unlink()
+        elif damage == "truncate":
+            path.write_bytes(clean[names[1]][:-5])
+        else:
+            path.write_bytes(clean[names[1]] + b"\0")
+        with pytest.raises(ShardError, match=rf"marked complete but 1 of {len(names)} shards do not match.*"
+                                             rf"{names[1]}.*verify=true"):
+            ensure_dataset(compose("precompute", over), progress=False)
+        r = cli("precompute.py", *over, f"hydra.run.dir={tmp_path}/h")
+        assert r.returncode == 2 and "verify=true" in r.stderr.strip().splitlines()[-1]
+        with pytest.raises(ShardError, match="verify=true"):           # evaluating on it is refused too
+            evaluate(eval_cfg(tmp_path / "e", tmp_path, "baseline=cv", *DEBUG, f"shard_dir={out}"))
+        ensure_dataset(compose("precompute", over + ["verify=true"]), progress=False)
+        assert _shards(out) == clean
+
+
+# --- the smaller ones -------------------------------------------------------------------------------
+
+@pytest.mark.parametrize("override,message", [
+    ("data.store.codec=jpeg", r"data.store.codec must be one of raw, zlib, png \(all lossless\), got 'jpeg'"),
+    ("model.optimizer.lr=-1", r"model.optimizer: Invalid learning rate: -1"),
+    ("+model.optimizer.betas=[1.5,0.9]", r"model.optimizer: Invalid beta parameter at index 0: 1.5"),
+])
+def test_store_and_optimizer_settings_are_checked_before_precompute(tmp_path, override, message):
+    data = tmp_path / "data"
+    with pytest.raises(ValueError, match=message):
+        train(train_cfg(tmp_path / "run", data, override, "logger=none", "trainer.max_steps=1"))
+    assert not data.exists()
+    if "codec" in override:
+        r = cli("precompute.py", *DEBUG, override, f"paths.data_dir={data}", f"hydra.run.dir={tmp_path}/h")
+        assert r.returncode == 2 and "data.store.codec must be one of" in r.stderr and not data.exists()
+
+
+def test_auto_resume_after_a_crash_leaves_no_duplicate_csv_rows(tmp_path, shared_data_dir):
+    """A run that died after logging rows past its last checkpoint, resumed: every (step, metric)
+    row appears once, and the steps run on without a gap."""
+    import collections
+    import csv
+
+    run = tmp_path / "run"
+    common = ["trainer.limit_val_batches=1", "trainer.log_every_n_steps=1", "trainer.val_check_interval=3",
+              "+callbacks.checkpoint.every_n_train_steps=3", "trainer.max_steps=10"]
+    with pytest.raises(RuntimeError, match="simulated crash"):
+        train(train_cfg(run, shared_data_dir, *common, f"+callbacks.crash={{_target_: {__name__}.CrashAt, step: 8}}"))
+    assert torch.load(run / "checkpoints" / "last.ckpt", weights_only=True)["global_step"] == 6
+    logged = {int(float(r["step"])) for r in csv.DictReader(open(run / "metrics.csv")) if r.get("train/loss")}
+    assert max(logged) >= 6                        # rows past the checkpoint were written before the crash
+    train(train_cfg(run, shared_data_dir, *common))
+    rows = list(csv.DictReader(open(run / "metrics.csv")))
+    seen = collections.Counter((r["step"], k) for r in rows for k, v in r.items() if v and k not in ("step", "epoch"))
+    assert [k for k, n in seen.items() if n > 1] == []
+    assert sorted({int(float(r["step"])) for r in rows if r.get("train/loss")}) == list(range(10))
+
+
+def test_format_av2_on_a_source_without_focal_tracks_says_why(tmp_path, tiny_ckpt):
+    from conftest import sample_data
+    from mtp.run.predict import predict
+
+    cfg = compose("predict", [f"ckpt_path={tiny_ckpt}", "data=scenarionet",
+                              f"data.root={sample_data('nuscenes-scenarionet')}", "split=all", "format=av2",
+                              f"paths.run_dir={tmp_path}", "evaluation.num_workers=0"])
+    with pytest.raises(ValueError, match=r"format=av2 predicts each scenario's focal track, but the scenes of this "
+                                         r"source \(scenarionet.*mark no focal track.*actors=scored"):
+        predict(cfg)
+    assert not (tmp_path / "predictions.parquet").exists()
+
+
+@pytest.mark.parametrize("protocol", [0, 1, 2, 4, 5])
+def test_data_pickles_of_every_protocol_load_and_gadgets_stay_refused(tmp_path, protocol):
+    import pickle
+
+    from mtp.data.sources.safe_pickle import UnsafePickle, load_data_pickle
+
+    data = {"tracks": {"a": {"state": {"position": np.arange(6.0).reshape(3, 2)}}}, "names": ["x", ("y", 2)],
+            "raw": b"\x00\xff", "set": {1, 2}, "f": np.float32(1.5)}
+    ok = tmp_path / "ok.pkl"
+    ok.write_bytes(pickle.dumps(data, protocol=protocol))
+    out = load_data_pickle(ok)      # protocol <= 2: __builtin__ names and _codecs.encode, mapped as pickle maps them
+    assert np.array_equal(out["tracks"]["a"]["state"]["position"], data["tracks"]["a"]["state"]["position"])
+    assert out["names"] == data["names"] and out["raw"] == data["raw"] and out["set"] == {1, 2}
+    marker = tmp_path / "MARKER"
+    bad = tmp_path / "bad.pkl"
+    bad.write_bytes(pickle.dumps({"tracks": Payload(marker)}, protocol=protocol))
+    with pytest.raises(UnsafePickle, match=rf"{bad}: refused to load"):
+        load_data_pickle(bad)
+
+    class Rot13:
+        def __reduce__(self):
+            import codecs
+            return (codecs.encode, ("abc", "rot13"))
+    bad.write_bytes(pickle.dumps([Rot13()], protocol=protocol))
+    with pytest.raises(UnsafePickle, match=rf"{bad}: refused to load"):
+        load_data_pickle(bad)
+    assert not marker.exists()
+
+
+def test_small_worlds_fill_every_split():
+    """The first 7 synthetic scenes all hash to train; from 3 scenes on, every split gets one (the
+    scenes nearest the empty splits' intervals move), and a large set is exactly the plain hash."""
+    from mtp.data.precompute import SPLITS, _unit_hash, assign_splits
+
+    ids = [f"synth-{i:06d}" for i in range(60)]
+    plain = {s: SPLITS[min(int(np.searchsorted([0.6, 0.8, 1.0], _unit_hash(0, s), side="right")), 2)] for s in ids}
+    assert all(plain[s] == "train" for s in ids[:7])
+    assert assign_splits(ids) == plain
+    for n in range(3, 12):
+        splits = assign_splits(ids[:n])
+        assert set(splits.values()) == set(SPLITS), (n, splits)
+        moved = [s for s in ids[:n] if splits[s] != plain[s]]
+        assert len(moved) <= 2
+    assert set(assign_splits(ids[:2]).values()) == {"train"}                  # fewer than 3: left as hashed
+    assert set(assign_splits(ids[:5], ratios=(1, 0, 1)).values()) == {"train", "test"}   # a zero ratio stays empty
+
+
+def test_too_few_scenes_say_the_split_is_the_cause(tmp_path):
+    data = tmp_path / "data"
+    with pytest.raises(ValueError, match=r"val split of this dataset hold no scenes: the split by scene "
+                                         r"\(data.split.*from 2 usable scenes; use at least 3 scenes"):
+        train(train_cfg(tmp_path / "run", data, "data.source.num_scenes=2", "data.split.seed=0", "logger=none"))
+    result = train(train_cfg(tmp_path / "six", data, "data.source.num_scenes=6", "data.split.seed=0",
+                             "trainer.max_steps=1", "trainer.limit_val_batches=1", "logger=none"))
+    assert result["complete"]

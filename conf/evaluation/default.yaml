@@ -2,8 +2,9 @@
 batch_size: 256
 num_workers: ${oc.select:data.loader.num_workers,2}
 accelerator: ${oc.select:trainer.accelerator,auto}   # auto | cpu | gpu/cuda
-precision: auto     # auto (bf16 on CPU, 32 on CUDA) | 32 | bf16: backbone under bf16 autocast, head in fp32;
-                    # on CPU 1.8x faster than 32 with the same ADE/FDE to 4 decimals (docs/BENCHMARKS.md)
+precision: auto     # auto: bf16 where the device computes it natively (CUDA with bf16; a CPU with AVX-512 BF16
+                    # or AMX), else 32 (mtp.hardware) | 32 | bf16: backbone under bf16 autocast, head in fp32;
+                    # bf16 on a CPU without it is emulated and several times slower (docs/BENCHMARKS.md)
 channels_last: true # memory layout for the backbone at inference (the same model; faster on CPU)
 progress: ${oc.select:trainer.enable_progress_bar,true}
 lane_fallback: cv   # lane-following checkpoints: who predicts actors without a candidate lane,

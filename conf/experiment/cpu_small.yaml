@@ -1,7 +1,8 @@
 # @package _global_
 # Trains something meaningful on a 2-core CPU in about 10 minutes: the paper's 60 m view at
-# 128x128, MobileNet-v2 at width 0.5, channels_last + bf16 autocast (measured 100-160 samples/s
-# here, see docs/BENCHMARKS.md), 60 scenes, 3 epochs. Deviates from the paper on purpose:
+# 128x128, MobileNet-v2 at width 0.5, channels_last, precision auto: bf16 autocast on a CPU that
+# computes bf16 natively (AVX-512 BF16 / AMX), fp32 on every other (where bf16 is emulated and 14x
+# slower; docs/BENCHMARKS.md), 60 scenes, 3 epochs. Deviates from the paper on purpose:
 # lr 1e-3 decayed x0.9 every 500 steps, since 2,200 steps at 1e-4 barely leave the start.
 defaults:
   - override /raster: cpu
@@ -19,6 +20,6 @@ model:
     step_size: 500
   channels_last: true
 trainer:
-  precision: bf16-mixed
+  precision: auto         # bf16-mixed where the CPU has native bf16, else 32-true (mtp.hardware)
   max_epochs: 3
   log_every_n_steps: 20

@@ -3,7 +3,7 @@
 # Adam 1e-4 decayed x0.9 every 20k steps, DDP over all GPUs of the node (trainer.devices=N for N,
 # trainer.num_nodes=K under torchrun or SLURM: docs/TRAINING.md, scaling). The paper trained on 16 GPUs
 # (effective batch 1024) with this learning rate; on fewer GPUs the configs keep lr and per-GPU batch.
-# bf16 autocast (the head stays fp32) and channels_last: the speed of tensor cores, same model.
+# precision auto: bf16 autocast (the head stays fp32) where the GPU has bf16, else fp32; channels_last.
 defaults:
   - override /raster: paper
   - override /backbone: mobilenetv2_100
@@ -12,7 +12,7 @@ trainer:
   accelerator: gpu
   devices: -1
   max_epochs: 20
-  precision: bf16-mixed
+  precision: auto          # bf16-mixed on GPUs with bf16 (Ampere and newer), else 32-true (mtp.hardware)
 model:
   channels_last: true
 data:

@@ -3,7 +3,8 @@ accelerator: auto
 devices: 1
 num_nodes: 1                  # > 1: launched by torchrun or SLURM (docs/TRAINING.md, scaling)
 max_epochs: 20
-precision: 32-true            # bf16-mixed + model.channels_last: 2.5x faster on CPU at 300x300 (docs/BENCHMARKS.md)
+precision: 32-true            # the paper's | auto: bf16-mixed where the device computes bf16 natively, else 32-true
+                              # (mtp.hardware; the presets use auto) | any of Lightning's
 log_every_n_steps: 50
 use_distributed_sampler: false  # MTPDataModule partitions shards by rank itself
 deterministic: false

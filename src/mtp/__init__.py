@@ -19,6 +19,7 @@ Layers, each importing only the ones below it (``python ../shared/tools/import_g
     mtp.models          backbones, head, losses, LightningModule, baselines, lane following
     mtp.metrics         distances, trajectory metrics, calibration (torchmetrics)
     mtp.data            scene, sources, samples, raster, lanes, store, precompute, datamodule
+    mtp.hardware        CPU model and flags, native bf16, precision auto
     mtp.geometry        frames, transforms, trajectory math
 
 Extending (docs/ARCHITECTURE.md): a loss is one class + ``conf/loss/<name>.yaml``; a data source one

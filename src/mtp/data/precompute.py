@@ -33,8 +33,8 @@ import numpy as np
 from mtp.data.lanes import LaneConfig, LaneGraph, candidate_paths, follow_costs
 from mtp.data.raster import RasterConfig, SceneRasterizer
 from mtp.data.samples import MANEUVER_NAMES, SampleConfig, cut_samples, sample_fields
-from mtp.data.store import (SCHEMA_VERSION, Shard, ShardError, atomic_write_json, encode_raster, read_manifest,
-                            write_shard)
+from mtp.data.store import (CODECS, SCHEMA_VERSION, Shard, ShardError, atomic_write_json, encode_raster, read_footer,
+                            read_manifest, write_shard)
 from mtp.data.validate import ValidatedSource, ValidationConfig
 
 log = logging.getLogger(__name__)
@@ -74,6 +74,11 @@ class DatasetSpec:
             raise ValueError(f"data.max_scenes must be >= 1 or null, got {max_scenes}")
         if int(data["store"]["scenes_per_shard"]) < 1:
             raise ValueError(f"data.store.scenes_per_shard must be >= 1, got {data['store']['scenes_per_shard']}")
+        codec = data["store"]["codec"]
+        if codec not in CODECS:
+            raise ValueError(f"data.store.codec must be one of {', '.join(CODECS)} (all lossless), got '{codec}'")
+        if codec == "png" and int(raster["channels"]) not in (1, 3, 4):
+            raise ValueError(f"data.store.codec=png stores 1, 3 or 4 channels; raster.channels is {raster['channels']}")
         return cls(name=data["name"], source=data["source"], samples=SampleConfig(**samples),
                    raster=RasterConfig(**raster), split=data["split"], codec=data["store"]["codec"],
                    scenes_per_shard=int(data["store"]["scenes_per_shard"]), lanes=data.get("lanes"),
@@ -106,12 +111,19 @@ def assign_splits(scene_ids: list[str], ratios=(3, 1, 1), seed: int = 0,
     scene goes by a stable hash of ``(seed, id)``: h in [0, 1) falls in train below 3/5, in val
     below 4/5, else in test (for ratios 3:1:1), so a scene's split never depends on which other
     scenes exist — a missing scene moves no other — and the shares approach the ratios (on 60
-    scenes they are within a few scenes of them)."""
+    scenes they are within a few scenes of them).
+
+    Small sets: where the hash leaves a split of positive ratio empty and at least 3 scenes are
+    split by hash, the scene whose hash lies nearest that split's interval moves there from the
+    split with the most scenes (repeated until none is empty). The first 7 synthetic scenes all hash
+    to train, for one; with this rule 3 to 7 scenes still give a val and a test scene. Only such
+    small sets are touched (on 60 scenes no split is empty)."""
     r = np.asarray(ratios, float)
     if r.shape != (3,) or (r < 0).any() or r.sum() <= 0:
         raise ValueError(f"data.split.ratios must be three non-negative numbers, got {list(ratios)}")
     bounds = np.cumsum(r / r.sum())
-    out = {}
+    lower = np.concatenate([[0.0], bounds[:-1]])
+    out, hashed = {}, {}
     for sid in sorted(scene_ids):
         split = (official or {}).get(sid)
         if split is not None:
@@ -119,7 +131,22 @@ def assign_splits(scene_ids: list[str], ratios=(3, 1, 1), seed: int = 0,
                 raise ValueError(f"scene {sid}: official split '{split}' is not one of {SPLITS}")
             out[sid] = split
         else:
-            out[sid] = SPLITS[min(int(np.searchsorted(bounds, _unit_hash(seed, sid), side="right")), 2)]
+            hashed[sid] = _unit_hash(seed, sid)
+            out[sid] = SPLITS[min(int(np.searchsorted(bounds, hashed[sid], side="right")), 2)]
+    if len(hashed) >= 3:
+        for k, split in enumerate(SPLITS):
+            if r[k] == 0 or any(s == split for s in out.values()):
+                continue
+            counts = {s: sum(out[x] == s for x in hashed) for s in SPLITS}
+            donor = max(SPLITS, key=lambda s: (counts[s], -SPLITS.index(s)))
+            if counts[donor] < 2:
+                continue
+            # the donor's scene nearest the empty split's interval [lower, upper)
+            dist = {x: max(lower[k] - h, h - bounds[k], 0.0) for x, h in hashed.items() if out[x] == donor}
+            moved = min(dist, key=lambda x: (dist[x], x))
+            out[moved] = split
+            log.info("split: %s moved from %s to the empty %s split (%d scenes split by hash; docs/DATA.md)", moved,
+                     donor, split, len(hashed))
     return out
 
 
@@ -174,6 +201,16 @@ def _empty_fields(spec: DatasetSpec) -> dict:
     return out
 
 
+def add_counts(into: dict, counts: dict) -> dict:
+    """Add ``counts`` (numbers, or dicts of them, nested) into ``into``; returns ``into``."""
+    for k, v in counts.items():
+        if isinstance(v, dict):
+            add_counts(into.setdefault(k, {}), v)
+        else:
+            into[k] = into.get(k, 0) + v
+    return into
+
+
 def _one_line(e: BaseException) -> str:
     text = " ".join(str(e).split())
     return f"{type(e).__name__}: {text}" if text else type(e).__name__
@@ -198,9 +235,8 @@ def _run_job(args) -> dict:
             no_future.append(sid)
         if source.last_report["issues"]:
             issues[sid] = source.last_report["issues"][:5]
-        for kind, counts in (("samples", lost), ("elements", source.last_report["dropped"])):
-            for k, v in counts.items():
-                dropped[kind][k] = dropped[kind].get(k, 0) + v
+        add_counts(dropped["samples"], lost)
+        add_counts(dropped["elements"], source.last_report["dropped"])
         parts.append(fields)
         blobs += b
     merged = {k: np.concatenate([p[k] for p in parts]) for k in parts[0]} if parts else _empty_fields(spec)
@@ -325,6 +361,7 @@ def precompute(source, spec: DatasetSpec, out_dir: Path, workers: int = 2, overw
             f"{out_dir}/manifest.json was made with another config (hash {manifest.get('config_hash')}, "
             f"this config {wanted}); use another folder or pass overwrite=true to replace it")
     if manifest is not None and manifest.get("complete") and not verify:
+        check_complete(out_dir, manifest)
         return manifest
     out_dir.mkdir(parents=True, exist_ok=True)
     for tmp in out_dir.glob(".*.tmp-*") if part is None else ():  # left by a killed run (the tasks of
@@ -354,8 +391,7 @@ def precompute(source, spec: DatasetSpec, out_dir: Path, workers: int = 2, overw
     dropped: dict[str, dict[str, int]] = {"dropped_samples": {}, "dropped_elements": {}}
     for s in shards:
         for kind, counts in dropped.items():
-            for k, v in s[kind].items():
-                counts[k] = counts.get(k, 0) + v
+            add_counts(counts, s[kind])
     manifest = {**base, "complete": True, "shards": shards, "splits": totals,
                 "scenes": {"found": len(found) + len(from_source), "asked": len(ids),
                            "used": len(ids) - sum(len(s["skipped_scenes"]) for s in shards), "skipped": len(skipped)},
@@ -435,6 +471,30 @@ def _precompute_part(source, spec: DatasetSpec, out_dir: Path, mine: list[ShardJ
             "skipped_scenes": {sid: why for r in rows.values() for sid, why in r["skipped_scenes"].items()}}
 
 
+def check_complete(out_dir: Path, manifest: dict) -> None:
+    """Before a complete dataset is vouched for: every shard its manifest lists exists with the
+    recorded size, header and footer (two small reads per shard; every raster's CRC is
+    ``verify=true``'s). A mismatch is a :class:`ShardError` that names the shards and ``verify=true``."""
+    bad, listed = [], manifest.get("shards")
+    if not isinstance(listed, list) or [e.get("file") for e in listed] != manifest.get("shard_files"):
+        bad.append("manifest.json's shard list is not the one it planned")
+        listed = listed if isinstance(listed, list) else []
+    for entry in listed:
+        path = Path(out_dir) / str(entry.get("file"))
+        try:
+            size = read_footer(path)[3]
+        except ShardError as e:
+            bad.append(str(e).replace(f"{path}: ", f"{path.name}: "))
+            continue
+        if size != entry.get("bytes"):
+            bad.append(f"{path.name}: {size} bytes, the manifest recorded {entry.get('bytes')}")
+    if bad:
+        more = f" (and {len(bad) - 2} more)" if len(bad) > 2 else ""
+        raise ShardError(f"{out_dir}: the dataset is marked complete but {len(bad)} of {len(listed)} shards do not "
+                         f"match manifest.json: {'; '.join(bad[:2])}{more}; repair it with `python src/precompute.py "
+                         f"verify=true` and the data/raster settings that made it (re-renders only what is bad)")
+
+
 def check_failures(manifest: dict, shard_dir: Path, strict: bool, max_failed_fraction: float) -> None:
     """Raise :class:`DatasetErrors` when scenes were skipped and ``strict``, or when more than
     ``max_failed_fraction`` of the scenes found were."""
@@ -472,5 +532,7 @@ def ensure(spec: DatasetSpec, out_dir: Path, make_source, workers: int = 2, over
             log.info("%s %s into %s", "verifying" if verify else "precomputing", spec.name, out_dir)
             manifest = precompute(make_source(), spec, out_dir, workers=workers, overwrite=overwrite,
                                   progress=progress, verify=verify)
+        else:
+            check_complete(out_dir, manifest)
     check_failures(manifest, out_dir, strict, max_failed_fraction)
     return manifest

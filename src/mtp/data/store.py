@@ -27,7 +27,7 @@ import numpy as np
 
 MAGIC = b"MTPSHRD1"
 FOOTER = struct.Struct("<QQI8s")
-SCHEMA_VERSION = 3  # 2: maneuver_probs refer to the horizon (mtp.data.samples); 3: splits by scene-id hash,
+SCHEMA_VERSION = 4  # 2: maneuver_probs refer to the horizon (mtp.data.samples); 3: splits by scene-id hash,
                     # skipped scenes and dropped samples counted (mtp.data.precompute)
 CODECS = ("raw", "zlib", "png")
 
@@ -103,6 +103,24 @@ def write_shard(path: Path, rasters: list[bytes], fields: dict[str, np.ndarray],
     return atomic_write_bytes(path, [MAGIC, *rasters, meta_bytes, footer])
 
 
+def read_footer(path: Path) -> tuple[int, int, int, int]:
+    """(metadata offset, metadata length, metadata CRC, file size) of a shard, from its header and
+    footer alone (two small reads); ShardError when it is missing, not a shard, or cut short."""
+    path = Path(path)
+    try:
+        size = path.stat().st_size
+        with open(path, "rb") as f:
+            if size < len(MAGIC) + FOOTER.size or f.read(len(MAGIC)) != MAGIC:
+                raise ShardError(f"{path}: not an mtp shard (bad header or truncated)")
+            f.seek(size - FOOTER.size)
+            meta_off, meta_len, meta_crc, magic = FOOTER.unpack(f.read(FOOTER.size))
+    except FileNotFoundError as e:
+        raise ShardError(f"{path}: shard file is missing") from e
+    if magic != MAGIC or meta_off + meta_len + FOOTER.size != size:
+        raise ShardError(f"{path}: truncated or corrupt shard (footer does not match file size)")
+    return meta_off, meta_len, meta_crc, size
+
+
 class Shard:
     """Read access to one shard. Opens its file lazily, so it can cross process forks."""
 
@@ -110,15 +128,9 @@ class Shard:
         self.path = Path(path)
         self._fd = None
         self._pid = None
+        meta_off, meta_len, meta_crc, _ = read_footer(self.path)
         try:
-            size = self.path.stat().st_size
             with open(self.path, "rb") as f:
-                if size < len(MAGIC) + FOOTER.size or f.read(len(MAGIC)) != MAGIC:
-                    raise ShardError(f"{self.path}: not an mtp shard (bad header or truncated)")
-                f.seek(size - FOOTER.size)
-                meta_off, meta_len, meta_crc, magic = FOOTER.unpack(f.read(FOOTER.size))
-                if magic != MAGIC or meta_off + meta_len + FOOTER.size != size:
-                    raise ShardError(f"{self.path}: truncated or corrupt shard (footer does not match file size)")
                 f.seek(meta_off)
                 meta_bytes = f.read(meta_len)
         except FileNotFoundError as e:

@@ -25,6 +25,7 @@ from mtp import metrics as M
 from mtp.data.store import atomic_write_json, atomic_write_text
 from mtp.evaluation.plots import plot_calibration
 from mtp.evaluation.tables import table1, table2
+from mtp.hardware import eval_precision, hardware_record
 
 log = logging.getLogger(__name__)
 
@@ -50,18 +51,16 @@ def forward_batches(model: torch.nn.Module, loader, device: torch.device, precis
                     channels_last: bool = True, progress: bool = True, desc: str = "evaluate"):
     """Yield ``(batch, prediction)`` for every batch of ``loader``, the batch on ``device``.
 
-    ``precision``: ``auto`` (bf16 on CPU, 32 on CUDA), ``32`` or ``bf16`` (the backbone under bf16
-    autocast; the head stays fp32). ``channels_last``: memory layout of every submodule that has
+    ``precision``: ``auto`` (bf16 where ``device`` computes it natively, else 32:
+    :func:`mtp.hardware.eval_precision`), ``32`` or ``bf16`` (the backbone under bf16 autocast; the
+    head stays fp32). ``channels_last``: memory layout of every submodule that has
     ``set_channels_last`` (the same model; faster on CPU)."""
     model.eval().to(device)
     if channels_last:
         for m in model.modules():
             if hasattr(m, "set_channels_last"):
                 m.set_channels_last(True)
-    if precision == "auto":
-        precision = "bf16" if device.type == "cpu" else "32"
-    if precision not in ("32", "bf16"):
-        raise ValueError(f"evaluation.precision must be auto, 32 or bf16, got '{precision}'")
+    precision = eval_precision(precision, device)
     autocast = (torch.autocast(device.type, dtype=torch.bfloat16) if precision == "bf16"
                 else contextlib.nullcontext())
     extra = getattr(model, "extra_inputs", ())
@@ -99,9 +98,10 @@ def evaluate_model(model: torch.nn.Module, datamodule, metrics: MetricCollection
     ds = datamodule.datasets[split]
     if len(ds) == 0:
         raise ValueError(f"{datamodule.shard_dir}: the {split} split has no samples")
+    device = device_for(str(settings.get("accelerator", "auto")))
+    precision = eval_precision(str(settings.get("precision", "auto")), device)
     start = time.perf_counter()
-    seen = run_inference(model, datamodule.loader(split, training=False), metrics,
-                         device_for(str(settings.get("accelerator", "auto"))), str(settings.get("precision", "auto")),
+    seen = run_inference(model, datamodule.loader(split, training=False), metrics, device, precision,
                          bool(settings.get("channels_last", True)), bool(settings.get("progress", True)))
     seconds = time.perf_counter() - start
     results = M.compute(metrics)
@@ -110,7 +110,8 @@ def evaluate_model(model: torch.nn.Module, datamodule, metrics: MetricCollection
            "samples": seen, "shard_dir": str(datamodule.shard_dir),
            "dataset": {"name": manifest["config"]["name"], "config_hash": manifest["config_hash"],
                        "source": manifest["config"]["source"], "split_samples": len(ds)},
-           "seconds": round(seconds, 2), "samples_per_second": round(seen / max(seconds, 1e-9), 1), **extra}
+           "seconds": round(seconds, 2), "samples_per_second": round(seen / max(seconds, 1e-9), 1),
+           "hardware": hardware_record(device.type, precision), **extra}
     if hasattr(model, "evaluation_notes"):
         out.update(model.evaluation_notes())
     write_outputs(Path(out_dir), out)

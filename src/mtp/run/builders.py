@@ -26,6 +26,7 @@ from mtp.data.datamodule import MTPDataModule
 from mtp.data.lanes import LaneConfig
 from mtp.data.precompute import DatasetSpec, ensure, parse_slice
 from mtp.data.validate import ValidatedSource, ValidationConfig
+from mtp.hardware import trainer_precision
 from mtp.models.baselines import BASELINES, create_baseline
 from mtp.models.lane_following import LaneFollowingModel
 from mtp.run.checkpoints import CheckpointMismatch, check_targets, load_checkpoint
@@ -70,14 +71,20 @@ def build_model(cfg: DictConfig, config: dict | None = None):
 
 def load_model(path, trusted=()) -> tuple[torch.nn.Module, DictConfig]:
     """(model in eval mode with the checkpoint's weights, the run config it was trained with).
-    ``trusted``: ``_target_`` prefixes besides mtp's that the checkpoint's config may build."""
+    ``trusted``: modules besides mtp's whose classes the checkpoint's config may build
+    (:func:`mtp.run.checkpoints.check_targets`)."""
     ckpt, saved = load_checkpoint(path, trusted)
     return model_from_checkpoint(ckpt, saved), saved
 
 
 def model_from_checkpoint(ckpt: dict, saved: DictConfig) -> torch.nn.Module:
-    """The model of a loaded checkpoint (:func:`load_checkpoint`), in eval mode."""
-    model = build_model(saved, plain(saved))
+    """The model of a loaded checkpoint (:func:`load_checkpoint`), in eval mode. Its backbone is
+    built without pretrained weights (the checkpoint's replace them: nothing is downloaded or read)."""
+    build = saved.copy()
+    with open_dict(build):
+        if build.model.get("backbone") is not None and "pretrained" in build.model.backbone:
+            build.model.backbone.pretrained = False
+    model = build_model(build, plain(saved))
     model.load_state_dict(ckpt["state_dict"])
     return model.eval()
 
@@ -151,7 +158,7 @@ def build_source(data, trusted=(), where: str = "data.source") -> ValidatedSourc
     config), its scenes validated as precompute validated them. A config read from disk may only
     name mtp's classes (:func:`mtp.run.checkpoints.check_targets`)."""
     node = plain(data) if isinstance(data, DictConfig) else data
-    check_targets({"source": node["source"]}, where, trusted)
+    check_targets({"data": {"source": node["source"]}}, where, trusted)
     return ValidatedSource(instantiate(node["source"]), ValidationConfig(**(node.get("validation") or {})))
 
 
@@ -181,6 +188,10 @@ def build_datamodule(cfg: DictConfig, shards: Path, **overrides) -> MTPDataModul
 # --- training -----------------------------------------------------------------------------------
 
 def build_trainer(cfg: DictConfig, **overrides) -> L.Trainer:
+    """Lightning's Trainer of ``cfg.trainer`` with ``cfg.logger`` and ``cfg.callbacks``;
+    ``trainer.precision: auto`` resolved for this machine (:func:`mtp.hardware.trainer_precision`)."""
+    overrides.setdefault("precision", trainer_precision(cfg.trainer.get("precision", "32-true"),
+                                                        cfg.trainer.get("accelerator", "auto")))
     loggers = [instantiate(c) for c in (cfg.get("logger") or {}).values()]
     callbacks = [instantiate(c) for c in (cfg.get("callbacks") or {}).values()]
     # Lightning refuses a bar callback without a bar, and an LR monitor without a logger.

@@ -16,7 +16,7 @@ from pathlib import Path
 import torch
 from omegaconf import DictConfig, open_dict
 
-from mtp.data.precompute import SPLITS
+from mtp.data.precompute import SPLITS, check_complete
 from mtp.data.store import read_manifest
 from mtp.evaluation import evaluate_model
 from mtp.run.builders import (CheckpointMismatch, build_baseline, build_datamodule, build_lane_following,
@@ -91,6 +91,7 @@ def check_shards(shard_dir: Path, run: DictConfig, check_raster: bool = True) ->
         raise FileNotFoundError(f"{shard_dir}: no manifest.json (not a precomputed dataset)")
     if not manifest.get("complete"):
         raise ValueError(f"{shard_dir}: precompute did not finish; run it again to complete the dataset")
+    check_complete(shard_dir, manifest)
     have_h, want_h = manifest["config"]["samples"]["horizon"], int(run.horizon)
     if have_h != want_h:
         raise CheckpointMismatch(f"{shard_dir}: the shards' horizon {have_h} does not match the model's {want_h}")

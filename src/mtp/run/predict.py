@@ -175,6 +175,17 @@ def av2_submission(traj: np.ndarray, probs: np.ndarray, meta: dict):
     return pa.table({k: pa.array(v) for k, v in rows.items()})
 
 
+def _check_focal(source, scenes: list[str], fmt: str) -> None:
+    """A focal-track request (``format=av2``, ``actors=focal``) on a source whose scenes mark no focal
+    track (WOMD and ScenarioNet have none: only Argoverse 2 names one) is refused with that reason
+    (the first scene is read to tell)."""
+    scene = source.load(scenes[0])
+    if scene.focal_track is None:
+        what = "format=av2 predicts each scenario's focal track" if fmt == "av2" else "actors=focal"
+        raise ValueError(f"{what}, but the scenes of this source ({scene.source}, e.g. {scene.id}) mark no focal "
+                         f"track (only Argoverse 2 scenarios do); use format=parquet with actors=scored or actors=all")
+
+
 def predict(cfg: DictConfig) -> dict:
     """``src/predict.py``: the predictions of ``ckpt_path`` for ``split`` of ``data`` (default: the
     checkpoint's), into ``out`` (``predictions.parquet``, ``predict.json`` and, with ``format=av2``,
@@ -204,6 +215,8 @@ def predict(cfg: DictConfig) -> dict:
     scenes = _scenes(source, run, str(cfg.split))
     if not scenes:
         raise ValueError(f"split={cfg.split}: the data config {run.data.name} has no scenes in it")
+    if cfg.format == "av2" or run.data.samples.actors == "focal":
+        _check_focal(source, scenes, str(cfg.format))
     dataset = PredictionRequests(source, scenes, predictor.samples, predictor.raster, predictor.lanes,
                                  actors=list(actors) if actors is not None else None, t=cfg.get("t"),
                                  min_history=int(cfg.min_history_steps))

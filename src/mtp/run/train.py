@@ -8,9 +8,11 @@ import logging
 from pathlib import Path
 
 import lightning as L
+import torch
 from omegaconf import DictConfig
 
 from mtp.data.store import atomic_write_json, atomic_write_text, read_manifest
+from mtp.hardware import accelerator_type, hardware_record, trainer_precision
 from mtp.run.builders import (build_baseline, build_datamodule, build_metrics, build_model, build_trainer, dataset_spec,
                               ensure_dataset, instantiate, run_config)
 from mtp.run.checkpoints import CheckpointMismatch, config_differences, read_checkpoint
@@ -36,6 +38,7 @@ def check_config(cfg: DictConfig) -> None:
     if not cfg.get("label"):
         raise ValueError("label: every run needs a row label (set by loss/method configs, or label=<name>)")
     check_trainer(cfg.trainer)             # devices that exist, a launcher for num_nodes, gloo for CPU DDP
+    trainer_precision(cfg.trainer.get("precision", "32-true"), cfg.trainer.get("accelerator", "auto"))
     dataset_spec(cfg)                      # samples, raster (sizes, actor_position, followed lane), store
     instantiate(cfg.data.source)           # the source's own settings (a dataset folder must exist)
     build_metrics(cfg.metrics, cfg)
@@ -43,6 +46,22 @@ def check_config(cfg: DictConfig) -> None:
         build_baseline(cfg.baseline)
     else:
         instantiate(cfg.loss)              # e.g. loss.distance.threshold_deg
+        check_optimizer(cfg.model)         # e.g. model.optimizer.lr=-1
+
+
+def check_optimizer(model: DictConfig) -> None:
+    """The optimizer and scheduler partials of ``model`` built on one dummy parameter: torch's own
+    checks (a negative learning rate, a zero step size) fail here, named, before any precompute."""
+    param = [torch.nn.Parameter(torch.zeros(1))]
+    try:
+        optimizer = instantiate(model.optimizer)(param)
+    except (ValueError, TypeError) as e:
+        raise ValueError(f"model.optimizer: {e}") from None
+    if model.get("scheduler") is not None:
+        try:
+            instantiate(model.scheduler)(optimizer)
+        except (ValueError, TypeError, ZeroDivisionError) as e:
+            raise ValueError(f"model.scheduler: {e}") from None
 
 
 class RunSummary(L.Callback):
@@ -118,6 +137,13 @@ def train(cfg: DictConfig) -> dict:
 def _check_splits(shards: Path) -> None:
     """Training needs samples in train and val: a dataset without them is an error, not a run."""
     splits = read_manifest(shards)["splits"]
+    no_scenes = [s for s in ("train", "val") if splits[s]["scenes"] == 0]
+    if no_scenes:
+        total = sum(c["scenes"] for c in splits.values())
+        raise ValueError(f"{shards}: the {' and '.join(no_scenes)} split{'s' if len(no_scenes) > 1 else ''} of this "
+                         f"dataset hold no scenes: the split by scene (data.split, docs/DATA.md 'Splits') cannot fill "
+                         f"train, val and test from {total} usable scene{'s' if total != 1 else ''}; use at least 3 "
+                         f"scenes (data.max_scenes, data.source.num_scenes), or change data.split.ratios")
     empty = [s for s in ("train", "val") if splits[s]["samples"] == 0]
     if empty:
         counts = ", ".join(f"{s} {c['samples']} samples from {c['scenes']} scenes" for s, c in splits.items())
@@ -164,7 +190,7 @@ def _fit(cfg: DictConfig, model, shards: Path, summary: Path, resume) -> dict:
     datamodule = build_datamodule(cfg, shards)
     ckpt_path, step, auto = resume if resume is not None else (None, 0, False)
     leader = is_launch_leader()      # DDP ranks > 0 leave the run folder to rank 0
-    if auto and leader:   # the CSV log of this folder continues; rows after the checkpoint are logged again
+    if auto and leader:   # the CSV log of this folder continues; rows from the checkpoint's step on are logged again
         log.info("resuming the interrupted run in %s from %s (step %d)", summary.parent, ckpt_path, step)
         _trim_csv(summary.parent / "metrics.csv", step)
     elif leader:          # a fresh run in this folder: an old log is not its own
@@ -172,7 +198,8 @@ def _fit(cfg: DictConfig, model, shards: Path, summary: Path, resume) -> dict:
     if leader:
         summary.unlink(missing_ok=True)  # a resumed run in the same directory must not read the old one
     trainer = build_trainer(cfg)
-    trainer.callbacks.append(RunSummary(summary, shard_dir=str(shards), seed=cfg.seed))
+    hardware = hardware_record(accelerator_type(cfg.trainer.get("accelerator", "auto")), str(trainer.precision))
+    trainer.callbacks.append(RunSummary(summary, shard_dir=str(shards), seed=cfg.seed, hardware=hardware))
     with ProcessGroupScope():        # the next job of a multirun starts its own ranks
         trainer.fit(model, datamodule, ckpt_path=ckpt_path, weights_only=True)
     if not trainer.is_global_zero:
@@ -184,13 +211,16 @@ def _fit(cfg: DictConfig, model, shards: Path, summary: Path, resume) -> dict:
 
 
 def _trim_csv(path: Path, step: int) -> None:
-    """Keep the rows of ``metrics.csv`` logged up to ``step`` (the checkpoint resumed from)."""
+    """Keep the rows of ``metrics.csv`` logged before ``step``, the global step of the checkpoint
+    resumed from. A row's ``step`` is the global step when it was logged, so the batch trained from
+    that checkpoint logs at ``step`` itself: rows at ``step`` or later were written after the
+    checkpoint (a run killed mid-interval) and are logged again by the resumed run."""
     if not path.is_file():
         return
     with open(path, newline="") as f:
         reader = csv.DictReader(f)
         fields = reader.fieldnames
-        rows = [r for r in reader if not r.get("step") or int(float(r["step"])) <= step]
+        rows = [r for r in reader if not r.get("step") or int(float(r["step"])) < step]
     if fields:
         buf = io.StringIO()
         writer = csv.DictWriter(buf, fieldnames=fields, lineterminator="\n")

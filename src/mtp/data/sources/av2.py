@@ -126,8 +126,7 @@ def load_tracks(path: Path) -> tuple[Tracks, int | None, int]:
     pos[inverse, step] = np.stack([col["position_x"], col["position_y"]], 1)
     vel[inverse, step] = np.stack([col["velocity_x"], col["velocity_y"]], 1)
     head[inverse, step] = col["heading"]
-    valid[inverse, step] = True
-    valid &= np.isfinite(pos).all(-1) & np.isfinite(head)
+    valid[inverse, step] = True    # a row present is a valid step: its numbers go to validation as they are
     types, category = [OTHER] * n, np.zeros(n, int)
     types_raw, cat_raw = col["object_type"].astype(str), col["object_category"].astype(int)
     for row in range(len(step)):  # one value per track; the last row wins
@@ -152,6 +151,7 @@ class AV2Source(SceneSource):
 
     name = "av2"
     dt = 0.1
+    track_fields = {"position": "position_x/position_y", "heading": "heading", "velocity": "velocity_x/velocity_y"}
 
     def __init__(self, root: str, splits=("train", "val", "test")):
         self.root = Path(root).expanduser()

@@ -16,6 +16,9 @@ class SceneSource(ABC):
 
     name: str = ""
     dt: float = 0.1
+    # Scene track fields -> the source's own names for them ({"heading": "state.heading"}): validation
+    # names both where a value is bad, and the manifest counts drops under the source's names.
+    track_fields: dict[str, str] = {}
 
     @abstractmethod
     def scene_ids(self) -> list[str]:

@@ -80,7 +80,7 @@ def scenario_tracks(d: dict, where: str) -> tuple[Tracks, int | None]:
             raise ScenarioNetFormatError(f"{w}: missing or malformed state field ({e})") from e
         if not len(v) == len(p) == len(h) == T:
             raise ScenarioNetFormatError(f"{w}: {len(v)} states for a scenario of {T} steps")
-        ok = v & np.isfinite(p).all(1) & np.isfinite(h)
+        ok = v     # the state's own flag: its numbers go to validation as they are
         valid[i], pos[i][ok], head[i][ok], vel[i][ok] = ok, p[ok], h[ok], vv[ok]
         if ok.any():
             size[i] = np.median(ln[ok]), np.median(wd[ok])
@@ -187,6 +187,8 @@ class ScenarioNetSource(SceneSource):
 
     name = "scenarionet"
     dt = 0.1
+    track_fields = {"position": "state.position", "heading": "state.heading", "velocity": "state.velocity",
+                    "size": "state.length/width"}
 
     def __init__(self, root: str):
         self.root = Path(root).expanduser()

@@ -82,8 +82,7 @@ def scenario_tracks(msg, where: str) -> Tracks:
             raise WaymoFormatError(f"{where}: track {track.id} has {len(track.states)} states for {T} timestamps")
         rows[i] = [(s.center_x, s.center_y, s.heading, s.velocity_x, s.velocity_y, s.length, s.width, s.valid)
                    for s in track.states]
-    valid = rows[..., 7] > 0.5
-    valid &= np.isfinite(rows[..., :3]).all(-1)
+    valid = rows[..., 7] > 0.5     # the state's own flag: its numbers go to validation as they are
     pos = np.where(valid[..., None], rows[..., :2], np.nan)
     head = np.where(valid, rows[..., 2], np.nan)
     vel = np.where(valid[..., None], rows[..., 3:5], np.nan)
@@ -175,6 +174,8 @@ class WaymoSource(SceneSource):
 
     name = "waymo"
     dt = 0.1
+    track_fields = {"position": "states.center_x/center_y", "heading": "states.heading",
+                    "velocity": "states.velocity_x/velocity_y", "size": "states.length/width"}
 
     def __init__(self, root: str, splits=("training", "validation", "testing")):
         self.root = Path(root).expanduser()

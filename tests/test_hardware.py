@@ -1,0 +1,101 @@
+"""Precision that fits the hardware (mtp.hardware): ``auto`` is bf16 only where the device computes it
+natively, fp32 elsewhere; an explicit bf16 on a CPU without it warns once with the expected slowdown;
+training, evaluation and the Predictor all resolve ``auto`` the same way and record what ran."""
+import json
+import logging
+
+import pytest
+
+from conftest import compose, eval_cfg
+from mtp import hardware
+from mtp.hardware import cpu_bf16_native, cpu_info, eval_precision, trainer_precision
+
+
+@pytest.fixture
+def cpu_bf16(monkeypatch):
+    """Set what this CPU is said to compute natively (MTP_CPU_BF16), and forget earlier warnings."""
+    def set_to(native: bool):
+        monkeypatch.setenv("MTP_CPU_BF16", "1" if native else "0")
+        monkeypatch.setattr(hardware, "_WARNED", set())
+    return set_to
+
+
+def test_detection_agrees_with_the_cpu_flags(monkeypatch):
+    monkeypatch.delenv("MTP_CPU_BF16", raising=False)
+    flags = set()
+    with open("/proc/cpuinfo") as f:
+        for line in f:
+            if line.startswith("flags"):
+                flags = set(line.split(":", 1)[1].split())
+                break
+    assert cpu_bf16_native() == bool(flags & {"avx512_bf16", "amx_bf16"})
+    info = cpu_info()
+    assert info["model"] and set(info["flags"]) <= flags and ("avx2" in info["flags"]) == ("avx2" in flags)
+
+
+@pytest.mark.parametrize("native,train,evaluation", [(False, "32-true", "32"), (True, "bf16-mixed", "bf16")])
+def test_auto_is_bf16_only_where_it_is_native(cpu_bf16, caplog, native, train, evaluation):
+    cpu_bf16(native)
+    with caplog.at_level(logging.WARNING, logger="mtp.hardware"):
+        assert trainer_precision("auto", "cpu") == train and eval_precision("auto", "cpu") == evaluation
+        assert trainer_precision("32-true", "cpu") == "32-true" and eval_precision("32", "cpu") == "32"
+    assert not caplog.records                       # auto and fp32 never warn
+
+
+def test_explicit_bf16_without_native_support_warns_once_with_the_slowdown(cpu_bf16, caplog):
+    cpu_bf16(False)
+    with caplog.at_level(logging.WARNING, logger="mtp.hardware"):
+        assert trainer_precision("bf16-mixed", "cpu") == "bf16-mixed"      # kept: the user asked for it
+        trainer_precision("bf16-mixed", "cpu")
+        assert eval_precision("bf16", "cpu") == "bf16"
+    lines = [r.getMessage() for r in caplog.records]
+    assert len(lines) == 2 and all("\n" not in x and "emulated" in x and "14x" in x for x in lines)
+    assert lines[0].startswith("trainer.precision=bf16-mixed") and lines[1].startswith("evaluation.precision=bf16")
+    cpu_bf16(True)
+    caplog.clear()
+    with caplog.at_level(logging.WARNING, logger="mtp.hardware"):
+        trainer_precision("bf16-mixed", "cpu")
+    assert not caplog.records
+
+
+def test_bad_precisions_are_named():
+    with pytest.raises(ValueError, match="trainer.precision must be one of"):
+        trainer_precision("fp8", "cpu")
+    with pytest.raises(ValueError, match="evaluation.precision must be auto, 32 or bf16"):
+        eval_precision("16", "cpu")
+
+
+@pytest.mark.parametrize("native,want", [(False, "32-true"), (True, "bf16-mixed")])
+def test_the_cpu_preset_trains_in_the_precision_the_cpu_computes(tmp_path, cpu_bf16, native, want):
+    from mtp.run.builders import build_trainer
+
+    cpu_bf16(native)
+    cfg = compose("train", ["experiment=cpu_small", f"paths.run_dir={tmp_path}", "logger=none"])
+    assert cfg.trainer.precision == "auto"
+    assert build_trainer(cfg).precision == want
+
+
+def test_presets_default_to_auto():
+    for experiment in ("cpu_small", "paper", "lane_following"):
+        assert compose("train", [f"experiment={experiment}", "paths.run_dir=x"]).trainer.precision == "auto"
+    assert compose("eval", ["paths.run_dir=x"]).evaluation.precision == "auto"
+
+
+def test_evaluation_records_the_machine_and_precision(tmp_path, shared_data_dir, tiny_ckpt, cpu_bf16):
+    from mtp.run.evaluate import evaluate
+
+    cpu_bf16(False)
+    evaluate(eval_cfg(tmp_path, shared_data_dir, f"ckpt_path={tiny_ckpt}"))
+    hw = json.loads((tmp_path / "metrics.json").read_text())["hardware"]
+    assert hw["device"] == "cpu" and hw["precision"] == "32" and hw["cpu"] == cpu_info()["model"]
+    assert hw["cpu_bf16_native"] is False
+
+
+def test_training_records_the_precision_it_ran(tmp_path, shared_data_dir, cpu_bf16):
+    from conftest import train_cfg
+    from mtp.run.train import train
+
+    cpu_bf16(False)
+    result = train(train_cfg(tmp_path, shared_data_dir, "trainer.max_steps=1", "trainer.limit_val_batches=1",
+                             "logger=none", "trainer.precision=auto"))
+    assert result["hardware"]["precision"] == "32-true" and result["hardware"]["device"] == "cpu"
