@@ -27,7 +27,7 @@ def run(script: str, *args: str) -> float:
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--scenes", type=int, default=80)
-    p.add_argument("--precision", nargs="+", default=["32", "bf16"])
+    p.add_argument("--precision", nargs="+", default=["32", "bf16"], help="auto resolves per machine (mtp.hardware)")
     p.add_argument("overrides", nargs="*", help="train.py overrides for the model, e.g. model.channels_last=true")
     a = p.parse_args()
     data = [f"data.source.num_scenes={a.scenes}"]
@@ -43,6 +43,8 @@ def main() -> None:
             m = json.loads(Path(f"{tmp}/eval-{prec}/metrics.json").read_text())
             print(f"| {prec} | {m['samples']} | {wall:.0f} | {m['samples_per_second']:.0f} | {m['metrics']['ade']:.4f} "
                   f"| {m['metrics']['fde']:.4f} |", flush=True)
+        hw = m["hardware"]
+        print(f"\nCPU {hw['cpu']} ({', '.join(hw['cpu_flags'])}; bf16 {'native' if hw['cpu_bf16_native'] else 'emulated'})")
 
 
 if __name__ == "__main__":

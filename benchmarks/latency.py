@@ -137,7 +137,9 @@ def main():
     torch.manual_seed(0)
     model = build_model(CFG)
     sync = torch.cuda.synchronize if device.type == "cuda" else (lambda: None)
-    print(f"device {device} ({torch.get_num_threads()} threads), torch {torch.__version__}\n")
+    from mtp.hardware import describe_cpu
+
+    print(f"device {device} ({torch.get_num_threads()} threads), torch {torch.__version__}, CPU {describe_cpu()}\n")
     print("| variant | batch | median ms/batch | p90 ms/batch | median ms/actor |\n|---|---:|---:|---:|---:|")
     for name, fn in variants(model, device).items():
         for b in a.batches:
