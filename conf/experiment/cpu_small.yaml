@@ -12,7 +12,8 @@ data:
   max_scenes: 60          # of any source (the synthetic world's first 60)
   loader:
     batch_size: 32
-    num_workers: 2
+    num_workers: 1        # one loader process has >10x the model's rate here (docs/BENCHMARKS.md); a second
+                          # competed with the model for the 2 cores: 45 -> 58 samples/s on the AVX-512 Xeon
 model:
   optimizer:
     lr: 1.0e-3
