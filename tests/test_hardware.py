@@ -3,6 +3,7 @@ natively, fp32 elsewhere; an explicit bf16 on a CPU without it warns once with t
 training, evaluation and the Predictor all resolve ``auto`` the same way and record what ran."""
 import json
 import logging
+import re
 
 import pytest
 
@@ -49,7 +50,7 @@ def test_explicit_bf16_without_native_support_warns_once_with_the_slowdown(cpu_b
         trainer_precision("bf16-mixed", "cpu")
         assert eval_precision("bf16", "cpu") == "bf16"
     lines = [r.getMessage() for r in caplog.records]
-    assert len(lines) == 2 and all("\n" not in x and "emulated" in x and "14x" in x for x in lines)
+    assert len(lines) == 2 and all("\n" not in x and "emulated" in x and re.search(r"[\d.]+x slower", x) for x in lines)
     assert lines[0].startswith("trainer.precision=bf16-mixed") and lines[1].startswith("evaluation.precision=bf16")
     cpu_bf16(True)
     caplog.clear()

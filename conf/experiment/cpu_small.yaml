@@ -1,7 +1,7 @@
 # @package _global_
 # Trains something meaningful on a 2-core CPU in about 10 minutes: the paper's 60 m view at
 # 128x128, MobileNet-v2 at width 0.5, channels_last, precision auto: bf16 autocast on a CPU that
-# computes bf16 natively (AVX-512 BF16 / AMX), fp32 on every other (where bf16 is emulated and 14x
+# computes bf16 natively (AVX-512 BF16 / AMX), fp32 on every other (where bf16 is emulated and up to 14x
 # slower; docs/BENCHMARKS.md), 60 scenes, 3 epochs. Deviates from the paper on purpose:
 # lr 1e-3 decayed x0.9 every 500 steps, since 2,200 steps at 1e-4 barely leave the start.
 defaults:

@@ -3,7 +3,8 @@
 bf16 is fast only where the hardware computes it: CUDA GPUs with bf16 (Ampere and newer), and CPUs
 with AVX-512 BF16 or AMX (Intel Cooper Lake, Sapphire Rapids and newer; AMD Zen 4 and newer). On
 any other CPU PyTorch emulates it, and a bf16 training run is several times *slower* than fp32
-(measured in docs/BENCHMARKS.md: 14x on an AVX2-only AMD EPYC). So ``auto`` — the default of the
+(measured in docs/BENCHMARKS.md: 14x on an AVX2-only AMD EPYC, 1.2-1.5x on an AVX-512 Xeon without BF16).
+So ``auto`` — the default of the
 training presets (``trainer.precision``), of evaluation and of :class:`mtp.run.predict.Predictor`
 (``evaluation.precision``) — means bf16 where it is native and fp32 everywhere else, and an explicit
 bf16 request where it is not native logs one warning line with the expected slowdown.
@@ -29,8 +30,9 @@ TRAINER_PRECISIONS = ("auto", "32-true", "32", "16-mixed", "16", "bf16-mixed", "
                       "16-true", "transformer-engine")
 EVAL_PRECISIONS = ("auto", "32", "bf16")
 # docs/BENCHMARKS.md ("Precision and the CPU"): bf16-mixed against 32-true, python benchmarks/train_throughput.py
-# experiment=cpu_small, on CPUs without native bf16.
-EMULATED_SLOWDOWN = "about 14x on an AVX2-only AMD EPYC"
+# experiment=cpu_small, on CPUs without native bf16 (with AVX-512 the emulation costs less than with AVX2 only).
+EMULATED_SLOWDOWN = {"avx512f": "1.2-1.5x slower, measured on an AVX-512 Xeon (Skylake) without BF16",
+                     "avx2": "about 14x slower, measured on an AVX2-only AMD EPYC"}
 
 
 @functools.lru_cache(maxsize=1)
@@ -98,9 +100,9 @@ def _warn_emulated(setting: str, value: str) -> None:
     if (setting, value) in _WARNED:
         return
     _WARNED.add((setting, value))
-    log.warning("%s=%s on a CPU without native bf16 (%s): bf16 is emulated there and is expected to run several "
-                "times slower than fp32 (%s); %s=auto picks fp32 on this CPU", setting, value, describe_cpu(),
-                EMULATED_SLOWDOWN, setting)
+    slowdown = EMULATED_SLOWDOWN["avx512f" if "avx512f" in cpu_info()["flags"] else "avx2"]
+    log.warning("%s=%s on a CPU without native bf16 (%s): bf16 is emulated there and expected to run slower than "
+                "fp32 (%s); %s=auto picks fp32 on this CPU", setting, value, describe_cpu(), slowdown, setting)
 
 
 def accelerator_type(accelerator: str) -> str:
