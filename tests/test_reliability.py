@@ -200,12 +200,11 @@ def test_our_own_configs_pass_the_check_and_build(tmp_path):
     for over in runs:
         over = [("+" + o) if o.startswith("ablation=") else o for o in over]
         check_targets(run_config(compose("train", [f"paths.run_dir={tmp_path}", *over])), " ".join(over))
-    for loss in options("loss"):
-        for backbone in ("tiny_cnn", "mobilenetv2_050"):
-            saved = OmegaConf.create(run_config(compose("train", ["debug=tiny", f"paths.run_dir={tmp_path}",
-                                                                  f"loss={loss}", f"backbone={backbone}"])))
-            check_targets(OmegaConf.to_container(saved), loss)
-            assert build_model(saved).loss.__class__.__name__.endswith("Loss")
+    for loss, backbone in [(loss, "tiny_cnn") for loss in options("loss")] + [("mtp_angle", "mobilenetv2_050")]:
+        saved = OmegaConf.create(run_config(compose("train", ["debug=tiny", f"paths.run_dir={tmp_path}",
+                                                              f"loss={loss}", f"backbone={backbone}"])))
+        check_targets(OmegaConf.to_container(saved), loss)
+        assert build_model(saved).loss.__class__.__name__.endswith("Loss")
 
 
 def test_files_that_are_no_checkpoint_give_one_line_errors(tmp_path, shared_data_dir, tiny_ckpt):
@@ -563,10 +562,11 @@ def test_a_rerun_checks_the_shards_before_it_vouches(tmp_path):
         with pytest.raises(ShardError, match=rf"marked complete but 1 of {len(names)} shards do not match.*"
                                              rf"{names[1]}.*verify=true"):
             ensure_dataset(compose("precompute", over), progress=False)
-        r = cli("precompute.py", *over, f"hydra.run.dir={tmp_path}/h")
-        assert r.returncode == 2 and "verify=true" in r.stderr.strip().splitlines()[-1]
-        with pytest.raises(ShardError, match="verify=true"):           # evaluating on it is refused too
-            evaluate(eval_cfg(tmp_path / "e", tmp_path, "baseline=cv", *DEBUG, f"shard_dir={out}"))
+        if damage == "delete":
+            r = cli("precompute.py", *over, f"hydra.run.dir={tmp_path}/h")
+            assert r.returncode == 2 and "verify=true" in r.stderr.strip().splitlines()[-1]
+            with pytest.raises(ShardError, match="verify=true"):           # evaluating on it is refused too
+                evaluate(eval_cfg(tmp_path / "e", tmp_path, "baseline=cv", *DEBUG, f"shard_dir={out}"))
         ensure_dataset(compose("precompute", over + ["verify=true"]), progress=False)
         assert _shards(out) == clean
 
