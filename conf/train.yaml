@@ -30,5 +30,7 @@ report:         # how the run shows up in a sweep report (src/report.py)
 workers: 2      # precompute processes, if the shards are missing
 overwrite: false
 ckpt_path: null # resume: path to a last.ckpt
+init_from: null # fine-tune: start from another run's weights only (fresh optimizer, schedule and step;
+                # the head re-initialised where its shape differs), e.g. trained on another source
 trusted_targets: []   # modules besides mtp whose classes a checkpoint may build at its extension points, e.g. [my_pkg.] (docs/RELIABILITY.md)
 test_after_fit: false

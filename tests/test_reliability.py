@@ -212,11 +212,15 @@ def test_files_that_are_no_checkpoint_give_one_line_errors(tmp_path, shared_data
     text.write_text("hello, I am not a checkpoint\n")
     cut = tmp_path / "cut.ckpt"
     cut.write_bytes(tiny_ckpt.read_bytes()[:5000])
-    for path in (text, cut):
-        with pytest.raises(ValueError, match="not a readable checkpoint"):
+    opcode = tmp_path / "opcode.ckpt"          # 'n' is no pickle opcode: not readable, not "unsafe"
+    opcode.write_text("not a checkpoint")
+    for path in (text, cut, opcode):
+        with pytest.raises(ValueError, match="not a readable checkpoint") as e:
             evaluate(eval_cfg(tmp_path / "e", shared_data_dir, f"ckpt_path={path}"))
-        r = cli("eval.py", f"ckpt_path={path}", f"paths.output_dir={tmp_path}")
-        assert r.returncode == 2 and "Traceback" not in r.stderr and "not a readable checkpoint" in r.stderr
+        assert not isinstance(e.value, UnsafeCheckpoint)
+        if path is not cut:                   # the script's one line (the cut file gives the same in-process)
+            r = cli("eval.py", f"ckpt_path={path}", f"paths.output_dir={tmp_path}")
+            assert r.returncode == 2 and "Traceback" not in r.stderr and "not a readable checkpoint" in r.stderr
     # as ckpt_path of a training run: refused before any data is made
     data = tmp_path / "fresh-data"
     with pytest.raises(ValueError, match="not a readable checkpoint"):

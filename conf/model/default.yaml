@@ -30,3 +30,4 @@ channels_last: false
 inputs: [raster, state]         # what the head sees (ablations: [state] or [raster]); the paper: both
 kinematic_prior: none           # cv: modes are offsets from the constant-velocity rollout (not the paper)
 compile: false                  # torch.compile the backbone for training (CUDA; the first steps compile)
+freeze_backbone_steps: 0        # fine-tuning (init_from=<ckpt>): backbone weights and BN statistics fixed for N steps

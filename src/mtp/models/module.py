@@ -70,6 +70,8 @@ class TrajectoryPredictor(L.LightningModule):
         inputs: what the head sees, ``raster`` and/or ``state`` (the paper: both). Without ``raster``
             the backbone is not run (a state-only model); without ``state`` the head gets the
             pooled raster features alone. For ablations (docs/TRAINING.md).
+        freeze_backbone_steps: fine-tuning (``init_from``): the backbone's weights and its
+            batch-norm statistics stay fixed for the first N optimizer steps, only the head learns.
         run_config: the resolved run config, saved in every checkpoint so ``eval.py`` can rebuild
             the exact model and raster setup.
     """
@@ -78,7 +80,7 @@ class TrajectoryPredictor(L.LightningModule):
                  optimizer: Callable, scheduler: Callable | None = None, metrics: MetricCollection | None = None,
                  raster_size: int = 300, state_scale=(1.0, 1.0, 1.0), channels_last: bool = False,
                  compile: bool = False, kinematic_prior: str = "none", inputs=("raster", "state"),
-                 run_config: dict | None = None):
+                 freeze_backbone_steps: int = 0, run_config: dict | None = None):
         super().__init__()
         self.save_hyperparameters(ignore=["backbone", "head", "loss", "optimizer", "scheduler", "metrics",
                                           "run_config"])
@@ -109,6 +111,9 @@ class TrajectoryPredictor(L.LightningModule):
         self.kinematic_prior = kinematic_prior
         steps = torch.arange(1, self.head.horizon + 1, dtype=torch.float32) * getattr(self.head, "dt", 0.1)
         self.register_buffer("prior_time", steps, persistent=False)   # (H,) seconds after t
+        if int(freeze_backbone_steps) < 0:
+            raise ValueError(f"model.freeze_backbone_steps must be >= 0, got {freeze_backbone_steps}")
+        self.freeze_backbone_steps = int(freeze_backbone_steps)
 
     def setup(self, stage: str) -> None:
         # torch.compile for training only (model.compile=true): in place, so the checkpoint's keys stay
@@ -138,6 +143,16 @@ class TrajectoryPredictor(L.LightningModule):
         pred = self(batch["raster"], batch["state"])
         out = self.loss(pred, batch["future"], batch["future_valid"])
         return pred, out
+
+    def on_train_batch_start(self, batch, batch_idx):
+        # Lightning puts the module in train mode at every epoch (and after validation): the frozen
+        # backbone is put back in eval mode here, so its batch-norm statistics stay fixed too.
+        frozen = self.trainer.global_step < self.freeze_backbone_steps
+        if frozen:
+            self.backbone.eval()
+        if getattr(self, "_backbone_frozen", False) != frozen:
+            self.backbone.requires_grad_(not frozen)
+            self._backbone_frozen = frozen
 
     def training_step(self, batch, batch_idx):
         _, out = self._step(batch)

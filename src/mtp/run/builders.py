@@ -2,7 +2,8 @@
 
 - :func:`build_model` (``instantiate(cfg.model)``, with the run config attached) and :func:`load_model`
   (checkpoint -> model and its run config, read as data and allow-listed by
-  :mod:`mtp.run.checkpoints`): the only two ways a model is made.
+  :mod:`mtp.run.checkpoints`): the only two ways a model is made; :func:`init_weights` puts another
+  run's weights into a new one (fine-tuning, ``init_from``).
 - :func:`dataset_spec`, :func:`shard_dir`, :func:`ensure_dataset`, :func:`build_datamodule`: the data.
 - :func:`build_trainer`: Lightning's Trainer with the configured loggers and callbacks.
 - :func:`build_baseline`, :func:`build_fallback`: predictors that need no training.
@@ -12,6 +13,7 @@ Configs come in as composed by Hydra (``DictConfig``); nothing here reads Hydra'
 """
 from __future__ import annotations
 
+import logging
 from pathlib import Path
 
 import lightning as L
@@ -27,9 +29,11 @@ from mtp.data.lanes import LaneConfig
 from mtp.data.precompute import DatasetSpec, ensure, parse_slice
 from mtp.data.validate import ValidatedSource, ValidationConfig
 from mtp.hardware import trainer_precision
+
+log = logging.getLogger(__name__)
 from mtp.models.baselines import BASELINES, create_baseline
 from mtp.models.lane_following import LaneFollowingModel
-from mtp.run.checkpoints import CheckpointMismatch, check_targets, load_checkpoint
+from mtp.run.checkpoints import CheckpointMismatch, check_targets, config_differences, load_checkpoint, read_checkpoint
 
 
 def instantiate(node, **kwargs):
@@ -87,6 +91,50 @@ def model_from_checkpoint(ckpt: dict, saved: DictConfig) -> torch.nn.Module:
     model = build_model(build, plain(saved))
     model.load_state_dict(ckpt["state_dict"])
     return model.eval()
+
+
+# What a checkpoint to fine-tune from must share with the new run (the weights' shapes and meaning).
+INIT_KEYS = ("raster", "backbone", "model.inputs", "horizon")   # backbone: model.backbone's resolved copy
+INIT_IGNORE = ("backbone.pretrained",)
+
+
+def init_weights(model: torch.nn.Module, path, cfg: DictConfig) -> dict:
+    """Fine-tuning (``init_from``): load the weights of checkpoint ``path`` — only its weights, read
+    as data; its optimizer, schedule and step are not used and nothing of its config is built —
+    into ``model``, the new run's fresh module. The raster, the backbone, the model's inputs and the
+    horizon must agree (else :class:`CheckpointMismatch` names each difference). The backbone is
+    always loaded; the head where every tensor's shape agrees, else it stays freshly initialised
+    (e.g. another ``modes``, or a loss with covariances), and the returned record says so."""
+    path = Path(path)
+    ckpt = read_checkpoint(path)
+    diff = config_differences(ckpt["mtp_config"], run_config(cfg), keys=INIT_KEYS, ignore=INIT_IGNORE)
+    if diff:
+        raise CheckpointMismatch(f"init_from: {path} was trained with another raster, backbone, inputs or horizon: "
+                                 f"{'; '.join(diff)} (its weights cannot start this run)")
+    state, own = ckpt["state_dict"], model.state_dict()
+    parts = {p: {k: v for k, v in state.items() if k.startswith(p + ".")} for p in ("backbone", "head")}
+    wanted = {p: {k for k in own if k.startswith(p + ".")} for p in ("backbone", "head")}
+
+    def mismatch(p):
+        missing = sorted(wanted[p] - set(parts[p]))
+        shapes = [f"{k} {tuple(parts[p][k].shape)} -> {tuple(own[k].shape)}" for k in sorted(wanted[p] & set(parts[p]))
+                  if parts[p][k].shape != own[k].shape]
+        return (missing and [f"missing {', '.join(missing[:3])}"]) or shapes
+
+    if mismatch("backbone"):
+        raise CheckpointMismatch(f"init_from: {path}: the backbone's weights do not fit: {'; '.join(mismatch('backbone')[:3])}")
+    head = mismatch("head")
+    model.load_state_dict({**parts["backbone"], **({} if head else parts["head"])}, strict=False)
+    saved = ckpt["mtp_config"]
+    record = {"checkpoint": str(path.resolve()), "global_step": int(ckpt.get("global_step", 0)),
+              "label": saved.get("label"), "data": (saved.get("data") or {}).get("name"),
+              "loaded": ["backbone"] + ([] if head else ["head"])}
+    if head:
+        record["head"] = (f"re-initialised: modes {saved.get('modes')} -> {cfg.modes}" if saved.get("modes") != cfg.modes
+                          else "re-initialised: " + "; ".join(head[:3]))
+    log.info("init_from %s (%s, step %d): loaded %s%s", path, record["label"], record["global_step"],
+             " and ".join(record["loaded"]), f"; head {record['head']}" if head else "")
+    return record
 
 
 def build_baseline(node: DictConfig) -> torch.nn.Module:

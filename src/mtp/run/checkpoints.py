@@ -242,9 +242,19 @@ def check_targets(config, source: str, trusted=()) -> None:
     walk(config, "")
 
 
+# What torch's weights-only unpickler says when a pickle asks for code (a global, a call, an object):
+# refused as unsafe. Anything else it raises ("Unsupported operand 110": not a pickle at all) is a file
+# that is not a readable checkpoint.
+UNSAFE_MARKS = ("GLOBAL", "Can only create new object", "Can only build", "unsupported persistent id")
+
+
+def _unsafe(e: BaseException) -> bool:
+    return any(m in str(e) for m in UNSAFE_MARKS)
+
+
 def _first_line(e: BaseException) -> str:
     for line in str(e).splitlines():
-        if "GLOBAL" in line or "Unsupported" in line:
+        if any(m in line for m in UNSAFE_MARKS):
             return line.strip()
     text = str(e).strip().splitlines()
     return (text[0][:160] if text else type(e).__name__).rstrip(".")
@@ -258,7 +268,7 @@ def read_checkpoint(path) -> dict:
     try:
         ckpt = torch.load(path, map_location="cpu", weights_only=True)
     except Exception as e:  # torch raises UnpicklingError, RuntimeError, EOFError, KeyError, … for bad files
-        if "GLOBAL" in str(e) or "Unsupported" in str(e):
+        if _unsafe(e):
             raise UnsafeCheckpoint(f"{path}: refused: the file holds pickled objects beyond tensors and plain data, "
                                    f"which could run code when loaded ({_first_line(e)}); nothing was run. "
                                    f"(Checkpoints written before 2026-12-15 hold OmegaConf objects: retrain.)") from None
@@ -279,11 +289,11 @@ def load_checkpoint(path, trusted=()) -> tuple[dict, DictConfig]:
 # What decides a model and its inputs: a run may only resume from a checkpoint that agrees on these.
 RESUME_KEYS = ("modes", "horizon", "model", "loss", "backbone", "raster", "data")
 RESUME_IGNORE = ("data.loader", "data.store.dir", "model.optimizer", "model.scheduler", "model.metrics",
-                 "model.channels_last", "model.compile")
+                 "model.channels_last", "model.compile", "model.freeze_backbone_steps")
 
 
 # Settings added after checkpoints were first written: a saved config without one had its default.
-ADDED_DEFAULTS = {"model.kinematic_prior": "none", "model.inputs": ["raster", "state"]}
+ADDED_DEFAULTS = {"model.kinematic_prior": "none", "model.inputs": ["raster", "state"], "model.freeze_backbone_steps": 0}
 
 
 def config_differences(saved: dict, current: dict, keys=RESUME_KEYS, ignore=RESUME_IGNORE) -> list[str]:
@@ -302,6 +312,11 @@ def config_differences(saved: dict, current: dict, keys=RESUME_KEYS, ignore=RESU
         elif a != b:
             out.append(f"{path}: {a!r} -> {b!r}")
 
-    for k in keys:
-        walk(saved.get(k), current.get(k), k)
+    def get(d, dotted):
+        for part in dotted.split("."):
+            d = d.get(part) if isinstance(d, dict) else None
+        return d
+
+    for k in keys:          # a key may be dotted (model.inputs)
+        walk(get(saved, k), get(current, k), k)
     return out

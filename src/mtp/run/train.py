@@ -14,7 +14,7 @@ from omegaconf import DictConfig
 from mtp.data.store import atomic_write_json, atomic_write_text, read_manifest
 from mtp.hardware import accelerator_type, hardware_record, trainer_precision
 from mtp.run.builders import (build_baseline, build_datamodule, build_metrics, build_model, build_trainer, dataset_spec,
-                              ensure_dataset, instantiate, run_config)
+                              ensure_dataset, init_weights, instantiate, run_config)
 from mtp.run.checkpoints import CheckpointMismatch, config_differences, read_checkpoint
 from mtp.run.distributed import ProcessGroupScope, check_trainer, is_launch_leader
 from mtp.run.evaluate import evaluate_baseline, evaluate_checkpoint
@@ -116,6 +116,13 @@ def train(cfg: DictConfig) -> dict:
     # The model before the data: a config error surfaces before minutes of precompute. Precompute
     # draws nothing from the seeded generators, so the weights are the same either way.
     model = build_model(cfg, run_config(cfg)) if cfg.get("baseline") is None else None
+    init = None
+    if cfg.get("init_from") and model is not None:
+        if resume is None:
+            init = init_weights(model, cfg.init_from, cfg)     # refused here, before any precompute
+        else:
+            log.info("resuming from %s: init_from=%s is not applied again (the checkpoint holds the weights)",
+                     resume[0], cfg.init_from)
     shards = ensure_dataset(cfg)
     summary = run_dir / "train_metrics.json"
     if cfg.get("baseline") is not None:
@@ -129,6 +136,8 @@ def train(cfg: DictConfig) -> dict:
         if cfg.get("test_after_fit"):
             ckpt = result["best_checkpoint"] or result["last_checkpoint"]
             result["test"] = evaluate_checkpoint(ckpt, cfg, run_dir)["metrics"]
+    if init is not None:
+        result["init_from"] = init
     result.update(config=run_config(cfg), complete=True)
     atomic_write_json(summary, result)
     return result
