@@ -1,4 +1,4 @@
-"""Render every sample once into shards: python src/precompute.py [data=av2 data.root=<dir>] [raster=cpu]
+"""Render every sample once into shards: python src/precompute.py [data=av2 data.root=<dir> | data=mix] [raster=cpu]
 [verify=true: check every shard and repair what is bad] [overwrite=true: rebuild]
 [slice=i/n: task i of n of an array renders its slice; the same command without it writes the manifest]"""
 from omegaconf import DictConfig
@@ -11,13 +11,18 @@ def main(cfg: DictConfig) -> None:
     from mtp.data.store import read_manifest
     from mtp.run.builders import ensure_dataset
 
-    out = ensure_dataset(cfg)
-    m = read_manifest(out)
-    if cfg.get("slice") and not (m or {}).get("complete"):
-        print(f"slice {cfg.slice} of {out} done; when every task has finished, run the same command without "
-              f"slice= to check the shards and write the manifest")
-        return
-    print(f"dataset: {out}")
+    shards = ensure_dataset(cfg)
+    for name, out in (shards.items() if isinstance(shards, dict) else [(None, shards)]):   # a mix: every source
+        m = read_manifest(out)
+        if cfg.get("slice") and not (m or {}).get("complete"):
+            print(f"slice {cfg.slice} of {out} done; when every task has finished, run the same command without "
+                  f"slice= to check the shards and write the manifest")
+            continue
+        print(f"dataset: {out}" + (f" (data.sources.{name})" if name else ""))
+        _summary(m)
+
+
+def _summary(m: dict) -> None:
     for split, c in m["splits"].items():
         print(f"  {split:5s} {c['samples']:7d} samples from {c['scenes']:4d} scenes  maneuvers {c['maneuvers']}")
     if m["bytes_per_sample"]:
@@ -31,7 +36,6 @@ def main(cfg: DictConfig) -> None:
     if "verified" in m:
         v = m["verified"]
         print(f"  verified {v['shards']} shards: {len(v['re_rendered'])} re-rendered {' '.join(v['re_rendered'])}")
-
 
 if __name__ == "__main__":
     main()

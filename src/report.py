@@ -1,6 +1,7 @@
 """Tables I and II (Markdown + LaTeX, the paper's numbers beside ours) and the paper's figures from a
 sweep folder: python src/report.py outputs/sweeps/table1_cpu [--out docs/results] [--no-figures]
-[--into docs/RESULTS.md]"""
+[--into docs/RESULTS.md]; the cross-dataset matrix (matrix.md, matrix.png) of a sweep of mixes:
+python src/report.py outputs/sweeps/cross_dataset --matrix"""
 import argparse
 import logging
 
@@ -19,9 +20,16 @@ def main() -> None:
     p.add_argument("--into", help="a Markdown file (e.g. docs/RESULTS.md) whose <!-- report:NAME --> ... "
                                   "<!-- /report:NAME --> blocks (NAME: summary, table1, table2, findings) get the "
                                   "report's text, unedited")
+    p.add_argument("--matrix", action="store_true", help="the cross-dataset matrix of a sweep of data=mix runs "
+                                                            "(sweeps/cross_dataset.yaml): matrix.md and matrix.png")
     a = p.parse_args()
     logging.basicConfig(level=logging.INFO, format="%(levelname)s %(message)s")
-    path = write_report(a.sweep_dir, a.out, figures=not a.no_figures, into=a.into)
+    if a.matrix:
+        from mtp.reporting.matrix import write_matrix
+
+        path = write_matrix(a.sweep_dir, a.out, figure=not a.no_figures)
+    else:
+        path = write_report(a.sweep_dir, a.out, figures=not a.no_figures, into=a.into)
     print(path.read_text())
     print(f"\nwritten: {path}")
 

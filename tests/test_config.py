@@ -14,17 +14,19 @@ GROUPS = sorted(str(p.parent.relative_to(CONF)) for p in CONF.glob("**/*.yaml") 
 
 
 CASES = [(g, o) for g in sorted(set(GROUPS)) for o in options(g)]
-ADDED = {"ablation"}   # conf/ablation: one change each, appended to any run (+ablation=<name>)
+ADDED = {"ablation", "train_on"}   # appended to a run (+ablation=<name>; +train_on=<row> of a mix)
 
 
 def build_all(cfg, tmp_path):
     """Every object a run of ``cfg`` builds, as train.py would (no fitting, nothing precomputed)."""
-    from mtp.run.builders import build_baseline, build_metrics, build_model, build_trainer, dataset_spec, instantiate
+    from mtp.run.builders import (build_baseline, build_metrics, build_model, build_trainer, dataset_spec, instantiate,
+                                  source_runs)
 
-    spec = dataset_spec(cfg)
-    assert spec.hash() and spec.raster.context().size == cfg.raster.size
-    source = instantiate(cfg.data.source)
-    assert source.scene_ids()
+    for run in source_runs(cfg).values():     # a mix (data=mix): each of its sources
+        spec = dataset_spec(run)
+        assert spec.hash() and spec.raster.context().size == cfg.raster.size
+        source = instantiate(run.data.source)
+        assert source.scene_ids()
     metrics = build_metrics(cfg.metrics, cfg)
     assert "trajectory" in metrics
     if cfg.get("baseline") is not None:
@@ -55,10 +57,13 @@ def test_every_option_of_every_group_composes_and_builds(group, option, tmp_path
              "scenarionet": sample_data("nuscenes-scenarionet")}
     if group == "data" and option in roots:
         over.append(f"data.root={roots[option]}")
+    if group == "data" and option.startswith("mix") or group == "train_on":   # the real sources' sample files
+        over += [f"paths.sample_data={sample_data('av2-forecasting').parent}"] + (
+            ["data=mix_all"] if group == "train_on" else [])
     if group == "trainer" and option == "ddp":
         over.append("trainer.devices=2")
     cfg = compose("train", over)
-    if added:                                     # an ablation names its change in the row label
+    if group == "ablation":                       # an ablation names its change in the row label
         assert cfg.label.startswith(f"M={cfg.modes}, ")
     # Options that need an optional package are refused with a clear error where it is missing.
     optional = {("logger", "tensorboard"): ("tensorboard", ModuleNotFoundError, "tensorboard"),

@@ -28,7 +28,7 @@ def values(key: str, spec) -> list[str]:
 
     override = OverridesParser.create().parse_overrides([f"{key}={spec}"])[0]
     if isinstance(override.value(), Glob):
-        return override.value().filter(options(key))
+        return override.value().filter(options(key.lstrip("+")))   # +group: an appended group
     if override.is_sweep_override():
         return list(override.sweep_string_iterator())
     return [override.get_value_element_as_str()]

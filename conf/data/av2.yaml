@@ -7,7 +7,7 @@ name: av2
 root: ???
 source:
   _target_: mtp.data.sources.av2.AV2Source
-  root: ${data.root}
+  root: ${..root}   # relative: the same config works as data and as data.sources.<name>
 split:
   official: true          # train/ val/ test/ folders keep their split; others are split 3:1:1
 store:

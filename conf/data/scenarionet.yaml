@@ -10,7 +10,7 @@ name: scenarionet
 root: ???
 source:
   _target_: mtp.data.sources.scenarionet.ScenarioNetSource
-  root: ${data.root}
+  root: ${..root}   # relative: the same config works as data and as data.sources.<name>
 split:
   official: false         # ScenarioNet files carry no split: 3:1:1 by the hash of the scene id
 store:

@@ -10,7 +10,7 @@ name: waymo
 root: ???
 source:
   _target_: mtp.data.sources.waymo.WaymoSource
-  root: ${data.root}
+  root: ${..root}   # relative: the same config works as data and as data.sources.<name>
 samples:
   actors: all             # all | scored (tracks_to_predict); WOMD has no single focal track
 split:

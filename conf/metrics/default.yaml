@@ -18,3 +18,7 @@ metrics:
     _target_: mtp.metrics.ManeuverCalibration
     bins: 10
     turn_threshold_deg: ${data.samples.turn_threshold_deg}
+  difficulty:                   # errors by how badly constant velocity does (UniTraj's Kalman difficulty)
+    _target_: mtp.metrics.DifficultySlices
+    edges: [2.0, 5.0, 10.0]     # metres of the CV rollout's final displacement error: <2, 2-5, 5-10, >=10
+    min_prob: ${..trajectory.min_prob}

@@ -316,3 +316,193 @@ class MTPDataModule(L.LightningDataModule):
 
     def test_dataloader(self):
         return self.loader("test")
+
+
+# --- several sources at once (data=mix) -----------------------------------------------------------
+
+class MixedDataset(Dataset):
+    """Several sources' :class:`ShardDataset` of one split as one: sample ``i`` of source ``s`` is
+    ``offsets[s] + i``. A batch gains ``source`` (int64 (B,), the index into ``names``)."""
+
+    def __init__(self, parts: dict[str, ShardDataset]):
+        self.names = list(parts)
+        self.parts = [parts[n] for n in self.names]
+        self.offsets = np.concatenate([[0], np.cumsum([len(p) for p in self.parts])]).astype(np.int64)
+        self.sizes = np.concatenate([p.sizes for p in self.parts] + [np.zeros(0, np.int64)])
+
+    def __len__(self) -> int:
+        return int(self.offsets[-1])
+
+    def source_of(self, index) -> np.ndarray:
+        return np.searchsorted(self.offsets, np.asarray(index, np.int64), side="right") - 1
+
+    def __getitems__(self, indices) -> dict:
+        index = np.asarray(indices, np.int64)
+        if len(index) and (index.min() < 0 or index.max() >= len(self)):
+            raise IndexError(f"sample index out of range [0, {len(self)})")
+        src = self.source_of(index)
+        groups = [(int(s), np.flatnonzero(src == s)) for s in np.unique(src)]
+        parts = [(s, pos, self.parts[s].__getitems__((index[pos] - self.offsets[s]).tolist())) for s, pos in groups]
+        if not parts:
+            return {"raster": torch.zeros(0, dtype=torch.uint8), "index": torch.from_numpy(index),
+                    "source": torch.zeros(0, dtype=torch.int64)}
+        keys = set(parts[0][2])
+        for s, _, b in parts[1:]:
+            if set(b) != keys:
+                raise ShardError(f"data.sources: the shards of '{self.names[s]}' hold fields {sorted(b)}, those of "
+                                 f"'{self.names[parts[0][0]]}' {sorted(keys)}; precompute every source with the "
+                                 f"same samples and raster settings")
+        back = np.argsort(np.concatenate([pos for _, pos, _ in parts]), kind="stable")
+        batch = {}
+        for key in keys:
+            vals = [b[key] for _, _, b in parts]
+            if isinstance(vals[0], list):
+                flat = [x for v in vals for x in v]
+                batch[key] = [flat[i] for i in back]
+            else:
+                batch[key] = torch.cat(vals)[torch.from_numpy(back)]
+        batch["index"] = torch.from_numpy(index)
+        batch["source"] = torch.from_numpy(src.astype(np.int64))
+        return batch
+
+    def __getitem__(self, i: int) -> dict:
+        b = self.__getitems__([i])
+        return {k: v[0] for k, v in b.items()}
+
+
+def mix_counts(weights: np.ndarray, n: int) -> np.ndarray:
+    """Samples per source out of ``n`` for shares ``weights`` (largest remainder: exact, summing to n)."""
+    share = weights / weights.sum() * n
+    counts = np.floor(share).astype(np.int64)
+    counts[np.argsort(-(share - counts), kind="stable")[:n - counts.sum()]] += 1
+    return counts
+
+
+class MixSampler(Sampler):
+    """The training order of a mix: per rank ``epoch_samples // world_size`` samples, of which
+    source ``s`` gives its share ``weights[s]`` exactly (largest remainder), their positions
+    shuffled. Each source draws from its own :class:`ShardBlockSampler` stream (shuffled shards,
+    ``mix_shards`` windows, this rank's part), starting a new pass of it when one is used up (a
+    source with a larger share than its size repeats samples, a pass in a new order). Deterministic
+    in (seed, epoch, rank), so resuming mid-epoch skips exactly the trained samples."""
+
+    def __init__(self, sizes: list[np.ndarray], weights, offsets: np.ndarray, epoch_samples: int, seed: int = 0,
+                 rank: int = 0, world_size: int = 1, mix_shards: int = 1, names=None):
+        self.weights = np.asarray(weights, float)
+        if self.weights.shape != (len(sizes),) or (self.weights < 0).any() or self.weights.sum() <= 0:
+            raise ValueError(f"data.sources weights must be >= 0 and not all 0, got {list(weights)}")
+        names = list(names or range(len(sizes)))
+        self.streams = [ShardBlockSampler(np.asarray(s, np.int64), shuffle=True, seed=seed * 1000 + k, rank=rank,
+                                          world_size=world_size, drop_last=True, mix_shards=mix_shards)
+                        if self.weights[k] > 0 else None for k, s in enumerate(sizes)]
+        for k, st in enumerate(self.streams):
+            if st is not None and len(st) == 0:
+                raise ValueError(f"data.sources.{names[k]}: {int(np.sum(sizes[k]))} train samples cannot be shared "
+                                 f"by {world_size} ranks; give it weight 0 or more scenes")
+        self.offsets, self.seed, self.rank = np.asarray(offsets, np.int64), seed, rank
+        self.n = int(epoch_samples) // world_size
+        self.epoch = 0
+        self._resume: tuple[int, int] | None = None
+
+    def set_epoch(self, epoch: int) -> None:
+        self.epoch = epoch
+
+    def resume_at(self, epoch: int, samples: int) -> None:
+        self._resume = (int(epoch), int(samples))
+
+    def _order(self) -> np.ndarray:
+        counts = mix_counts(self.weights, self.n)
+        rng = np.random.default_rng([self.seed, self.epoch, self.rank, 7])
+        labels = rng.permutation(np.repeat(np.arange(len(counts)), counts))
+        out = np.zeros(self.n, np.int64)
+        for k, stream in enumerate(self.streams):
+            if stream is None or counts[k] == 0:
+                continue
+            rows, cycle = [], 0
+            while sum(len(r) for r in rows) < counts[k]:   # passes of this source, each in a new order
+                stream.set_epoch(self.epoch * 100_003 + cycle)
+                rows.append(stream._part())
+                cycle += 1
+            out[labels == k] = self.offsets[k] + np.concatenate(rows)[:counts[k]]
+        return out
+
+    def __iter__(self):
+        order = self._order()
+        if self._resume is not None and self._resume[0] == self.epoch:
+            order = order[self._resume[1]:]
+            self._resume = None
+        return iter(order.tolist())
+
+    def __len__(self) -> int:
+        return self.n
+
+
+class MixDataModule(MTPDataModule):
+    """Several precomputed datasets at once (``data=mix``): ``shard_dirs`` maps a source name to its
+    shard folder. Training draws from every source with a positive weight in its share
+    (:class:`MixSampler`; ``weights`` null: proportional to the train splits' sizes); evaluation
+    loaders walk the sources one after another, every sample once. Batches carry ``source``.
+    ``trained``: the names with a positive weight (validation pools only these)."""
+
+    def __init__(self, shard_dirs: dict, weights: dict | None = None, epoch_samples: int | None = None, **kwargs):
+        if not shard_dirs:
+            raise ValueError("data.sources: a mix needs at least one source")
+        super().__init__(next(iter(shard_dirs.values())), **kwargs)
+        self.shard_dirs = {str(k): Path(v) for k, v in shard_dirs.items()}
+        self.source_names = list(self.shard_dirs)
+        self.parts = {n: MTPDataModule(str(d), **kwargs) for n, d in self.shard_dirs.items()}
+        weights = dict(weights or {})
+        unknown = sorted(set(weights) - set(self.source_names))
+        if unknown:
+            raise ValueError(f"data.sources: weights for {unknown}, which are not sources of the mix {self.source_names}")
+        self.weights = {n: weights.get(n) for n in self.source_names}
+        for n, w in self.weights.items():
+            if w is not None and (not isinstance(w, (int, float)) or w < 0):
+                raise ValueError(f"data.sources.{n}.weight must be a number >= 0 or null, got {w}")
+        self.epoch_samples = epoch_samples
+        self.shard_dir = Path(", ".join(str(d) for d in self.shard_dirs.values()))   # for messages
+
+    @property
+    def trained(self) -> list[str]:
+        return [n for n, w in self.weights.items() if w is None or w > 0]
+
+    def _read_manifest(self) -> dict:
+        return {n: dm._read_manifest() for n, dm in self.parts.items()}
+
+    def setup(self, stage: str | None = None) -> None:
+        for dm in self.parts.values():
+            dm.setup(stage)
+        self.manifest = {n: dm.manifest for n, dm in self.parts.items()}
+        for split in ("train", "val", "test", "all"):
+            self.datasets[split] = MixedDataset({n: dm.datasets[split] for n, dm in self.parts.items()})
+
+    def train_weights(self) -> np.ndarray:
+        """Each source's share of the training samples (null weights: its train split's size)."""
+        sizes = np.array([len(self.parts[n].datasets["train"]) for n in self.source_names], float)
+        given = [self.weights[n] for n in self.source_names]
+        if all(w is None for w in given):
+            return sizes / max(sizes.sum(), 1)
+        if any(w is None for w in given):
+            raise ValueError(f"data.sources: give every source a weight or none ({dict(zip(self.source_names, given))})")
+        w = np.array(given, float)
+        return w / w.sum() if w.sum() > 0 else w
+
+    def loader(self, split: str, training: bool | None = None) -> DataLoader:
+        if split not in self.datasets:
+            self.setup()
+        train = split == "train" if training is None else training
+        if not train:
+            return super().loader(split, training=False)
+        ds = self.datasets[split]
+        rank, world = self._rank_world()
+        weights = self.train_weights()
+        used = [len(p) for p, w in zip(ds.parts, weights) if w > 0]
+        n = int(self.epoch_samples or sum(used))
+        n = max(n, self.batch_size * world)          # at least one batch per rank
+        sampler = MixSampler([p.sizes for p in ds.parts], weights, ds.offsets, n, seed=self.seed, rank=rank,
+                             world_size=world, mix_shards=self.mix_shards, names=self.source_names)
+        kwargs = dict(batch_size=self.batch_size, sampler=sampler, num_workers=self.num_workers, collate_fn=collate,
+                      pin_memory=self.pin_memory, persistent_workers=self.persistent_workers, drop_last=True)
+        if self.num_workers > 0 and self.prefetch_factor:
+            kwargs["prefetch_factor"] = self.prefetch_factor
+        return ResumableLoader(ds, progress=self._trained_batches, **kwargs)

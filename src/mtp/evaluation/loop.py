@@ -24,7 +24,7 @@ from tqdm import tqdm
 from mtp import metrics as M
 from mtp.data.store import atomic_write_json, atomic_write_text
 from mtp.evaluation.plots import plot_calibration
-from mtp.evaluation.tables import table1, table2
+from mtp.evaluation.tables import difficulty_table, table1, table2
 from mtp.hardware import eval_precision, hardware_record
 
 log = logging.getLogger(__name__)
@@ -89,10 +89,13 @@ def evaluate_model(model: torch.nn.Module, datamodule, metrics: MetricCollection
     """Evaluate ``model`` on ``split`` of a set-up ``datamodule`` and write ``metrics.json``,
     ``tables.md`` and ``calibration.png`` into ``out_dir``; returns what ``metrics.json`` holds.
 
+    ``datamodule`` may also be ``{source: datamodule}`` (a mix, :func:`evaluate_sources`).
     ``settings``: ``accelerator``, ``precision``, ``channels_last``, ``progress`` (see
     :func:`run_inference`). ``info``: what is evaluated — at least ``label`` (the row name) and
     ``modes`` — stored as ``metrics.json["model"]`` with anything else the caller adds (``config``,
     ``checkpoint``, …) at the top level."""
+    if isinstance(datamodule, dict):
+        return evaluate_sources(model, datamodule, metrics, settings, out_dir, split, info)
     info = dict(info or {})
     extra = {k: info.pop(k) for k in ("config", "checkpoint") if k in info}
     ds = datamodule.datasets[split]
@@ -103,19 +106,70 @@ def evaluate_model(model: torch.nn.Module, datamodule, metrics: MetricCollection
     start = time.perf_counter()
     seen = run_inference(model, datamodule.loader(split, training=False), metrics, device, precision,
                          bool(settings.get("channels_last", True)), bool(settings.get("progress", True)))
-    seconds = time.perf_counter() - start
-    results = M.compute(metrics)
-    manifest = datamodule.manifest
-    out = {"metrics": M.summary(metrics, results), "results": results, "model": info, "split": split,
-           "samples": seen, "shard_dir": str(datamodule.shard_dir),
-           "dataset": {"name": manifest["config"]["name"], "config_hash": manifest["config_hash"],
-                       "source": manifest["config"]["source"], "split_samples": len(ds)},
-           "seconds": round(seconds, 2), "samples_per_second": round(seen / max(seconds, 1e-9), 1),
-           "hardware": hardware_record(device.type, precision), **extra}
+    out = _record(metrics, seen, time.perf_counter() - start, datamodule, split, info, device, precision, extra)
     if hasattr(model, "evaluation_notes"):
         out.update(model.evaluation_notes())
     write_outputs(Path(out_dir), out)
     log.info("%s %s: %s", info.get("label"), split, out["metrics"])
+    return out
+
+
+def _record(metrics, seen: int, seconds: float, datamodule, split: str, info: dict, device, precision, extra) -> dict:
+    """What ``metrics.json`` holds for one evaluated dataset."""
+    results = M.compute(metrics)
+    manifest = datamodule.manifest
+    return {"metrics": M.summary(metrics, results), "results": results, "model": info, "split": split,
+            "samples": seen, "shard_dir": str(datamodule.shard_dir),
+            "dataset": {"name": manifest["config"]["name"], "config_hash": manifest["config_hash"],
+                        "source": manifest["config"]["source"], "split_samples": len(datamodule.datasets[split])},
+            "seconds": round(seconds, 2), "samples_per_second": round(seen / max(seconds, 1e-9), 1),
+            "hardware": hardware_record(device.type, precision), **extra}
+
+
+def evaluate_sources(model: torch.nn.Module, datamodules: dict, metrics: MetricCollection, settings: dict,
+                     out_dir: Path, split: str = "test", info: dict | None = None) -> dict:
+    """A mix: every source's ``split`` evaluated on its own — each with its own loader, so its
+    numbers equal a single-source evaluation of the same shards exactly — into
+    ``out_dir/sources/<name>/`` (``metrics.json``, ``tables.md``, ``calibration.png``), and the pool
+    of all into ``out_dir`` (its ``sources`` entry: each source's headline metrics, samples and
+    shard folder). A source whose split is empty is noted, not an error; all empty is one."""
+    info = dict(info or {})
+    extra = {k: info.pop(k) for k in ("config", "checkpoint") if k in info}
+    device = device_for(str(settings.get("accelerator", "auto")))
+    precision = eval_precision(str(settings.get("precision", "auto")), device)
+    own = {name: metrics.clone() for name in datamodules}
+    metrics.to(device)
+    sources, seen, start = {}, 0, time.perf_counter()
+    for name, dm in datamodules.items():
+        if len(dm.datasets[split]) == 0:
+            sources[name] = {"samples": 0, "shard_dir": str(dm.shard_dir), "note": f"no samples in its {split} split"}
+            log.info("%s: no samples in its %s split (%s)", name, split, dm.shard_dir)
+            continue
+        mine, n, t0 = own[name].to(device), 0, time.perf_counter()
+        for batch, pred in forward_batches(model, dm.loader(split, training=False), device, precision,
+                                           bool(settings.get("channels_last", True)),
+                                           bool(settings.get("progress", True)), desc=f"evaluate {name}"):
+            inputs = M.inputs(pred, batch)
+            mine.update(**inputs)
+            metrics.update(**inputs)
+            n += len(batch["state"])
+        res = _record(mine, n, time.perf_counter() - t0, dm, split, {**info, "source": name}, device, precision, extra)
+        write_outputs(Path(out_dir) / "sources" / name, res)
+        sources[name] = {"samples": n, "metrics": res["metrics"], "shard_dir": res["shard_dir"], "dataset": res["dataset"]}
+        seen += n
+        log.info("%s %s %s: %s", info.get("label"), name, split, res["metrics"])
+    if not seen:
+        raise ValueError(f"the {split} splits of every source ({', '.join(datamodules)}) have no samples")
+    results = M.compute(metrics)
+    seconds = time.perf_counter() - start
+    out = {"metrics": M.summary(metrics, results), "results": results, "model": info, "split": split,
+           "samples": seen, "shard_dir": {n: s["shard_dir"] for n, s in sources.items()},
+           "dataset": {"name": "+".join(datamodules), "sources": list(datamodules),
+                       "split_samples": sum(len(dm.datasets[split]) for dm in datamodules.values())},
+           "sources": sources, "seconds": round(seconds, 2), "samples_per_second": round(seen / max(seconds, 1e-9), 1),
+           "hardware": hardware_record(device.type, precision), **extra}
+    write_outputs(Path(out_dir), out)
+    log.info("%s %s (all sources): %s", info.get("label"), split, out["metrics"])
     return out
 
 
@@ -124,7 +178,18 @@ def write_outputs(run_dir: Path, out: dict) -> None:
     run_dir.mkdir(parents=True, exist_ok=True)
     atomic_write_json(run_dir / "metrics.json", out)
     label = out["model"]["label"]
+    difficulty = difficulty_table([(label, out)])
+    sources = "".join(f"- {name}: {s['samples']} samples, @1s {_num(s['metrics'].get('at_1s'))}, @6s "
+                      f"{_num(s['metrics'].get('at_6s'))} (sources/{name}/tables.md)\n" if s.get("samples") else
+                      f"- {name}: {s['note']}\n" for name, s in (out.get("sources") or {}).items())
     atomic_write_text(run_dir / "tables.md", f"# {label} — {out['dataset']['name']} {out['split']} "
-                      f"({out['samples']} samples)\n\n## Table I\n\n{table1([(label, out)])}\n\n"
-                      f"## Table II (displacement @6s per maneuver)\n\n{table2([(label, out)])}\n")
+                      f"({out['samples']} samples)\n\n" + (f"## Sources\n\n{sources}\n" if sources else "") +
+                      f"## Table I\n\n{table1([(label, out)])}\n\n"
+                      f"## Table II (displacement @6s per maneuver)\n\n{table2([(label, out)])}\n" +
+                      (f"\n## Difficulty slices (FDE of the selected mode / of constant velocity, by CV's final "
+                       f"error)\n\n{difficulty}\n" if difficulty else ""))
     plot_calibration(run_dir / "calibration.png", [(label, out)])
+
+
+def _num(x) -> str:
+    return "—" if x is None else f"{x:.2f}"

@@ -6,6 +6,7 @@ shows up here without a change to this file.
 """
 from __future__ import annotations
 
+from mtp.metrics.difficulty import bucket_names
 from mtp.metrics.trajectory import ERROR_KINDS, MANEUVERS
 
 KIND_TITLES = {"displacement": "Displacement", "along": "Along-track", "cross": "Cross-track"}
@@ -102,3 +103,31 @@ def table1(rows: list[tuple[str, dict]], selection: str = "selected") -> str:
 def table2(rows: list[tuple[str, dict]], selection: str = "selected") -> str:
     """Table II as Markdown (see :func:`table2_cells`)."""
     return markdown(*table2_cells(rows, selection=selection))
+
+
+def difficulty_cells(rows: list[tuple[str, dict]]) -> tuple[list[str], list[list[str]]] | None:
+    """Header and cells of the difficulty slices (:class:`~mtp.metrics.DifficultySlices`): per
+    bucket of the constant-velocity rollout's final error, the row's selected-mode FDE and CV's
+    (m); the header gives each bucket's share of the samples (of the first result). None when the
+    evaluations have no ``difficulty`` metric."""
+    firsts = [_runs(res)[0] for _, res in rows]
+    if not firsts or any("difficulty" not in r.get("results", {}) for r in firsts):
+        return None
+    first = firsts[0]["results"]["difficulty"]
+    buckets = {name: first["buckets"][name] for name in bucket_names(first["edges_m"])}   # in order (JSON sorts keys)
+    head = ["Method"] + [f"FDE {name} ({100 * b['share']:.1f}%) / CV" for name, b in buckets.items()]
+    cells = []
+    for label, res in rows:
+        runs = [r["results"]["difficulty"]["buckets"] for r in _runs(res)]
+        line = [_label(label, res)]
+        for name in buckets:
+            model, cv = [r[name]["fde"] for r in runs], [r[name]["cv_fde"] for r in runs]
+            line.append("—" if all(v is None for v in model) else f"{_fmt(model)} / {_fmt(cv)}")
+        cells.append(line)
+    return head, cells
+
+
+def difficulty_table(rows: list[tuple[str, dict]]) -> str:
+    """The difficulty slices as Markdown (see :func:`difficulty_cells`), or "" without them."""
+    cells = difficulty_cells(rows)
+    return markdown(*cells) if cells else ""

@@ -13,6 +13,7 @@ future          float (B, H, 2)     ground truth, actor frame at t (m)
 mask            bool (B, H)         valid ground-truth steps
 maneuver        int64 (B,)          0 left, 1 straight, 2 right
 maneuver_probs  float (B, 3)        the generator's true probabilities (NaN for real data)
+state           float (B, 3)        speed m/s, acceleration m/s², heading rate rad/s at t
 ==============  ================  ================================================
 
 Adding a metric: a ``torchmetrics.Metric`` subclass whose ``update`` takes some of these names and
@@ -24,6 +25,7 @@ whose ``compute`` returns a JSON-friendly value (a float or a dict), plus one li
 - :mod:`~mtp.metrics.distance`: which mode matches the ground truth (displacement, angle).
 - :mod:`~mtp.metrics.trajectory`: Table I / II errors, mode selection, leaderboard metrics.
 - :mod:`~mtp.metrics.calibration`: mode and maneuver calibration.
+- :mod:`~mtp.metrics.difficulty`: errors by constant-velocity difficulty (UniTraj's Kalman difficulty).
 """
 from __future__ import annotations
 
@@ -31,17 +33,19 @@ import torch
 from torchmetrics import MetricCollection
 
 from mtp.metrics.calibration import ManeuverCalibration, ModeCalibration
+from mtp.metrics.difficulty import DifficultySlices
 from mtp.metrics.distance import AngleDistance, DisplacementDistance, Distance
 from mtp.metrics.trajectory import TrajectoryMetrics
 
-__all__ = ["AngleDistance", "DisplacementDistance", "Distance", "ManeuverCalibration", "ModeCalibration",
+__all__ = ["AngleDistance", "DifficultySlices", "DisplacementDistance", "Distance", "ManeuverCalibration", "ModeCalibration",
            "TrajectoryMetrics", "compute", "inputs", "summary"]
 
 
 def inputs(pred: dict, batch: dict) -> dict:
     """The keyword arguments of ``update`` (the table above) from a prediction dict and its batch."""
     out = {"traj": pred["traj"].float(), "logits": pred["logits"].float(), "future": batch["future"],
-           "mask": batch["future_valid"], "maneuver": batch["maneuver"], "maneuver_probs": batch["maneuver_probs"]}
+           "mask": batch["future_valid"], "maneuver": batch["maneuver"], "maneuver_probs": batch["maneuver_probs"],
+           "state": batch["state"]}
     if pred.get("mode_valid") is not None:
         out["mode_valid"] = pred["mode_valid"]
     return out

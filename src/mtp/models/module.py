@@ -116,6 +116,16 @@ class TrajectoryPredictor(L.LightningModule):
         self.freeze_backbone_steps = int(freeze_backbone_steps)
 
     def setup(self, stage: str) -> None:
+        # A mix of sources (mtp.data.datamodule.MixDataModule): validation also per source
+        # (val/<source>/<key>), the pooled val/<key> over the trained sources only.
+        dm = getattr(self.trainer, "datamodule", None) if self._trainer is not None else None
+        names = list(getattr(dm, "source_names", None) or [])
+        if len(names) > 1 and self.val_metrics is not None and stage in ("fit", "validate"):
+            dm.setup(stage)
+            with_val = [n for n in names if len(dm.parts[n].datasets["val"])]
+            self.source_metrics = nn.ModuleDict({n: self.val_metrics.clone() for n in with_val})
+            self._source_index = {n: names.index(n) for n in with_val}
+            self.register_buffer("_trained_ids", torch.tensor([names.index(n) for n in dm.trained]), persistent=False)
         # torch.compile for training only (model.compile=true): in place, so the checkpoint's keys stay
         # the plain module's and every checkpoint loads without it; the first steps pay for compiling.
         if stage == "fit" and self.compile_backbone and not getattr(self, "_compiled", False):
@@ -160,10 +170,20 @@ class TrajectoryPredictor(L.LightningModule):
         return out["loss"]
 
     def validation_step(self, batch, batch_idx):
-        pred, out = self._step(batch)
-        self.log("val/loss", out["loss"], prog_bar=True, batch_size=len(batch["state"]), sync_dist=True)
-        if self.val_metrics is not None:
-            self.val_metrics.update(**M.inputs(pred, batch))
+        pred = self(batch["raster"], batch["state"])
+        sources = getattr(self, "source_metrics", None)
+        if sources is not None and "source" in batch:
+            for name, metric in sources.items():
+                keep = batch["source"] == self._source_index[name]
+                if keep.any():
+                    metric.update(**M.inputs(*_rows((pred, batch), keep)))
+            pred, batch = _rows((pred, batch), torch.isin(batch["source"], self._trained_ids))
+        n = len(batch["state"])
+        if n:
+            out = self.loss(pred, batch["future"], batch["future_valid"])
+            self.log("val/loss", out["loss"], prog_bar=True, batch_size=n, sync_dist=True)
+            if self.val_metrics is not None:
+                self.val_metrics.update(**M.inputs(pred, batch))
 
     def on_validation_epoch_end(self):
         # Every metric of the evaluation, headline numbers only; metrics.json and tables come from mtp.evaluation.
@@ -172,6 +192,10 @@ class TrajectoryPredictor(L.LightningModule):
         for k, v in M.summary(self.val_metrics, M.compute(self.val_metrics)).items():
             self.log(f"val/{k}", v, prog_bar=k == "ade")
         self.val_metrics.reset()
+        for name, metric in (getattr(self, "source_metrics", None) or {}).items():
+            for k, v in M.summary(metric, M.compute(metric)).items():
+                self.log(f"val/{name}/{k}", v)
+            metric.reset()
 
     def configure_optimizers(self):
         opt = self.optimizer_factory(self.parameters())
@@ -183,6 +207,17 @@ class TrajectoryPredictor(L.LightningModule):
     def on_save_checkpoint(self, checkpoint: dict) -> None:
         checkpoint["mtp_config"] = self.run_config
 
+
+
+def _rows(dicts, keep: torch.Tensor):
+    """Each dict of ``dicts`` with only the rows ``keep`` (B,) of its per-sample tensors and lists."""
+    idx = torch.nonzero(keep).flatten()
+    out = []
+    for d in dicts:
+        out.append({k: (v[idx] if isinstance(v, torch.Tensor) and v.ndim and len(v) == len(keep) else
+                        [v[i] for i in idx.tolist()] if isinstance(v, list) and len(v) == len(keep) else v)
+                    for k, v in d.items()})
+    return out
 
 
 class ExportedPredictor(nn.Module):

@@ -4,7 +4,8 @@
   (checkpoint -> model and its run config, read as data and allow-listed by
   :mod:`mtp.run.checkpoints`): the only two ways a model is made; :func:`init_weights` puts another
   run's weights into a new one (fine-tuning, ``init_from``).
-- :func:`dataset_spec`, :func:`shard_dir`, :func:`ensure_dataset`, :func:`build_datamodule`: the data.
+- :func:`dataset_spec`, :func:`shard_dir`, :func:`ensure_dataset`, :func:`build_datamodule`: the data;
+  :func:`source_runs` and :func:`mix_weights` split a mix (``data=mix``) into its sources.
 - :func:`build_trainer`: Lightning's Trainer with the configured loggers and callbacks.
 - :func:`build_baseline`, :func:`build_fallback`: predictors that need no training.
 - :func:`build_metrics`: the evaluation metrics (``conf/metrics``), for validation and evaluation alike.
@@ -24,16 +25,16 @@ from lightning.pytorch.callbacks import LearningRateMonitor, ProgressBar
 from omegaconf import DictConfig, OmegaConf, open_dict
 from torchmetrics import MetricCollection
 
-from mtp.data.datamodule import MTPDataModule
+from mtp.data.datamodule import MixDataModule, MTPDataModule
 from mtp.data.lanes import LaneConfig
 from mtp.data.precompute import DatasetSpec, ensure, parse_slice
 from mtp.data.validate import ValidatedSource, ValidationConfig
 from mtp.hardware import trainer_precision
-
-log = logging.getLogger(__name__)
 from mtp.models.baselines import BASELINES, create_baseline
 from mtp.models.lane_following import LaneFollowingModel
 from mtp.run.checkpoints import CheckpointMismatch, check_targets, config_differences, load_checkpoint, read_checkpoint
+
+log = logging.getLogger(__name__)
 
 
 def instantiate(node, **kwargs):
@@ -190,14 +191,86 @@ def checkpoint_run(saved: DictConfig, cfg: DictConfig, data: DictConfig | None =
             run.data = OmegaConf.to_container(data, resolve=False)  # interpolates the checkpoint's horizon
         run.workers, run.overwrite = cfg.get("workers", 2), cfg.get("overwrite", False)
         if shards:
+            if is_mix(run.data):    # one folder of a mix: that source's config (by its folder name), else the first's
+                runs = source_runs(run)
+                named = [r for r in runs.values() if shard_dir(r).name == Path(shards).name]
+                run.data = OmegaConf.to_container((named or list(runs.values()))[0].data, resolve=False)
             run.data.store.dir = str(shards)
     return run
 
 
 # --- data ---------------------------------------------------------------------------------------
 
+def is_mix(data) -> bool:
+    """Whether a data config is a mix of sources (``data=mix``: a ``sources`` mapping)."""
+    return data is not None and data.get("sources") is not None
+
+
+# The sample settings every source of a mix must share (the tensors' shapes and the labels' meaning).
+MIX_SAMPLES = ("history_steps", "horizon", "state_window", "turn_threshold_deg", "require_full_future")
+
+
+def source_runs(cfg: DictConfig) -> dict[str, DictConfig]:
+    """``cfg`` once per data source: a single-source config as itself (under its ``data.name``), a
+    mix (``data.sources``) as one copy per source whose ``data`` is that source's config with the
+    mix's loader, ``max_scenes`` the smaller of the two, and no ``weight``. Refuses sources whose
+    horizons, history, labels or lane settings cannot agree, naming which."""
+    if not is_mix(cfg.data):
+        return {str(cfg.data.name): cfg}
+    if not cfg.data.sources:
+        raise ValueError("data.sources: a mix needs at least one source")
+    out = {}
+    for name in cfg.data.sources:
+        node = cfg.data.sources[name]
+        if not isinstance(node, DictConfig) or node.get("source") is None:
+            raise ValueError(f"data.sources.{name}: expected a data config (e.g. +data@data.sources.{name}=av2), "
+                             f"got {OmegaConf.to_container(node) if isinstance(node, DictConfig) else node!r}")
+        run = cfg.copy()
+        with open_dict(run):
+            sub = OmegaConf.to_container(node, resolve=False)
+            sub.pop("weight", None)
+            sub["loader"] = OmegaConf.to_container(cfg.data.loader, resolve=False)
+            caps = [m for m in (sub.get("max_scenes"), cfg.data.get("max_scenes")) if m is not None]
+            sub["max_scenes"] = min(caps) if caps else None
+            run.data = sub
+        out[str(name)] = run
+    ref = plain(cfg.data.samples)    # the mix's own: what the metrics' labels are read with
+    for name, run in out.items():
+        have = plain(run.data.samples)
+        for key in MIX_SAMPLES:
+            if have.get(key) != ref.get(key):
+                raise ValueError(f"data.sources.{name} cannot be mixed: its samples.{key} is {have.get(key)}, the mix's "
+                                 f"(data.samples.{key}) {ref.get(key)}")
+        if plain(run.data).get("lanes") != plain(cfg.data).get("lanes"):
+            raise ValueError(f"data.sources.{name} cannot be mixed: its lane settings (lanes) differ from the mix's "
+                             f"(data.lanes)")
+    return out
+
+
+def mix_weights(data) -> dict[str, float | None] | None:
+    """A mix's per-source training weights (``data.sources.<name>.weight``; ``data.train_on`` gives
+    the others weight 0), or None for a single source."""
+    if not is_mix(data):
+        return None
+    train_on = data.get("train_on")
+    if train_on is not None:
+        unknown = sorted(set(train_on) - set(data.sources))
+        if unknown:
+            raise ValueError(f"data.train_on: {unknown} are not sources of the mix ({', '.join(data.sources)})")
+    out = {}
+    for name in data.sources:
+        w = data.sources[name].get("weight")
+        if train_on is not None:
+            w = (1.0 if w is None else w) if name in train_on else 0.0
+        out[str(name)] = w
+    return out
+
+
 def dataset_spec(cfg: DictConfig) -> DatasetSpec:
-    """The content-defining part of ``cfg.data`` and ``cfg.raster``."""
+    """The content-defining part of ``cfg.data`` and ``cfg.raster`` (of a mix: its first source's;
+    the raster and sample settings are the same for all, :func:`source_runs`)."""
+    if is_mix(cfg.data):
+        cfg = next(iter(source_runs(cfg).values()))
     return DatasetSpec.from_config(plain(cfg.data), plain(cfg.raster))
 
 
@@ -206,6 +279,9 @@ def build_source(data, trusted=(), where: str = "data.source") -> ValidatedSourc
     config), its scenes validated as precompute validated them. A config read from disk may only
     name mtp's classes (:func:`mtp.run.checkpoints.check_targets`)."""
     node = plain(data) if isinstance(data, DictConfig) else data
+    if node.get("sources") is not None:
+        raise ValueError(f"{where}: the run's data is a mix of {', '.join(node['sources'])}: name one source "
+                         f"(data=<name> data.root=<dir>)")
     check_targets({"data": {"source": node["source"]}}, where, trusted)
     return ValidatedSource(instantiate(node["source"]), ValidationConfig(**(node.get("validation") or {})))
 
@@ -217,9 +293,16 @@ def shard_dir(cfg: DictConfig) -> Path:
     return dataset_spec(cfg).default_dir(Path(cfg.paths.data_dir) / "shards")
 
 
-def ensure_dataset(cfg: DictConfig, progress: bool = True) -> Path:
-    """Precompute the shards for ``cfg`` unless a complete set is already on disk; returns their folder.
+def ensure_dataset(cfg: DictConfig, progress: bool = True):
+    """Precompute the shards for ``cfg`` unless a complete set is already on disk; returns their
+    folder — for a mix, ``{source: folder}``, each source precomputed into its own folder.
     ``cfg.slice`` (``"i/n"``, precompute only): task i of n renders its slice and writes no manifest."""
+    if is_mix(cfg.data):
+        out = {}
+        for name, run in source_runs(cfg).items():
+            log.info("data.sources.%s: %s", name, run.data.name)
+            out[name] = ensure_dataset(run, progress)
+        return out
     out = shard_dir(cfg)
     ensure(dataset_spec(cfg), out, lambda: instantiate(cfg.data.source), workers=int(cfg.get("workers", 2)),
            overwrite=bool(cfg.get("overwrite", False)), progress=progress, verify=bool(cfg.get("verify", False)),
@@ -228,9 +311,15 @@ def ensure_dataset(cfg: DictConfig, progress: bool = True) -> Path:
     return out
 
 
-def build_datamodule(cfg: DictConfig, shards: Path, **overrides) -> MTPDataModule:
-    """The DataModule over ``shards`` with ``cfg.data.loader``'s settings (``overrides`` win)."""
-    return MTPDataModule(str(shards), **{**plain(cfg.data.loader), **overrides})
+def build_datamodule(cfg: DictConfig, shards, **overrides) -> MTPDataModule:
+    """The DataModule over ``shards`` (a folder, or ``{source: folder}`` of a mix: a
+    :class:`MixDataModule` with the mix's weights) with ``cfg.data.loader``'s settings
+    (``overrides`` win)."""
+    kwargs = {**plain(cfg.data.loader), **overrides}
+    if isinstance(shards, dict):
+        return MixDataModule({k: str(v) for k, v in shards.items()}, weights=mix_weights(cfg.data),
+                             epoch_samples=cfg.data.get("epoch_samples"), **kwargs)
+    return MTPDataModule(str(shards), **kwargs)
 
 
 # --- training -----------------------------------------------------------------------------------

@@ -7,7 +7,8 @@
   ``mtp_config``, the resolved run config as a plain dict.
 - :func:`check_targets`: before anything of a saved config is built, every node that names a
   ``_target_`` must sit at one of mtp's **extension points** (:data:`EXTENSION_POINTS`: the model,
-  its backbone, head, loss, distance, optimizer, scheduler and metrics, the data source, a baseline,
+  its backbone, head, loss, distance, optimizer, scheduler and metrics, the data source (each of a
+  mix), a baseline,
   and the never-built trainer / logger / callback nodes), and its ``_target_`` must resolve **by
   import** — ``<module>.<Name>``, the module imported as a module, one attribute taken from it, no
   attribute walk — to a *class defined in an mtp module* (or in a module the current run trusts,
@@ -88,7 +89,7 @@ EXTENSION_POINTS = (
     ExtensionPoint("scheduler", ("model.scheduler",), torch.optim.lr_scheduler.LRScheduler, TORCH_OPTIM),
     ExtensionPoint("metric collection", ("model.metrics", "metrics"), MetricCollection, ("torchmetrics",), exact=True),
     ExtensionPoint("metric", ("model.metrics.metrics.*", "metrics.metrics.*"), Metric),
-    ExtensionPoint("source", ("data.source",), SceneSource),
+    ExtensionPoint("source", ("data.source", "data.sources.*.source"), SceneSource),   # a mix: data.sources.<name>
     ExtensionPoint("baseline", ("baseline",), torch.nn.Module),
     # Never built from a checkpoint (eval, predict and export build their own or none); checked all the same.
     ExtensionPoint("trainer", ("trainer",), Trainer, LIGHTNING, exact=True),

@@ -20,8 +20,8 @@ from mtp.data.precompute import SPLITS, check_complete
 from mtp.data.store import read_manifest
 from mtp.evaluation import evaluate_model
 from mtp.run.builders import (CheckpointMismatch, build_baseline, build_datamodule, build_lane_following,
-                              build_metrics, build_source, checkpoint_run, dataset_spec, ensure_dataset, load_checkpoint,
-                              model_from_checkpoint, plain, run_config)
+                              build_metrics, build_source, checkpoint_run, dataset_spec, ensure_dataset, is_mix,
+                              load_checkpoint, model_from_checkpoint, plain, run_config, source_runs)
 
 log = logging.getLogger(__name__)
 
@@ -60,16 +60,22 @@ def evaluate_checkpoint(ckpt_path, cfg: DictConfig, out_dir: Path, data: DictCon
     return _evaluate(model, run, info, cfg, out_dir, split, check_raster=True, lane_following=lane_following)
 
 
-def evaluate_baseline(model: torch.nn.Module, run: DictConfig, shards: Path | None, out_dir: Path,
+def evaluate_baseline(model: torch.nn.Module, run: DictConfig, shards, out_dir: Path,
                       split: str = "test") -> dict:
-    """Score a baseline on ``run``'s data (``shards`` if given, else ``run``'s own, precomputed if
-    missing); ``run`` also gives ``label``, ``evaluation`` and ``metrics``."""
+    """Score a baseline on ``run``'s data (``shards`` if given — a folder, or a mix's ``{source:
+    folder}`` — else ``run``'s own, precomputed if missing); ``run`` also gives ``label``,
+    ``evaluation`` and ``metrics``."""
     info = {"kind": "baseline", "target": run.baseline._target_, "modes": int(model.modes),
             "label": str(run.get("label") or "baseline"), "checkpoint": None}
     run = run.copy()
     with open_dict(run):
         run.pop("hydra", None)
-        if shards is not None:
+        if isinstance(shards, dict):      # a mix's folders (train.py: the ones it just ensured)
+            for name, folder in shards.items():
+                run.data.sources[name].store.dir = str(folder)
+        elif shards is not None:
+            if is_mix(run.data):
+                raise ValueError("shard_dir names one dataset; a mix of sources takes data.sources.<name>.store.dir")
             run.data.store.dir = str(shards)
     return _evaluate(model, run, info, run, out_dir, split, check_raster=False)
 
@@ -111,12 +117,18 @@ def _evaluate(model, run: DictConfig, info: dict, cfg: DictConfig, out_dir: Path
     with open_dict(run):
         run.data.loader.batch_size = int(settings.batch_size)
         run.data.loader.num_workers = int(settings.num_workers)
-    shards = Path(run.data.store.dir) if run.data.store.get("dir") else ensure_dataset(run, progress=settings.progress)
-    manifest = check_shards(shards, run, check_raster=check_raster)
-    with open_dict(run):   # the labels' turn threshold is the one the shards were cut with
-        run.data.samples.turn_threshold_deg = manifest["config"]["samples"]["turn_threshold_deg"]
-    datamodule = build_datamodule(run, shards)
-    datamodule.setup()
+    if is_mix(run.data):      # every source on its own, and their pool (mtp.evaluation.evaluate_sources)
+        if lane_following:
+            raise ValueError("a lane-following checkpoint is evaluated on one source at a time (data=<name>), not on "
+                             f"the mix {', '.join(run.data.sources)}")
+        runs = source_runs(run)
+        datamodules = {name: _datamodule(r, settings, check_raster) for name, r in runs.items()}
+        with open_dict(run):
+            run.data.samples.turn_threshold_deg = next(iter(runs.values())).data.samples.turn_threshold_deg
+        metrics = build_metrics(cfg.metrics, run)
+        return evaluate_model(model, datamodules, metrics, plain(settings), out_dir, split=split,
+                              info={**info, "config": run_config(run)})
+    datamodule = _datamodule(run, settings, check_raster)
     if lane_following:
         base = datamodule.datasets[split]
         datamodule.datasets[split] = model.dataset(base, build_source(run.data, cfg.get("trusted_targets") or ()))
@@ -130,3 +142,15 @@ def _evaluate(model, run: DictConfig, info: dict, cfg: DictConfig, out_dir: Path
         log.info("LF: %d samples with a candidate lane, %d predicted by the fallback (%s)",
                  counts["with_candidates"], counts["without_candidates"], info["fallback"])
     return out
+
+
+def _datamodule(run: DictConfig, settings, check_raster: bool):
+    """The set-up DataModule of a single-source ``run`` (precomputed if missing, checked against
+    the run); the labels' turn threshold of ``run`` set to the one the shards were cut with."""
+    shards = Path(run.data.store.dir) if run.data.store.get("dir") else ensure_dataset(run, progress=settings.progress)
+    manifest = check_shards(shards, run, check_raster=check_raster)
+    with open_dict(run):
+        run.data.samples.turn_threshold_deg = manifest["config"]["samples"]["turn_threshold_deg"]
+    datamodule = build_datamodule(run, shards)
+    datamodule.setup()
+    return datamodule

@@ -14,7 +14,7 @@ from omegaconf import DictConfig
 from mtp.data.store import atomic_write_json, atomic_write_text, read_manifest
 from mtp.hardware import accelerator_type, hardware_record, trainer_precision
 from mtp.run.builders import (build_baseline, build_datamodule, build_metrics, build_model, build_trainer, dataset_spec,
-                              ensure_dataset, init_weights, instantiate, run_config)
+                              ensure_dataset, init_weights, instantiate, mix_weights, run_config, source_runs)
 from mtp.run.checkpoints import CheckpointMismatch, config_differences, read_checkpoint
 from mtp.run.distributed import ProcessGroupScope, check_trainer, is_launch_leader
 from mtp.run.evaluate import evaluate_baseline, evaluate_checkpoint
@@ -39,8 +39,17 @@ def check_config(cfg: DictConfig) -> None:
         raise ValueError("label: every run needs a row label (set by loss/method configs, or label=<name>)")
     check_trainer(cfg.trainer)             # devices that exist, a launcher for num_nodes, gloo for CPU DDP
     trainer_precision(cfg.trainer.get("precision", "32-true"), cfg.trainer.get("accelerator", "auto"))
-    dataset_spec(cfg)                      # samples, raster (sizes, actor_position, followed lane), store
-    instantiate(cfg.data.source)           # the source's own settings (a dataset folder must exist)
+    rates = {}
+    for name, run in source_runs(cfg).items():   # a mix: every source, and that they agree
+        dataset_spec(run)                  # samples, raster (sizes, actor_position, followed lane), store
+        source = instantiate(run.data.source)   # the source's own settings (a dataset folder must exist)
+        rates[name] = float(getattr(source, "dt", 0.1))
+    if len(set(rates.values())) > 1:
+        raise ValueError(f"data.sources cannot be mixed: their time steps differ ({', '.join(f'{k} {v} s' for k, v in rates.items())})")
+    if cfg.data.get("sources") is None and cfg.data.get("train_on") is not None:
+        raise ValueError(f"data.train_on={list(cfg.data.train_on)} needs a mix of sources (data=mix or data=mix_all), "
+                         f"not data={cfg.data.name}")
+    mix_weights(cfg.data)                  # data.train_on names sources of the mix
     build_metrics(cfg.metrics, cfg)
     if cfg.get("baseline") is not None:
         build_baseline(cfg.baseline)
@@ -128,7 +137,7 @@ def train(cfg: DictConfig) -> dict:
     if cfg.get("baseline") is not None:
         test = evaluate_baseline(build_baseline(cfg.baseline), cfg, shards, run_dir)
         result = {"metrics": {}, "global_step": 0, "best_checkpoint": None, "last_checkpoint": None,
-                  "shard_dir": str(shards), "seed": cfg.seed, "test": test["metrics"]}
+                  "shard_dir": _shard_record(shards), "seed": cfg.seed, "test": test["metrics"]}
     else:
         result = _fit(cfg, model, shards, summary, resume)
         if "rank" in result:               # a DDP rank > 0: rank 0 tests and writes the summary
@@ -141,6 +150,23 @@ def train(cfg: DictConfig) -> dict:
     result.update(config=run_config(cfg), complete=True)
     atomic_write_json(summary, result)
     return result
+
+
+def _shard_record(shards) -> str | dict:
+    """The shard folder (or a mix's ``{source: folder}``) as JSON."""
+    return {k: str(v) for k, v in shards.items()} if isinstance(shards, dict) else str(shards)
+
+
+def _check_mix_splits(shards: dict, weights: dict) -> None:
+    """A mix trains on the sources of positive weight: together they need train and val samples."""
+    trained = [k for k in shards if weights.get(k) is None or weights[k] > 0]
+    if not trained:
+        raise ValueError(f"data.sources: every source has weight 0 ({', '.join(shards)}); nothing to train on")
+    for split in ("train", "val"):
+        n = sum(read_manifest(shards[k])["splits"][split]["samples"] for k in trained)
+        if n == 0:
+            raise ValueError(f"data.sources: the {split} splits of {', '.join(trained)} (the trained sources) hold no "
+                             f"samples together; add scenes or sources, or change data.split.ratios")
 
 
 def _check_splits(shards: Path) -> None:
@@ -194,8 +220,11 @@ def check_resume(ckpt_path: Path, cfg: DictConfig, interrupted: bool) -> int:
     return int(ckpt.get("global_step", 0))
 
 
-def _fit(cfg: DictConfig, model, shards: Path, summary: Path, resume) -> dict:
-    _check_splits(shards)
+def _fit(cfg: DictConfig, model, shards, summary: Path, resume) -> dict:
+    if isinstance(shards, dict):
+        _check_mix_splits(shards, mix_weights(cfg.data))
+    else:
+        _check_splits(shards)
     datamodule = build_datamodule(cfg, shards)
     ckpt_path, step, auto = resume if resume is not None else (None, 0, False)
     leader = is_launch_leader()      # DDP ranks > 0 leave the run folder to rank 0
@@ -208,7 +237,7 @@ def _fit(cfg: DictConfig, model, shards: Path, summary: Path, resume) -> dict:
         summary.unlink(missing_ok=True)  # a resumed run in the same directory must not read the old one
     trainer = build_trainer(cfg)
     hardware = hardware_record(accelerator_type(cfg.trainer.get("accelerator", "auto")), str(trainer.precision))
-    trainer.callbacks.append(RunSummary(summary, shard_dir=str(shards), seed=cfg.seed, hardware=hardware))
+    trainer.callbacks.append(RunSummary(summary, shard_dir=_shard_record(shards), seed=cfg.seed, hardware=hardware))
     with ProcessGroupScope():        # the next job of a multirun starts its own ranks
         trainer.fit(model, datamodule, ckpt_path=ckpt_path, weights_only=True)
     if not trainer.is_global_zero:
