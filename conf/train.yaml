@@ -16,6 +16,7 @@ defaults:
   - callbacks: default
   - method: null       # a row of the paper's Table I (loss + modes + label, or ukf); see sweeps/
   - experiment: null
+  - hparams_search: null   # mtp_optuna: an Optuna search over this run's settings (pip install -e '.[search]')
   - debug: null       # tiny: the tests' preset (tiny world, 64 px rasters, tiny backbone, CPU), applied last
 
 task_name: train

@@ -1,7 +1,8 @@
 """Tables I and II (Markdown + LaTeX, the paper's numbers beside ours) and the paper's figures from a
 sweep folder: python src/report.py outputs/sweeps/table1_cpu [--out docs/results] [--no-figures]
 [--into docs/RESULTS.md]; the cross-dataset matrix (matrix.md, matrix.png) of a sweep of mixes:
-python src/report.py outputs/sweeps/cross_dataset --matrix"""
+python src/report.py outputs/sweeps/cross_dataset --matrix; a hyperparameter search's trials (search.md,
+search.png): python src/report.py outputs/search/mtp_optuna --search"""
 import argparse
 import logging
 
@@ -22,9 +23,15 @@ def main() -> None:
                                   "report's text, unedited")
     p.add_argument("--matrix", action="store_true", help="the cross-dataset matrix of a sweep of data=mix runs "
                                                             "(sweeps/cross_dataset.yaml): matrix.md and matrix.png")
+    p.add_argument("--search", action="store_true", help="a hyperparameter search folder (hparams_search=...): "
+                                                            "search.md (every trial, best first) and search.png")
     a = p.parse_args()
     logging.basicConfig(level=logging.INFO, format="%(levelname)s %(message)s")
-    if a.matrix:
+    if a.search:
+        from mtp.reporting.search import write_search
+
+        path = write_search(a.sweep_dir, a.out, make_figure=not a.no_figures)
+    elif a.matrix:
         from mtp.reporting.matrix import write_matrix
 
         path = write_matrix(a.sweep_dir, a.out, figure=not a.no_figures)

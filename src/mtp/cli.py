@@ -5,16 +5,50 @@ chose into ``cfg.paths.run_dir``, and everything below reads it from there."""
 from __future__ import annotations
 
 import functools
+import hashlib
 import os
 import sys
 from pathlib import Path
 
 from hydra.errors import InstantiationException
+from omegaconf import OmegaConf
 from omegaconf.errors import MissingMandatoryValue
 
 from mtp.data.store import ShardError
 
 REPO_ROOT = Path(__file__).resolve().parents[2]  # src/mtp/cli.py -> repository root
+
+
+def _short_hash(text) -> str:
+    """``${mtp_hash:…}``: 10 hex digits of sha256 of the text (a search trial's folder name, from its
+    overrides: unique per parameter set, short enough for any file system)."""
+    return hashlib.sha256(str(text).encode()).hexdigest()[:10]
+
+
+def _sqlite_url(path) -> str:
+    """``${mtp_sqlite:<file>}``: the SQLAlchemy URL of an SQLite file, its folder created (an Optuna
+    study in a sweep folder that does not exist yet: the sweeper opens it before any job runs)."""
+    path = Path(str(path)).expanduser().resolve()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    return f"sqlite:///{path}"
+
+
+def _study_seed(storage, study_name, seed) -> int:
+    """``${mtp_study_seed:<storage>,<study>,<seed>}``: ``seed`` plus the trials the Optuna study
+    already holds (0 for a new one), so a relaunched search draws new points instead of repeating
+    the first launch's, and the same sequence of launches draws the same points."""
+    import optuna
+
+    try:
+        n = len(optuna.load_study(study_name=str(study_name), storage=str(storage)).trials)
+    except KeyError:          # no such study yet
+        n = 0
+    return int(seed) + n
+
+
+OmegaConf.register_new_resolver("mtp_hash", _short_hash, replace=True)
+OmegaConf.register_new_resolver("mtp_study_seed", _study_seed, replace=True)
+OmegaConf.register_new_resolver("mtp_sqlite", _sqlite_url, replace=True)
 SAMPLE_DATA_ENV = "MTP_SAMPLE_DATA"
 
 

@@ -11,7 +11,7 @@ import re
 from pathlib import Path
 
 from mtp.data.store import atomic_write_text
-from mtp.evaluation.tables import markdown, table1_cells, table2_cells
+from mtp.evaluation.tables import difficulty_table, markdown, table1_cells, table2_cells
 from mtp.reporting import paper
 from mtp.reporting.findings import markdown as findings_markdown
 from mtp.reporting.runs import by_row, collect, report_settings
@@ -113,6 +113,10 @@ def write_report(sweep_dir: Path, out_dir: Path | None = None, figures: bool = T
              "## Table I — errors (m) of the paper's selected mode", "", sections["table1"], "",
              "## Table II — displacement @6s (m) per maneuver", "", sections["table2"], "",
              "## The paper's findings, by rule", "", sections["findings"]]
+    difficulty = difficulty_table(plain)
+    if difficulty:   # each row's first seed, by how badly constant velocity does (docs/EVALUATION.md)
+        lines += ["", "## Difficulty slices — FDE (m) of the selected mode / of constant velocity, by CV's final error",
+                  "", difficulty]
     if figures:
         from mtp.reporting.figures import (
             calibration_figure,
