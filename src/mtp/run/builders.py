@@ -33,6 +33,7 @@ from mtp.hardware import trainer_precision
 from mtp.models.baselines import BASELINES, create_baseline
 from mtp.models.lane_following import LaneFollowingModel
 from mtp.run.checkpoints import CheckpointMismatch, check_targets, config_differences, load_checkpoint, read_checkpoint
+from mtp.run.trackers import resume_kwargs
 
 log = logging.getLogger(__name__)
 
@@ -329,7 +330,8 @@ def build_trainer(cfg: DictConfig, **overrides) -> L.Trainer:
     ``trainer.precision: auto`` resolved for this machine (:func:`mtp.hardware.trainer_precision`)."""
     overrides.setdefault("precision", trainer_precision(cfg.trainer.get("precision", "32-true"),
                                                         cfg.trainer.get("accelerator", "auto")))
-    loggers = [instantiate(c) for c in (cfg.get("logger") or {}).values()]
+    run_dir = Path(str(cfg.paths.get("run_dir", ".")))   # a resumed run continues its tracker runs
+    loggers = [instantiate(c, **resume_kwargs(c, run_dir)) for c in (cfg.get("logger") or {}).values()]
     callbacks = [instantiate(c) for c in (cfg.get("callbacks") or {}).values()]
     # Lightning refuses a bar callback without a bar, and an LR monitor without a logger.
     if not cfg.trainer.get("enable_progress_bar", True):

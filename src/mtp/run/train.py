@@ -18,6 +18,7 @@ from mtp.run.builders import (build_baseline, build_datamodule, build_metrics, b
 from mtp.run.checkpoints import CheckpointMismatch, config_differences, read_checkpoint
 from mtp.run.distributed import ProcessGroupScope, check_trainer, is_launch_leader
 from mtp.run.evaluate import evaluate_baseline, evaluate_checkpoint
+from mtp.run.trackers import TrackerRecord, finish_trackers, prepare_trackers
 
 log = logging.getLogger(__name__)
 
@@ -115,6 +116,7 @@ def train(cfg: DictConfig) -> dict:
     ``last.ckpt``. A baseline (``baseline=ukf|cv``, e.g. ``method=ukf``) has nothing to fit and is
     evaluated on the test split."""
     check_config(cfg)
+    prepare_trackers(cfg)                  # a tracking URI that cannot work: one line, before any work
     run_dir = Path(cfg.paths.run_dir)
     done = finished_run(run_dir, cfg)
     if done is not None:
@@ -149,6 +151,7 @@ def train(cfg: DictConfig) -> dict:
         result["init_from"] = init
     result.update(config=run_config(cfg), complete=True)
     atomic_write_json(summary, result)
+    finish_trackers(cfg, run_dir, result)   # test metrics and the run's files into the tracker run
     return result
 
 
@@ -238,6 +241,7 @@ def _fit(cfg: DictConfig, model, shards, summary: Path, resume) -> dict:
     trainer = build_trainer(cfg)
     hardware = hardware_record(accelerator_type(cfg.trainer.get("accelerator", "auto")), str(trainer.precision))
     trainer.callbacks.append(RunSummary(summary, shard_dir=_shard_record(shards), seed=cfg.seed, hardware=hardware))
+    trainer.callbacks.append(TrackerRecord(summary.parent, run_config(cfg)))
     with ProcessGroupScope():        # the next job of a multirun starts its own ranks
         trainer.fit(model, datamodule, ckpt_path=ckpt_path, weights_only=True)
     if not trainer.is_global_zero:

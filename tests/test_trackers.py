@@ -1,0 +1,67 @@
+"""Experiment trackers: ``logger=[csv,mlflow]`` writes the resolved config as params, the metrics and
+the run's files as artifacts, readable back through MLflow's own client and equal to the run
+folder's numbers; a resumed run continues the same MLflow run; a bad tracking URI is one line
+before any work."""
+import json
+
+import pytest
+
+from conftest import train_cfg
+from mtp.run.train import train
+
+mlflow = pytest.importorskip("mlflow", reason="logger=mlflow is optional (pip install -e '.[mlflow]')")
+
+
+def _cfg(tmp_path, run, *over):
+    return train_cfg(tmp_path / run, tmp_path / "data", "logger=[csv,mlflow]",
+                     f"logger.mlflow.tracking_uri=sqlite:///{tmp_path}/mlflow/mlflow.db",
+                     f"logger.mlflow.artifact_location={tmp_path}/mlflow/artifacts", *over)
+
+
+def test_mlflow_holds_the_config_metrics_and_files_of_a_run(tmp_path):
+    from mlflow.tracking import MlflowClient
+
+    result = train(_cfg(tmp_path, "run", "trainer.max_steps=4", "trainer.val_check_interval=2",
+                        "trainer.limit_val_batches=2", "test_after_fit=true"))
+    ids = json.loads((tmp_path / "run" / "trackers.json").read_text())
+    client = MlflowClient(f"sqlite:///{tmp_path}/mlflow/mlflow.db")
+    run = client.get_run(ids["mlflow"])
+    assert run.data.params["cfg/modes"] == "3" and run.data.params["cfg/label"] == result["config"]["label"]
+    assert run.data.params["cfg/data/name"] == "synthetic"
+    metrics = json.loads((tmp_path / "run" / "metrics.json").read_text())["metrics"]
+    assert run.data.metrics["test/ade"] == pytest.approx(metrics["ade"], rel=1e-12)
+    assert run.data.metrics["val/ade"] == pytest.approx(result["metrics"]["val/ade"], rel=1e-6)
+    history = client.get_metric_history(ids["mlflow"], "val/ade")
+    assert sorted(m.step for m in history) == [1, 3]           # validated at steps 2 and 4 (logged at step - 1)
+    files = {a.path for a in client.list_artifacts(ids["mlflow"])}
+    assert {"metrics.json", "tables.md", "train_metrics.json", "checkpoints"} <= files
+    ckpts = {a.path for a in client.list_artifacts(ids["mlflow"], "checkpoints")}
+    assert "checkpoints/last.ckpt" in ckpts
+    assert run.info.status == "FINISHED"
+
+
+def test_a_resumed_run_continues_its_mlflow_run(tmp_path):
+    from mlflow.tracking import MlflowClient
+
+    common = ["trainer.limit_val_batches=1", "trainer.val_check_interval=2", "+callbacks.checkpoint.every_n_train_steps=2"]
+    train(_cfg(tmp_path, "run", "trainer.max_steps=2", *common))
+    first = json.loads((tmp_path / "run" / "trackers.json").read_text())["mlflow"]
+    result = train(_cfg(tmp_path, "run", "trainer.max_steps=4", *common))   # the same folder, 2 steps more: resumes
+    assert result["global_step"] == 4
+    client = MlflowClient(f"sqlite:///{tmp_path}/mlflow/mlflow.db")
+    assert json.loads((tmp_path / "run" / "trackers.json").read_text())["mlflow"] == first
+    runs = client.search_runs([client.get_experiment_by_name("mtp").experiment_id])
+    assert len(runs) == 1                                         # one run, continued, not a second one
+    assert sorted(m.step for m in client.get_metric_history(first, "val/ade")) == [1, 3]   # both halves in it
+
+
+@pytest.mark.parametrize("uri,message", [
+    ("foo://bar", "'foo://bar' is no MLflow tracking URI"),
+    ("sqlite:////proc/no/such/mlflow.db", "cannot create /proc/no/such"),
+    ("http://127.0.0.1:9", "no MLflow server answers at 'http://127.0.0.1:9'"),
+])
+def test_a_bad_tracking_uri_is_one_line_before_any_work(tmp_path, uri, message):
+    cfg = train_cfg(tmp_path / "run", tmp_path / "data", "logger=[csv,mlflow]", f"logger.mlflow.tracking_uri={uri}")
+    with pytest.raises(ValueError, match=message):
+        train(cfg)
+    assert not (tmp_path / "data").exists()
