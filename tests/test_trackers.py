@@ -65,3 +65,36 @@ def test_a_bad_tracking_uri_is_one_line_before_any_work(tmp_path, uri, message):
     with pytest.raises(ValueError, match=message):
         train(cfg)
     assert not (tmp_path / "data").exists()
+
+
+def test_wandb_offline_writes_its_run_folder_with_the_same_content(tmp_path, monkeypatch):
+    pytest.importorskip("wandb", reason="logger=wandb is optional (pip install -e '.[wandb]')")
+    monkeypatch.setenv("WANDB_SILENT", "true")
+    result = train(train_cfg(tmp_path / "run", tmp_path / "data", "logger=[csv,wandb]", "trainer.max_steps=2",
+                             "trainer.val_check_interval=2", "trainer.limit_val_batches=2", "test_after_fit=true"))
+    ids = json.loads((tmp_path / "run" / "trackers.json").read_text())
+    runs = list((tmp_path / "run" / "wandb").glob(f"offline-run-*-{ids['wandb']}"))
+    assert len(runs) == 1 and list(runs[0].glob("run-*.wandb"))          # the run, ready for `wandb sync`
+    # The run log (run-<id>.wandb, protobuf records for `wandb sync`; this wandb keeps the summary and
+    # config only there): the config's keys and the metrics' exact JSON values are in it.
+    log = next(runs[0].glob("run-*.wandb")).read_bytes()
+    metrics = json.loads((tmp_path / "run" / "metrics.json").read_text())["metrics"]
+    assert b"test/ade" in log and json.dumps(metrics["ade"]).encode() in log
+    assert b"val/ade" in log and b"cfg/modes" in log and b"cfg/data/name" in log
+    files = runs[0] / "files"
+    assert (files / "metrics.json").read_text() == (tmp_path / "run" / "metrics.json").read_text()
+    assert (files / "checkpoints" / "last.ckpt").is_file()
+    assert result["global_step"] == 2
+
+
+def test_a_resumed_run_continues_its_wandb_run(tmp_path, monkeypatch):
+    pytest.importorskip("wandb", reason="logger=wandb is optional (pip install -e '.[wandb]')")
+    monkeypatch.setenv("WANDB_SILENT", "true")
+    common = ["logger=[csv,wandb]", "trainer.limit_val_batches=1", "trainer.val_check_interval=2",
+              "+callbacks.checkpoint.every_n_train_steps=2"]
+    train(train_cfg(tmp_path / "run", tmp_path / "data", "trainer.max_steps=2", *common))
+    first = json.loads((tmp_path / "run" / "trackers.json").read_text())["wandb"]
+    assert train(train_cfg(tmp_path / "run", tmp_path / "data", "trainer.max_steps=4", *common))["global_step"] == 4
+    assert json.loads((tmp_path / "run" / "trackers.json").read_text())["wandb"] == first
+    parts = sorted((tmp_path / "run" / "wandb").glob("offline-run-*"))
+    assert len(parts) == 2 and all(p.name.endswith(first) for p in parts)   # one W&B run id: `wandb sync` joins them

@@ -1,4 +1,5 @@
-"""Experiment trackers beside the CSV log: MLflow (``logger=mlflow``, ``logger=[csv,mlflow]``).
+"""Experiment trackers beside the CSV log: MLflow (``logger=mlflow``, ``logger=[csv,mlflow]``) and
+Weights & Biases (``logger=wandb``, offline by default).
 
 - :func:`prepare_trackers` (before any work): a tracking URI that cannot work is one line (an SQLite
   file's folder is created; a server is asked once, briefly). :func:`resume_kwargs`: a resumed run
@@ -23,6 +24,7 @@ from mtp.data.store import atomic_write_json
 
 log = logging.getLogger(__name__)
 MLFLOW = "lightning.pytorch.loggers.MLFlowLogger"
+WANDB = "lightning.pytorch.loggers.WandbLogger"
 IDS = "trackers.json"
 
 
@@ -77,19 +79,28 @@ def prepare_trackers(cfg: DictConfig) -> None:
     """Check each tracker's URI before any work (one line when it cannot work)."""
     for node in _mlflow_nodes(cfg):
         check_tracking_uri(str(node.tracking_uri))
+    if any(n is not None and n.get("_target_") == WANDB for n in (cfg.get("logger") or {}).values()):
+        try:
+            import wandb  # noqa: F401
+        except ImportError:
+            raise ValueError("logger.wandb: logger=wandb needs Weights & Biases (pip install -e '.[wandb]')") from None
 
 
 def resume_kwargs(node: DictConfig, run_dir: Path) -> dict:
     """For a tracker logger's node: ``run_id`` of the tracker run this run folder already holds
     (``<run>/trackers.json``) when the run resumes (its ``checkpoints/last.ckpt`` exists), else none.
     Given at construction, so the saved run config stays the same on resume."""
-    if node.get("_target_") != MLFLOW or node.get("run_id") is not None:
-        return {}
+    target = node.get("_target_")
     run_dir = Path(run_dir)
     ids = _read_ids(run_dir)
-    if ids.get("mlflow") and (run_dir / "checkpoints" / "last.ckpt").is_file():
+    if not (run_dir / "checkpoints" / "last.ckpt").is_file():
+        return {}
+    if target == MLFLOW and node.get("run_id") is None and ids.get("mlflow"):
         log.info("MLflow: continuing run %s (%s)", ids["mlflow"], run_dir / IDS)
         return {"run_id": ids["mlflow"]}
+    if target == WANDB and node.get("id") is None and ids.get("wandb"):
+        log.info("W&B: continuing run %s (%s)", ids["wandb"], run_dir / IDS)
+        return {"id": ids["wandb"], "resume": "allow"}
     return {}
 
 
@@ -128,12 +139,23 @@ class TrackerRecord(L.Callback):
             ids = {**_read_ids(self.run_dir), "mlflow": lg.run_id, "mlflow_tracking_uri": lg._tracking_uri,
                    "mlflow_experiment_id": lg.experiment_id}
             atomic_write_json(self.run_dir / IDS, ids)
+        for lg in _wandb_loggers(trainer):
+            lg.experiment.config.update({f"cfg/{k}": v for k, v in _flat(self.config).items()}, allow_val_change=True)
+            atomic_write_json(self.run_dir / IDS, {**_read_ids(self.run_dir), "wandb": lg.version})
+            _OPEN_WANDB[str(self.run_dir.resolve())] = lg.experiment   # finished by finish_trackers
+
+
+def _wandb_loggers(trainer: L.Trainer) -> list:
+    from lightning.pytorch.loggers import WandbLogger
+
+    return [lg for lg in trainer.loggers if isinstance(lg, WandbLogger)]
 
 
 def finish_trackers(cfg: DictConfig, run_dir: Path, result: dict) -> None:
     """After the run: ``test/<key>`` metrics from ``result["test"]`` and the run's files as artifacts,
     into the tracker run of ``<run>/trackers.json``."""
     ids = _read_ids(run_dir)
+    _finish_wandb(run_dir, result, ids)
     if not _mlflow_nodes(cfg) or not ids.get("mlflow"):
         return
     from mlflow.tracking import MlflowClient
@@ -154,3 +176,28 @@ def finish_trackers(cfg: DictConfig, run_dir: Path, result: dict) -> None:
 
 
 os.environ.setdefault("MLFLOW_HTTP_REQUEST_MAX_RETRIES", "2")   # an unreachable server fails in seconds
+
+
+_OPEN_WANDB: dict = {}   # run folder -> the W&B run its training opened (this process)
+RUN_FILES = ("metrics.json", "tables.md", "train_metrics.json", "calibration.png")
+RUN_FOLDERS = ("checkpoints", "val_pictures", "sources")
+
+
+def _finish_wandb(run_dir: Path, result: dict, ids: dict) -> None:
+    """The open W&B run of this process (the logger's): test metrics into its summary, the run's
+    files saved with it (offline: queued for ``wandb sync``), then finished."""
+    if not ids.get("wandb"):
+        return
+    run = _OPEN_WANDB.pop(str(Path(run_dir).resolve()), None)
+    if run is None or run.id != ids["wandb"]:
+        return
+    run.summary.update({f"test/{k}": float(v) for k, v in (result.get("test") or {}).items()})
+    run_dir = Path(run_dir)
+    for name in RUN_FILES:
+        if (run_dir / name).is_file():
+            run.save(str(run_dir / name), base_path=str(run_dir), policy="now")
+    for folder in RUN_FOLDERS:
+        for path in sorted((run_dir / folder).rglob("*")) if (run_dir / folder).is_dir() else []:
+            if path.is_file():
+                run.save(str(path), base_path=str(run_dir), policy="now")
+    run.finish()
