@@ -48,7 +48,8 @@ def build_all(cfg, tmp_path):
 def test_every_option_of_every_group_composes_and_builds(group, option, tmp_path):
     """One composition per option, on the tiny preset where the option leaves room for it."""
     added = group in ADDED                        # not in train.yaml's defaults: a run adds it with +group=
-    over = [f"{'+' if added else ''}{group}={option}", f"paths.run_dir={tmp_path}", f"paths.data_dir={tmp_path}/data"]
+    over = [f"{'+' if added else ''}{group}={option}", f"paths.run_dir={tmp_path}", f"paths.data_dir={tmp_path}/data",
+            f"paths.output_dir={tmp_path}/outputs"]   # e.g. logger=mlflow's SQLite store
     if group == "loss/distance":
         over = ["loss=mtp"] + over
     if group not in ("backbone", "experiment", "debug", "raster"):
@@ -67,6 +68,8 @@ def test_every_option_of_every_group_composes_and_builds(group, option, tmp_path
         assert cfg.label.startswith(f"M={cfg.modes}, ")
     # Options that need an optional package are refused with a clear error where it is missing.
     optional = {("logger", "tensorboard"): ("tensorboard", ModuleNotFoundError, "tensorboard"),
+                ("logger", "mlflow"): ("mlflow", ModuleNotFoundError, "mlflow"),
+                ("logger", "wandb"): ("wandb", ModuleNotFoundError, "wandb"),
                 ("backbone", "timm"): ("timm", ValueError, r"timm/ backbones need timm \(pip install -e '.\[timm\]'\)")}
     if (group, option) in optional:
         package, error, message = optional[group, option]
