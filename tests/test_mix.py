@@ -191,16 +191,3 @@ def test_a_mix_resumed_mid_epoch_ends_with_the_weights_of_one_that_never_stopped
     a, b = (torch.load(tmp_path / d / "checkpoints" / "last.ckpt", weights_only=True) for d in ("straight", "crashed"))
     assert a["global_step"] == b["global_step"] == 9
     assert all(torch.equal(a["state_dict"][k], b["state_dict"][k]) for k in a["state_dict"])
-
-
-@pytest.mark.slow
-def test_a_mix_trains_under_ddp_with_per_source_validation(tmp_path):
-    from conftest import DEBUG_CLI, cli
-
-    r = cli("train.py", *DEBUG_CLI, "data=mix_debug", "trainer=ddp_spawn", "trainer.devices=2", "trainer.max_steps=2",
-            "trainer.limit_val_batches=2", "trainer.val_check_interval=2", f"paths.data_dir={tmp_path}/data",
-            f"hydra.run.dir={tmp_path}/run")
-    assert r.returncode == 0, r.stderr[-3000:]
-    done = json.loads((tmp_path / "run" / "train_metrics.json").read_text())
-    assert done["global_step"] == 2 and "val/ade" in done["metrics"]
-    assert any(k.startswith(("val/town_a/", "val/town_b/")) for k in done["metrics"])

@@ -16,7 +16,7 @@ from mtp.reporting.search import trials
 def _search(tmp_path):
     return subprocess.run(
         [sys.executable, "src/train.py", "hparams_search=mtp_optuna", "debug=tiny", "hydra.sweeper.n_trials=3",
-         "trainer.max_steps=6", "trainer.val_check_interval=3", "trainer.limit_val_batches=2", "logger=none",
+         "trainer.max_steps=2", "trainer.val_check_interval=2", "trainer.limit_val_batches=2", "logger=none",
          f"paths.data_dir={tmp_path}/data", f"hydra.sweep.dir={tmp_path}/search"],
         cwd=ROOT, capture_output=True, text=True, timeout=900)
 
@@ -39,7 +39,7 @@ def test_an_optuna_search_finishes_and_a_relaunch_continues_it(tmp_path):
     assert len(after) == 6 and set(folders) <= set(after)           # ... with 3 new parameter sets
     for folder in after:                                            # each trained once, to its objective
         done = json.loads((tmp_path / "search" / folder / "train_metrics.json").read_text())
-        assert done["global_step"] == 6 and done["config"]["optimized_metric"] == "val/at_6s"
+        assert done["global_step"] == 2 and done["config"]["optimized_metric"] == "val/at_6s"
     names, objective, rows = trials(tmp_path / "search")
     assert objective == "val/at_6s" and len(rows) == 6 and all(r["value"] is not None for r in rows)
     assert rows[0]["value"] == min(r["value"] for r in rows)

@@ -153,7 +153,32 @@ def collate(batch):
     return batch
 
 
-class ShardBlockSampler(Sampler):
+class ResumableOrder(Sampler):
+    """A sampler whose order is a function of (seed, epoch, rank) — ``_part()`` — so resuming
+    mid-epoch (``resume_at``) leaves out exactly the samples already trained on."""
+
+    epoch = 0
+    _resume: tuple[int, int] | None = None   # (epoch, samples of it already used)
+
+    def set_epoch(self, epoch: int) -> None:
+        self.epoch = epoch
+
+    def resume_at(self, epoch: int, samples: int) -> None:
+        """The next pass over ``epoch`` leaves out its first ``samples`` samples (already trained on)."""
+        self._resume = (int(epoch), int(samples))
+
+    def _part(self) -> np.ndarray:
+        raise NotImplementedError
+
+    def __iter__(self):
+        part = self._part()
+        if self._resume is not None and self._resume[0] == self.epoch:
+            part = part[self._resume[1]:]
+            self._resume = None
+        return iter(part.tolist())
+
+
+class ShardBlockSampler(ResumableOrder):
     """The sample order, partitioned over DDP ranks (see the module docstring). ``mix_shards``
     K: training shuffles the shards, then the samples of each window of K consecutive shards
     together (K = 1: shard by shard; 0: the whole split at once)."""
@@ -167,15 +192,6 @@ class ShardBlockSampler(Sampler):
         self.mix = int(mix_shards) or max(len(sizes), 1)
         self.sizes, self.shuffle, self.seed = np.asarray(sizes, np.int64), shuffle, seed
         self.rank, self.world, self.drop_last = rank, world_size, drop_last
-        self.epoch = 0
-        self._resume: tuple[int, int] | None = None   # (epoch, samples of it already used)
-
-    def set_epoch(self, epoch: int) -> None:
-        self.epoch = epoch
-
-    def resume_at(self, epoch: int, samples: int) -> None:
-        """The next pass over ``epoch`` leaves out its first ``samples`` samples (already trained on)."""
-        self._resume = (int(epoch), int(samples))
 
     def _order(self) -> np.ndarray:
         starts = np.concatenate([[0], np.cumsum(self.sizes)])
@@ -195,13 +211,6 @@ class ShardBlockSampler(Sampler):
             n = len(order) // self.world
             return order[self.rank * n:(self.rank + 1) * n]
         return np.array_split(order, self.world)[self.rank]
-
-    def __iter__(self):
-        part = self._part()
-        if self._resume is not None and self._resume[0] == self.epoch:
-            part = part[self._resume[1]:]
-            self._resume = None
-        return iter(part.tolist())
 
     def __len__(self) -> int:
         total = int(self.sizes.sum())
@@ -378,7 +387,7 @@ def mix_counts(weights: np.ndarray, n: int) -> np.ndarray:
     return counts
 
 
-class MixSampler(Sampler):
+class MixSampler(ResumableOrder):
     """The training order of a mix: per rank ``epoch_samples // world_size`` samples, of which
     source ``s`` gives its share ``weights[s]`` exactly (largest remainder), their positions
     shuffled. Each source draws from its own :class:`ShardBlockSampler` stream (shuffled shards,
@@ -401,16 +410,8 @@ class MixSampler(Sampler):
                                  f"by {world_size} ranks; give it weight 0 or more scenes")
         self.offsets, self.seed, self.rank = np.asarray(offsets, np.int64), seed, rank
         self.n = int(epoch_samples) // world_size
-        self.epoch = 0
-        self._resume: tuple[int, int] | None = None
 
-    def set_epoch(self, epoch: int) -> None:
-        self.epoch = epoch
-
-    def resume_at(self, epoch: int, samples: int) -> None:
-        self._resume = (int(epoch), int(samples))
-
-    def _order(self) -> np.ndarray:
+    def _part(self) -> np.ndarray:
         counts = mix_counts(self.weights, self.n)
         rng = np.random.default_rng([self.seed, self.epoch, self.rank, 7])
         labels = rng.permutation(np.repeat(np.arange(len(counts)), counts))
@@ -425,13 +426,6 @@ class MixSampler(Sampler):
                 cycle += 1
             out[labels == k] = self.offsets[k] + np.concatenate(rows)[:counts[k]]
         return out
-
-    def __iter__(self):
-        order = self._order()
-        if self._resume is not None and self._resume[0] == self.epoch:
-            order = order[self._resume[1]:]
-            self._resume = None
-        return iter(order.tolist())
 
     def __len__(self) -> int:
         return self.n

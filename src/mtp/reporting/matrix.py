@@ -12,9 +12,9 @@ from pathlib import Path
 
 import numpy as np
 
-from mtp.data.store import atomic_write_bytes, atomic_write_text
+from mtp.data.store import atomic_write_bytes
 from mtp.evaluation.tables import _fmt, difficulty_table, markdown
-from mtp.reporting.runs import by_row, collect
+from mtp.reporting.runs import by_row, collect, write_page
 
 METRICS = (("at_1s", "@1s (m)"), ("at_6s", "@6s (m)"), ("min_ade", "min ADE_k (m)"), ("miss_rate", "miss rate_k"))
 
@@ -93,9 +93,5 @@ def write_matrix(sweep_dir: Path, out_dir: Path | None = None, figure: bool = Tr
     if diff:
         lines += ["## Difficulty slices (all sources pooled; FDE of the selected mode / of CV, by CV's final error)",
                   "", diff, ""]
-    if figure:
-        heatmap(out_dir / "matrix.png", rows, sources, cells)
-        lines += ["![Cross-dataset matrix](matrix.png)", ""]
-    path = out_dir / "matrix.md"
-    atomic_write_text(path, "\n".join(lines))
-    return path
+    draw = (lambda path: heatmap(path, rows, sources, cells)) if figure else None
+    return write_page(out_dir, "matrix", lines, draw, "Cross-dataset matrix")

@@ -11,6 +11,8 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+from mtp.data.store import atomic_write_text
+
 DEFAULT_REPORT = {"order": 100, "table2": True, "figures": 1}
 
 
@@ -57,3 +59,15 @@ def by_row(rows: list[tuple[str, dict, Path]]) -> list[tuple[str, list[dict], li
         out[label][0].append(res)
         out[label][1].append(path)
     return [(label, results, paths) for label, (results, paths) in out.items()]
+
+
+def write_page(out_dir: Path, stem: str, lines: list[str], draw=None, caption: str = "") -> Path:
+    """``<out_dir>/<stem>.md`` from ``lines``; with ``draw`` (a function of a path) also
+    ``<stem>.png``, linked at the end of the page. Returns the Markdown file's path."""
+    out_dir = Path(out_dir)
+    if draw is not None:
+        draw(out_dir / f"{stem}.png")
+        lines = [*lines, f"![{caption}]({stem}.png)", ""]
+    path = out_dir / f"{stem}.md"
+    atomic_write_text(path, "\n".join(lines))
+    return path

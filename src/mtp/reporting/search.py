@@ -15,8 +15,9 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from mtp.data.store import atomic_write_bytes, atomic_write_text
+from mtp.data.store import atomic_write_bytes
 from mtp.evaluation.tables import markdown
+from mtp.reporting.runs import write_page
 
 
 def _number(text: str):
@@ -98,9 +99,5 @@ def write_search(search_dir: Path, out_dir: Path | None = None, make_figure: boo
              f"{len(rows)} trials ({sum(r['value'] is not None for r in rows)} finished), best first by {objective}. "
              f"Best: `{best['trial']}` with {fmt(best['value'])}:", "",
              "```", " ".join(best["overrides"]), "```", "", table, ""]
-    if make_figure:
-        figure(out_dir / "search.png", names, objective, rows)
-        lines += ["![objective against each parameter](search.png)", ""]
-    path = out_dir / "search.md"
-    atomic_write_text(path, "\n".join(lines))
-    return path
+    draw = (lambda path: figure(path, names, objective, rows)) if make_figure else None
+    return write_page(out_dir, "search", lines, draw, "objective against each parameter")
