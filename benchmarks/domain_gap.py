@@ -1,0 +1,117 @@
+"""The built-in world's motion statistics beside each real source's (issue 25, "find the mismatch"):
+per source, the distributions of what a sample's actor does — speed, acceleration and heading rate
+at t, the 6-s displacement, heading change and turn shares, static and stopping shares, track noise
+— and of constant velocity's error, from the precomputed samples of a mix (every source's own
+shards; rendered if missing). Writes ``domain_gap.md`` (a table of medians / percentiles / shares)
+and ``domain_gap.png`` (one panel per statistic, one line per source).
+
+    python benchmarks/domain_gap.py data=mix_all raster=cpu data.max_scenes=60 [--split all] [--out docs/results/domain_gap]
+
+Definitions (actor frame at t, 10 Hz): *static*: speed at t < 0.5 m/s; *stopping*: moving at t
+(> 3 m/s) and below 0.5 m/s at some future step; *track noise*: the RMS of the second difference
+of the 1-s history positions (m per step², 0 for a perfectly smooth track), a measure of how much
+the positions jitter; *CV error*: the final displacement error of the constant-velocity rollout.
+"""
+import argparse
+import io
+import os
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+os.environ.setdefault("MTP_ROOT", str(ROOT))
+
+import numpy as np  # noqa: E402
+from hydra import compose, initialize_config_dir  # noqa: E402
+
+from mtp.data.store import atomic_write_bytes, atomic_write_text  # noqa: E402
+from mtp.hardware import describe_cpu  # noqa: E402
+from mtp.run.builders import build_datamodule, ensure_dataset  # noqa: E402
+
+KEYS = ("state", "future", "future_valid", "history", "history_valid", "maneuver", "heading_change")
+
+
+def statistics(f: dict) -> dict[str, np.ndarray]:
+    """Per-sample statistics of one source's fields (:data:`KEYS`)."""
+    speed, accel, rate = f["state"][:, 0], f["state"][:, 1], f["state"][:, 2]
+    fut, ok = f["future"].astype(np.float64), f["future_valid"].astype(bool)
+    last = np.where(ok.any(1), ok.shape[1] - 1 - np.argmax(ok[:, ::-1], axis=1), 0)
+    b = np.arange(len(fut))
+    end = fut[b, last]
+    t_end = (last + 1) * 0.1
+    cv_err = np.hypot(end[:, 0] - speed * t_end, end[:, 1])
+    steps = np.linalg.norm(np.diff(fut, axis=1), axis=-1) / 0.1                     # future speeds (m/s)
+    step_ok = ok[:, 1:] & ok[:, :-1]
+    slowest = np.where(step_ok, steps, np.inf).min(axis=1)
+    hist, hok = f["history"].astype(np.float64), f["history_valid"].astype(bool)
+    second = hist[:, 2:] - 2 * hist[:, 1:-1] + hist[:, :-2]
+    sok = hok[:, 2:] & hok[:, 1:-1] & hok[:, :-2]
+    jitter = np.sqrt(np.where(sok[..., None], second ** 2, 0).sum((1, 2)) / np.maximum(sok.sum(1), 1))
+    return {"speed (m/s)": speed, "|acceleration| (m/s²)": np.abs(accel), "|heading rate| (rad/s)": np.abs(rate),
+            "6-s displacement (m)": np.linalg.norm(end, axis=-1), "|heading change| (deg)": np.degrees(np.abs(f["heading_change"])),
+            "track noise (m/step²)": jitter, "CV final error (m)": cv_err,
+            "_static": speed < 0.5, "_stopping": (speed > 3) & (slowest < 0.5), "_turn": f["maneuver"] != 1}
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--split", default="all", help="train | val | test | all (default)")
+    p.add_argument("--out", default=str(ROOT / "outputs" / "domain_gap"))
+    a, overrides = p.parse_known_args()
+    with initialize_config_dir(config_dir=str(ROOT / "conf"), version_base="1.3"):
+        cfg = compose("train", overrides=["paths.run_dir=" + a.out, "data.loader.num_workers=0", *overrides])
+    shards = ensure_dataset(cfg)
+    shards = shards if isinstance(shards, dict) else {str(cfg.data.name): shards}
+    stats = {}
+    for name, folder in shards.items():
+        dm = build_datamodule(cfg, folder)
+        dm.setup()
+        ds = dm.datasets[a.split]
+        if len(ds):
+            stats[name] = statistics(ds.fields(KEYS))
+    if not stats:
+        sys.exit(f"no source has samples in its {a.split} split")
+    out = Path(a.out)
+    out.mkdir(parents=True, exist_ok=True)
+    names = [k for k in next(iter(stats.values())) if not k.startswith("_")]
+    head = ["source", "samples", "static", "stopping", "turning"] + [f"{n} p10 / p50 / p90" for n in names]
+    rows = []
+    for src, s in stats.items():
+        rows.append([src, str(len(s["speed (m/s)"]))] + [f"{100 * s[k].mean():.0f}%" for k in ("_static", "_stopping", "_turn")]
+                    + [" / ".join(f"{np.percentile(s[n], q):.2f}" for q in (10, 50, 90)) for n in names])
+    table = "\n".join(["| " + " | ".join(head) + " |", "|" + "|".join(["---"] + ["---:"] * (len(head) - 1)) + "|"]
+                      + ["| " + " | ".join(r) + " |" for r in rows])
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(2, 4, figsize=(15, 6.5))
+    for ax, n in zip(axes.flat, names):
+        hi = max(np.percentile(s[n], 99) for s in stats.values()) or 1.0
+        bins = np.linspace(0, hi, 40)
+        for src, s in stats.items():
+            ax.hist(np.clip(s[n], 0, hi), bins=bins, density=True, histtype="step", lw=1.5, label=f"{src} ({len(s[n])})")
+        ax.set_title(n, fontsize=9)
+        ax.tick_params(labelsize=7)
+    ax = axes.flat[len(names)]
+    shares = np.array([[100 * s[k].mean() for k in ("_static", "_stopping", "_turn")] for s in stats.values()])
+    for i, src in enumerate(stats):
+        ax.bar(np.arange(3) + i * 0.8 / len(stats), shares[i], width=0.8 / len(stats), label=src)
+    ax.set_xticks(np.arange(3) + 0.4 - 0.4 / len(stats), ["static", "stopping", "turning"], fontsize=8)
+    ax.set_title("shares of the samples (%)", fontsize=9)
+    axes.flat[0].legend(fontsize=7)
+    fig.suptitle(f"Motion statistics per source ({a.split} split; density, clipped at the 99th percentile)", fontsize=10)
+    fig.tight_layout()
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=110)
+    plt.close(fig)
+    atomic_write_bytes(out / "domain_gap.png", [buf.getvalue()])
+    text = (f"# Motion statistics per source\n\n`python benchmarks/domain_gap.py {' '.join(overrides)} --split {a.split}` "
+            f"({describe_cpu()}); definitions in the script's docstring.\n\n{table}\n\n![statistics](domain_gap.png)\n")
+    atomic_write_text(out / "domain_gap.md", text)
+    print(text)
+
+
+if __name__ == "__main__":
+    main()
