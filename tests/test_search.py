@@ -53,8 +53,7 @@ def test_an_optuna_search_finishes_and_a_relaunch_continues_it(tmp_path):
 def test_a_missing_objective_is_one_clear_line():
     from omegaconf import OmegaConf
 
-    sys.path.insert(0, str(ROOT / "src"))
-    from train import objective
+    from mtp.run.train import objective
 
     cfg = OmegaConf.create({"optimized_metric": "val/at_7s"})
     with pytest.raises(ValueError, match=r"optimized_metric=val/at_7s: the run logged no such metric \(it has val/ade"):

@@ -106,3 +106,10 @@ def endpoint_angle(traj: torch.Tensor, future: torch.Tensor, mask: torch.Tensor 
     norms = torch.linalg.vector_norm(pred, dim=-1) * torch.linalg.vector_norm(gt, dim=-1)[:, None]
     cos = torch.where(norms > 1e-12, dot / norms.clamp(min=1e-12), torch.ones_like(dot))
     return torch.arccos(cos.clamp(-1.0, 1.0))
+
+
+def constant_velocity(speed: torch.Tensor, times: torch.Tensor) -> torch.Tensor:
+    """The constant-velocity rollout (B, H, 2) of speeds ``speed`` (B,) m/s held along +x of each
+    actor's frame at ``times`` (H,) seconds after t (``baseline=cv``'s trajectory)."""
+    along = speed.float()[:, None] * times[None, :]
+    return torch.stack([along, torch.zeros_like(along)], -1)

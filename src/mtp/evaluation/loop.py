@@ -106,7 +106,8 @@ def evaluate_model(model: torch.nn.Module, datamodule, metrics: MetricCollection
     start = time.perf_counter()
     seen = run_inference(model, datamodule.loader(split, training=False), metrics, device, precision,
                          bool(settings.get("channels_last", True)), bool(settings.get("progress", True)))
-    out = _record(metrics, seen, time.perf_counter() - start, datamodule, split, info, device, precision, extra)
+    out = _record(metrics, seen, time.perf_counter() - start, str(datamodule.shard_dir), _dataset(datamodule, split),
+                  split, info, device, precision, extra)
     if hasattr(model, "evaluation_notes"):
         out.update(model.evaluation_notes())
     write_outputs(Path(out_dir), out)
@@ -114,14 +115,19 @@ def evaluate_model(model: torch.nn.Module, datamodule, metrics: MetricCollection
     return out
 
 
-def _record(metrics, seen: int, seconds: float, datamodule, split: str, info: dict, device, precision, extra) -> dict:
-    """What ``metrics.json`` holds for one evaluated dataset."""
-    results = M.compute(metrics)
+def _dataset(datamodule, split: str) -> dict:
+    """``metrics.json["dataset"]`` of one precomputed dataset."""
     manifest = datamodule.manifest
+    return {"name": manifest["config"]["name"], "config_hash": manifest["config_hash"],
+            "source": manifest["config"]["source"], "split_samples": len(datamodule.datasets[split])}
+
+
+def _record(metrics, seen: int, seconds: float, shard_dir, dataset: dict, split: str, info: dict, device, precision,
+            extra) -> dict:
+    """What ``metrics.json`` holds for an evaluation of ``seen`` samples."""
+    results = M.compute(metrics)
     return {"metrics": M.summary(metrics, results), "results": results, "model": info, "split": split,
-            "samples": seen, "shard_dir": str(datamodule.shard_dir),
-            "dataset": {"name": manifest["config"]["name"], "config_hash": manifest["config_hash"],
-                        "source": manifest["config"]["source"], "split_samples": len(datamodule.datasets[split])},
+            "samples": seen, "shard_dir": shard_dir, "dataset": dataset,
             "seconds": round(seconds, 2), "samples_per_second": round(seen / max(seconds, 1e-9), 1),
             "hardware": hardware_record(device.type, precision), **extra}
 
@@ -153,21 +159,18 @@ def evaluate_sources(model: torch.nn.Module, datamodules: dict, metrics: MetricC
             mine.update(**inputs)
             metrics.update(**inputs)
             n += len(batch["state"])
-        res = _record(mine, n, time.perf_counter() - t0, dm, split, {**info, "source": name}, device, precision, extra)
+        res = _record(mine, n, time.perf_counter() - t0, str(dm.shard_dir), _dataset(dm, split), split,
+                      {**info, "source": name}, device, precision, extra)
         write_outputs(Path(out_dir) / "sources" / name, res)
         sources[name] = {"samples": n, "metrics": res["metrics"], "shard_dir": res["shard_dir"], "dataset": res["dataset"]}
         seen += n
         log.info("%s %s %s: %s", info.get("label"), name, split, res["metrics"])
     if not seen:
         raise ValueError(f"the {split} splits of every source ({', '.join(datamodules)}) have no samples")
-    results = M.compute(metrics)
-    seconds = time.perf_counter() - start
-    out = {"metrics": M.summary(metrics, results), "results": results, "model": info, "split": split,
-           "samples": seen, "shard_dir": {n: s["shard_dir"] for n, s in sources.items()},
-           "dataset": {"name": "+".join(datamodules), "sources": list(datamodules),
-                       "split_samples": sum(len(dm.datasets[split]) for dm in datamodules.values())},
-           "sources": sources, "seconds": round(seconds, 2), "samples_per_second": round(seen / max(seconds, 1e-9), 1),
-           "hardware": hardware_record(device.type, precision), **extra}
+    pool = {"name": "+".join(datamodules), "sources": list(datamodules),
+            "split_samples": sum(len(dm.datasets[split]) for dm in datamodules.values())}
+    out = _record(metrics, seen, time.perf_counter() - start, {n: s["shard_dir"] for n, s in sources.items()}, pool,
+                  split, info, device, precision, {"sources": sources, **extra})
     write_outputs(Path(out_dir), out)
     log.info("%s %s (all sources): %s", info.get("label"), split, out["metrics"])
     return out

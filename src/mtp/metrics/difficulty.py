@@ -16,7 +16,7 @@ from __future__ import annotations
 import torch
 from torchmetrics import Metric
 
-from mtp.geometry import ade_per_mode, last_valid_index
+from mtp.geometry import ade_per_mode, constant_velocity, last_valid_index
 from mtp.metrics.trajectory import select_mode
 
 
@@ -56,8 +56,7 @@ class DifficultySlices(Metric):
         traj, future, mask, state, logits = traj[keep], future[keep], mask[keep], state[keep], logits[keep]
         b = torch.arange(len(traj), device=traj.device)
         times = torch.arange(1, H + 1, device=traj.device, dtype=torch.float32) * self.dt
-        along = state[:, :1].float() * times[None]
-        cv = torch.stack([along, torch.zeros_like(along)], -1)                     # (B, H, 2)
+        cv = constant_velocity(state[:, 0], times)                                  # (B, H, 2)
         last = last_valid_index(mask)
         cv_ade = ade_per_mode(cv[:, None], future, mask)[:, 0]
         cv_fde = torch.linalg.vector_norm(cv[b, last] - future[b, last], dim=-1)

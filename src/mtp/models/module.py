@@ -14,6 +14,7 @@ from torch import nn
 from torchmetrics import MetricCollection
 
 from mtp import metrics as M
+from mtp.geometry import constant_velocity
 from mtp.models.backbones import backbone_name, min_input_size, pooled_width
 from mtp.models.head import MultiModalHead
 from mtp.models.losses import Loss
@@ -22,8 +23,7 @@ from mtp.models.losses import Loss
 def add_cv_prior(traj: torch.Tensor, state: torch.Tensor, times: torch.Tensor) -> torch.Tensor:
     """``traj`` (B, M, H, 2) plus the constant-velocity rollout of each actor's speed ``state[:, 0]``
     (m/s) along +x of its frame at ``times`` (H,) seconds: the modes as offsets from it."""
-    along = state[:, :1].float() * times[None, :]                       # (B, H)
-    return traj + torch.stack([along, torch.zeros_like(along)], -1)[:, None]
+    return traj + constant_velocity(state[:, 0], times)[:, None]
 
 
 def predict(backbone: nn.Module, head: nn.Module, raster: torch.Tensor, state: torch.Tensor,
@@ -121,7 +121,8 @@ class TrajectoryPredictor(L.LightningModule):
         dm = getattr(self.trainer, "datamodule", None) if self._trainer is not None else None
         names = list(getattr(dm, "source_names", None) or [])
         if len(names) > 1 and self.val_metrics is not None and stage in ("fit", "validate"):
-            dm.setup(stage)
+            if not dm.datasets:        # Lightning sets the datamodule up before the module
+                dm.setup(stage)
             with_val = [n for n in names if len(dm.parts[n].datasets["val"])]
             self.source_metrics = nn.ModuleDict({n: self.val_metrics.clone() for n in with_val})
             self._source_index = {n: names.index(n) for n in with_val}
@@ -171,19 +172,21 @@ class TrajectoryPredictor(L.LightningModule):
 
     def validation_step(self, batch, batch_idx):
         pred = self(batch["raster"], batch["state"])
+        inputs, target = M.inputs(pred, batch), {"future": batch["future"], "mask": batch["future_valid"]}
         sources = getattr(self, "source_metrics", None)
-        if sources is not None and "source" in batch:
+        if sources is not None and "source" in batch:   # per source, then the pool of the trained ones
             for name, metric in sources.items():
                 keep = batch["source"] == self._source_index[name]
                 if keep.any():
-                    metric.update(**M.inputs(*_rows((pred, batch), keep)))
-            pred, batch = _rows((pred, batch), torch.isin(batch["source"], self._trained_ids))
-        n = len(batch["state"])
+                    metric.update(**_rows(inputs, keep))
+            keep = torch.isin(batch["source"], self._trained_ids)
+            pred, inputs, target = _rows(pred, keep), _rows(inputs, keep), _rows(target, keep)
+        n = len(target["future"])
         if n:
-            out = self.loss(pred, batch["future"], batch["future_valid"])
+            out = self.loss(pred, target["future"], target["mask"])
             self.log("val/loss", out["loss"], prog_bar=True, batch_size=n, sync_dist=True)
             if self.val_metrics is not None:
-                self.val_metrics.update(**M.inputs(pred, batch))
+                self.val_metrics.update(**inputs)
 
     def on_validation_epoch_end(self):
         # Every metric of the evaluation, headline numbers only; metrics.json and tables come from mtp.evaluation.
@@ -209,15 +212,9 @@ class TrajectoryPredictor(L.LightningModule):
 
 
 
-def _rows(dicts, keep: torch.Tensor):
-    """Each dict of ``dicts`` with only the rows ``keep`` (B,) of its per-sample tensors and lists."""
-    idx = torch.nonzero(keep).flatten()
-    out = []
-    for d in dicts:
-        out.append({k: (v[idx] if isinstance(v, torch.Tensor) and v.ndim and len(v) == len(keep) else
-                        [v[i] for i in idx.tolist()] if isinstance(v, list) and len(v) == len(keep) else v)
-                    for k, v in d.items()})
-    return out
+def _rows(d: dict, keep: torch.Tensor) -> dict:
+    """``d`` with only the rows ``keep`` (B,) of its per-sample tensors."""
+    return {k: v[keep] if isinstance(v, torch.Tensor) and v.ndim and len(v) == len(keep) else v for k, v in d.items()}
 
 
 class ExportedPredictor(nn.Module):

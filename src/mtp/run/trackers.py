@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import json
 import logging
-import os
 from pathlib import Path
 
 import lightning as L
@@ -174,8 +173,6 @@ def finish_trackers(cfg: DictConfig, run_dir: Path, result: dict) -> None:
     client.set_terminated(run_id, "FINISHED")
     log.info("MLflow: run %s has the test metrics and the run's files (%s)", run_id, ids["mlflow_tracking_uri"])
 
-
-os.environ.setdefault("MLFLOW_HTTP_REQUEST_MAX_RETRIES", "2")   # an unreachable server fails in seconds
 
 
 _OPEN_WANDB: dict = {}   # run folder -> the W&B run its training opened (this process)

@@ -269,3 +269,16 @@ def _trim_csv(path: Path, step: int) -> None:
         writer.writeheader()
         writer.writerows(rows)
         atomic_write_text(path, buf.getvalue())
+
+
+def objective(cfg: DictConfig, result: dict) -> float | None:
+    """``optimized_metric`` of a finished run (the last validation's value), default ``val/ade``."""
+    key = cfg.get("optimized_metric") or "val/ade"
+    metrics = result.get("metrics") or {}
+    if key not in metrics:
+        if cfg.get("optimized_metric") and "rank" not in result and cfg.get("baseline") is None:
+            raise ValueError(f"optimized_metric={key}: the run logged no such metric (it has "
+                             f"{', '.join(sorted(k for k in metrics if k.startswith('val/'))[:8]) or 'no val/ metrics'} ...)")
+        return None
+    return float(metrics[key])
+
