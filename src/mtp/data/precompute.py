@@ -25,6 +25,8 @@ import logging
 import multiprocessing as mp
 import shutil
 import time
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from concurrent.futures.process import BrokenProcessPool
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
@@ -424,10 +426,17 @@ def _render(source, spec: DatasetSpec, out_dir: Path, todo: list[ShardJob], work
     with tqdm(total=total, initial=initial, desc=f"precompute {spec.name}", unit="shard", disable=not progress) as bar:
         args = [(source, spec, str(out_dir), job) for job in todo]
         if workers > 1 and len(todo) > 1:
-            with mp.get_context("spawn").Pool(min(workers, len(todo))) as pool:
-                for summary in pool.imap_unordered(_run_job, args):
-                    done[summary["file"]] = summary
-                    bar.update()
+            # an executor, not a Pool: a worker that dies (killed, out of memory, an unguarded script
+            # re-run by spawn) breaks it with an error here instead of being replaced while we wait forever
+            with ProcessPoolExecutor(min(workers, len(todo)), mp_context=mp.get_context("spawn")) as pool:
+                try:
+                    for future in as_completed([pool.submit(_run_job, a) for a in args]):
+                        summary = future.result()
+                        done[summary["file"]] = summary
+                        bar.update()
+                except BrokenProcessPool:
+                    raise RuntimeError(f"{out_dir}: a precompute worker process died ({len(done)} of {len(todo)} "
+                                       "shards written; rerun to continue); see its message above") from None
         else:
             for a in args:
                 summary = _run_job(a)
@@ -526,7 +535,15 @@ def ensure(spec: DatasetSpec, out_dir: Path, make_source, workers: int = 2, over
                           part=part)
     out_dir.parent.mkdir(parents=True, exist_ok=True)
     with open(out_dir.parent / f".{out_dir.name}.lock", "w") as lock:
-        fcntl.flock(lock, fcntl.LOCK_EX)
+        try:
+            fcntl.flock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            if getattr(mp.current_process(), "_inheriting", False):
+                # a spawned worker re-running an unguarded script: it would wait for its own parent forever
+                raise SystemExit(f"error: {out_dir}: asked for by a precompute worker while it imports the main "
+                                 "script; put the script's code under `if __name__ == \"__main__\":`") from None
+            log.info("waiting for %s: another run is precomputing it", out_dir)
+            fcntl.flock(lock, fcntl.LOCK_EX)
         manifest = None if (verify or overwrite) else read_manifest(out_dir)
         if manifest is None or not manifest.get("complete") or manifest.get("config_hash") != spec.hash():
             log.info("%s %s into %s", "verifying" if verify else "precomputing", spec.name, out_dir)
