@@ -3,7 +3,8 @@ per source, the distributions of what a sample's actor does — speed, accelerat
 at t, the 6-s displacement, heading change and turn shares, static and stopping shares, track noise
 — and of constant velocity's error, from the precomputed samples of a mix (every source's own
 shards; rendered if missing). Writes ``domain_gap.md`` (a table of medians / percentiles / shares)
-and ``domain_gap.png`` (one panel per statistic, one line per source).
+``domain_gap.png`` (one panel per statistic, one line per source) and ``rasters.png`` (six random
+samples' rasters per source, one row each: what the model sees).
 
     python benchmarks/domain_gap.py data=mix_all raster=cpu data.max_scenes=60 [--split all] [--out docs/results/domain_gap]
 
@@ -21,6 +22,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 os.environ.setdefault("MTP_ROOT", str(ROOT))
 
+import cv2  # noqa: E402
 import numpy as np  # noqa: E402
 from hydra import compose, initialize_config_dir  # noqa: E402
 
@@ -53,6 +55,14 @@ def statistics(f: dict) -> dict[str, np.ndarray]:
             "_static": speed < 0.5, "_stopping": (speed > 3) & (slowest < 0.5), "_turn": f["maneuver"] != 1}
 
 
+def raster_row(ds, index: np.ndarray) -> np.ndarray:
+    """The RGB rasters of samples ``index`` side by side, (S + 4, n (S + 4), 3) uint8, white-framed."""
+    r = np.asarray(ds.__getitems__(index)["raster"])
+    r = r.transpose(0, 2, 3, 1) if r.shape[1] in (3, 4) else r
+    r = r if r.dtype == np.uint8 else (r * 255).clip(0, 255).astype(np.uint8)
+    return np.concatenate([np.pad(x[..., :3], ((2, 2), (2, 2), (0, 0)), constant_values=255) for x in r], 1)
+
+
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--split", default="all", help="train | val | test | all (default)")
@@ -62,13 +72,15 @@ def main() -> None:
         cfg = compose("train", overrides=["paths.run_dir=" + a.out, "data.loader.num_workers=0", *overrides])
     shards = ensure_dataset(cfg)
     shards = shards if isinstance(shards, dict) else {str(cfg.data.name): shards}
-    stats = {}
+    stats, strips = {}, []
+    rng = np.random.default_rng(0)
     for name, folder in shards.items():
         dm = build_datamodule(cfg, folder)
         dm.setup()
         ds = dm.datasets[a.split]
         if len(ds):
             stats[name] = statistics(ds.fields(KEYS))
+            strips.append((name, raster_row(ds, np.sort(rng.choice(len(ds), size=min(6, len(ds)), replace=False)))))
     if not stats:
         sys.exit(f"no source has samples in its {a.split} split")
     out = Path(a.out)
@@ -107,6 +119,11 @@ def main() -> None:
     fig.savefig(buf, format="png", dpi=110)
     plt.close(fig)
     atomic_write_bytes(out / "domain_gap.png", [buf.getvalue()])
+    width = max(r.shape[1] for _, r in strips)
+    strip = np.concatenate([np.pad(r, ((0, 0), (0, width - r.shape[1]), (0, 0)), constant_values=255) for _, r in strips])
+    for i, (name, r) in enumerate(strips):
+        cv2.putText(strip, name, (6, 16 + i * r.shape[0]), cv2.FONT_HERSHEY_SIMPLEX, 0.45, (255, 255, 255), 1)
+    atomic_write_bytes(out / "rasters.png", [cv2.imencode(".png", cv2.cvtColor(strip, cv2.COLOR_RGB2BGR))[1].tobytes()])
     text = (f"# Motion statistics per source\n\n`python benchmarks/domain_gap.py {' '.join(overrides)} --split {a.split}` "
             f"({describe_cpu()}); definitions in the script's docstring.\n\n{table}\n\n![statistics](domain_gap.png)\n")
     atomic_write_text(out / "domain_gap.md", text)

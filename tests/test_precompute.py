@@ -126,17 +126,23 @@ def test_a_worker_that_dies_is_an_error_not_a_hang(tmp_path):
     """An unguarded script (no ``if __name__ == "__main__":``) asks for a dataset: spawn re-runs it in each
     precompute worker, which would wait for its own parent's lock. The worker says why in one line and
     exits, and the parent stops with an error naming the folder instead of replacing workers forever."""
-    script = tmp_path / "unguarded.py"
-    overrides = debug_overrides(tmp_path, workers=False) + ["workers=2"]
+    from conftest import DEBUG_WORLD
+
+    from mtp.run.builders import plain
+
+    cfg = compose("precompute", debug_overrides(tmp_path))
+    out = tmp_path / "shards" / "synthetic"
+    script = tmp_path / "unguarded.py"          # imports what precompute needs only, so each worker starts fast
     script.write_text(
-        "import sys\n"
-        f"sys.path[:0] = [{str(ROOT / 'tests')!r}, {str(ROOT / 'src')!r}]\n"
-        "from conftest import compose\n"
-        "from mtp.run.builders import ensure_dataset\n"
-        f"ensure_dataset(compose('precompute', {overrides!r}), progress=False)\n")
+        "import json, sys\n"
+        f"sys.path.insert(0, {str(ROOT / 'src')!r})\n"
+        "from mtp.data.precompute import DatasetSpec, ensure\n"
+        "from mtp.data.sources.synthetic import SyntheticSource\n"
+        f"spec = DatasetSpec.from_config(json.loads({json.dumps(plain(cfg.data))!r}), json.loads({json.dumps(plain(cfg.raster))!r}))\n"
+        f"ensure(spec, {str(out)!r}, lambda: SyntheticSource(**{DEBUG_WORLD!r}), workers=2, progress=False)\n")
     t0 = time.monotonic()
     r = subprocess.run([sys.executable, str(script)], capture_output=True, text=True, timeout=240, cwd=tmp_path)
     assert r.returncode != 0 and time.monotonic() - t0 < 200
     assert "asked for by a precompute worker while it imports the main script" in r.stderr
     assert r.stderr.strip().splitlines()[-1].startswith("RuntimeError: ") and "a precompute worker process died" in r.stderr
-    assert not read_manifest(next((tmp_path / "data" / "shards").glob("synthetic-*")))["complete"]
+    assert not read_manifest(out)["complete"]

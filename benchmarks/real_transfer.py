@@ -1,0 +1,144 @@
+"""The transfer table of issue 25: checkpoints trained without a real source, evaluated on every real
+source's sample scenes (``split=all``: none of them was trained on), beside UKF and CV.
+
+    python benchmarks/real_transfer.py --group "ours=outputs/real_transfer/full-seed*" \
+        --group "ours, no CV prior=outputs/real_transfer/no_prior-seed*" [--data ../shared/data] \
+        [--out docs/results/real_transfer]
+
+Each ``--group LABEL=GLOB`` names run folders (one per seed); every run's ``checkpoints/last.ckpt`` is
+evaluated on each source (``src/eval.py ckpt_path=… data=<source> data.root=… split=all``), the UKF
+and CV baselines once per source (they are deterministic). Writes ``table.md`` (per source and
+predictor: seeds, samples, @1s / @6s / ADE / FDE of the selected mode, the paper's rule, mean ± std
+over seeds; minADE over the modes; and whether the group beats CV @6s without being worse @1s in its
+mean) and ``results.json`` (every evaluation's metrics). Evaluations are cached under
+``--out/evals/`` by run and source, so a rerun with one more group evaluates only that group.
+
+A run's training data is checked: a group whose run trained on (or validated on) a real source
+names that source, and its cells for that source are marked "seen" rather than counted as transfer.
+"""
+import argparse
+import glob
+import json
+import os
+import statistics
+import subprocess
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+os.environ.setdefault("MTP_ROOT", str(ROOT))
+
+from mtp.data.store import atomic_write_text  # noqa: E402
+from mtp.hardware import describe_cpu  # noqa: E402
+
+SOURCES = {  # data config: (name in the table, root under the sample data folder)
+    "av2": ("Argoverse 2 (4 scenarios)", "av2-forecasting"),
+    "waymo": ("Waymo Open Motion (1 scenario)", "womd/motion_data_one_scenario.tfrecord"),
+    "scenarionet": ("nuScenes via ScenarioNet (3 scenes)", "nuscenes-scenarionet"),
+}
+KEYS = ("at_1s", "at_6s", "ade", "fde")
+
+
+def evaluate(out: Path, *args: str) -> dict:
+    """One ``src/eval.py`` run into ``out`` (reused when its metrics.json exists)."""
+    if (out / "metrics.json").is_file():
+        return json.loads((out / "metrics.json").read_text())
+    cmd = [sys.executable, str(ROOT / "src" / "eval.py"), *args, "split=all", f"hydra.run.dir={out}",
+           "evaluation.progress=false"]
+    r = subprocess.run(cmd, capture_output=True, text=True)
+    if r.returncode != 0:
+        raise SystemExit(f"{' '.join(cmd)} failed:\n{r.stderr[-2000:]}")
+    return json.loads((out / "metrics.json").read_text())
+
+
+def trained_sources(run: Path) -> set[str]:
+    """The real sources a run's config trained or validated on (its ``.hydra/config.yaml``)."""
+    from omegaconf import OmegaConf
+
+    cfg = OmegaConf.load(run / ".hydra" / "config.yaml")
+    data = cfg.data
+    if "sources" in data:
+        names = set(data.sources)
+        train_on = data.get("train_on")
+        if train_on:
+            names = set(train_on) if not isinstance(train_on, str) else {train_on}
+        return names & set(SOURCES)
+    return {data.name} & set(SOURCES)
+
+
+def mean_std(values: list[float]) -> tuple[float, float]:
+    return statistics.fmean(values), (statistics.stdev(values) if len(values) > 1 else 0.0)
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--group", action="append", required=True, help="LABEL=GLOB of run folders (one per seed)")
+    p.add_argument("--data", default=str(ROOT.parent / "shared" / "data"))
+    p.add_argument("--out", default=str(ROOT / "outputs" / "real_transfer"))
+    p.add_argument("--sources", default=",".join(SOURCES), help="comma-separated data configs")
+    a = p.parse_args()
+    out = Path(a.out)
+    groups: dict[str, list[Path]] = {}
+    for g in a.group:
+        label, sep, pattern = g.partition("=")
+        runs = sorted(Path(r) for r in glob.glob(pattern) if (Path(r) / "checkpoints" / "last.ckpt").is_file())
+        if not sep or not runs:
+            raise SystemExit(f"error: --group {g!r}: expected LABEL=GLOB matching run folders with "
+                             "checkpoints/last.ckpt, found none")
+        groups[label] = runs
+    sources = [s.strip() for s in a.sources.split(",") if s.strip()]
+    for s in sources:
+        if s not in SOURCES:
+            raise SystemExit(f"error: --sources: '{s}' is not one of {', '.join(SOURCES)}")
+    results: dict = {"cpu": describe_cpu(), "sources": {}}
+    for s in sources:
+        name, root = SOURCES[s]
+        data = [f"data={s}", f"data.root={Path(a.data) / root}"]
+        res = {"name": name, "baselines": {}, "groups": {}}
+        for label, arg in (("UKF", "baseline=ukf"), ("CV", "baseline=cv")):
+            m = evaluate(out / "evals" / f"{s}-{label.lower()}", arg, *data)
+            res["baselines"][label] = {"metrics": m["metrics"], "samples": m.get("samples")}
+        for label, runs in groups.items():
+            rows = []
+            for run in runs:
+                key = f"{s}-{run.parent.name}-{run.name}".replace("/", "_")
+                m = evaluate(out / "evals" / key, f"ckpt_path={run / 'checkpoints' / 'last.ckpt'}", *data)
+                rows.append({"run": str(run), "metrics": m["metrics"], "samples": m.get("samples"),
+                             "seen": s in trained_sources(run)})
+            res["groups"][label] = rows
+        results["sources"][s] = res
+        print(f"{name}: evaluated", flush=True)
+    atomic_write_text(out / "results.json", json.dumps(results, indent=1))
+    atomic_write_text(out / "table.md", table(results))
+    print(table(results))
+
+
+def table(results: dict) -> str:
+    lines = [f"Measured on {results['cpu']}; errors in metres of the selected mode (the paper's rule), mean ± "
+             "std over seeds; `split=all` of each source's sample scenes.", "",
+             "| source | predictor | seeds | samples | @1s | @6s | ADE | FDE | minADE (M) | beats CV @6s, not worse @1s |",
+             "|---|---|---:|---:|---:|---:|---:|---:|---:|---|"]
+    for res in results["sources"].values():
+        cv = res["baselines"]["CV"]["metrics"]
+        for label, b in res["baselines"].items():
+            m = b["metrics"]
+            lines.append(f"| {res['name']} | {label} | – | {b['samples']} | "
+                         + " | ".join(f"{m[k]:.2f}" for k in KEYS) + " | – | – |")
+        for label, rows in res["groups"].items():
+            cells = []
+            for k in KEYS:
+                mu, sd = mean_std([r["metrics"][k] for r in rows])
+                cells.append(f"{mu:.2f} ± {sd:.2f}")
+            mins = [next((v for kk, v in sorted(r["metrics"].items()) if kk.startswith("min_ade")), float("nan"))
+                    for r in rows]
+            mu1, mu6 = (mean_std([r["metrics"][k] for r in rows])[0] for k in ("at_1s", "at_6s"))
+            wins = sum(r["metrics"]["at_6s"] < cv["at_6s"] and r["metrics"]["at_1s"] <= cv["at_1s"] for r in rows)
+            verdict = ("seen in training" if any(r["seen"] for r in rows) else
+                       f"{'yes' if mu6 < cv['at_6s'] and mu1 <= cv['at_1s'] else 'no'} ({wins}/{len(rows)} seeds)")
+            lines.append(f"| {res['name']} | {label} | {len(rows)} | {rows[0]['samples']} | " + " | ".join(cells)
+                         + f" | {mean_std(mins)[0]:.2f} | {verdict} |")
+    return "\n".join(lines) + "\n"
+
+
+if __name__ == "__main__":
+    main()
