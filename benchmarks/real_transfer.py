@@ -10,8 +10,8 @@ evaluated on each source (``src/eval.py ckpt_path=… data=<source> data.root=�
 and CV baselines once per source (they are deterministic). Writes ``table.md`` (per source and
 predictor: seeds, samples, @1s / @6s / ADE / FDE of the selected mode, the paper's rule, mean ± std
 over seeds; minADE over the modes; and whether the group beats CV @6s without being worse @1s in its
-mean) and ``results.json`` (every evaluation's metrics). Evaluations are cached under
-``--out/evals/`` by run and source, so a rerun with one more group evaluates only that group.
+mean) and ``results.json`` (every evaluation's metrics) into ``--out``. Evaluations are cached under
+``--cache`` by run and source, so a rerun with one more group evaluates only that group.
 
 A run's training data is checked: a group whose run trained on (or validated on) a real source
 names that source, and its cells for that source are marked "seen" rather than counted as transfer.
@@ -74,10 +74,12 @@ def main() -> None:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--group", action="append", required=True, help="LABEL=GLOB of run folders (one per seed)")
     p.add_argument("--data", default=str(ROOT.parent / "shared" / "data"))
-    p.add_argument("--out", default=str(ROOT / "outputs" / "real_transfer"))
+    p.add_argument("--out", default=str(ROOT / "outputs" / "real_transfer"), help="table.md and results.json")
+    p.add_argument("--cache", default=str(ROOT / "outputs" / "real_transfer" / "evals"),
+                   help="one folder per evaluation, reused by a rerun")
     p.add_argument("--sources", default=",".join(SOURCES), help="comma-separated data configs")
     a = p.parse_args()
-    out = Path(a.out)
+    out, cache = Path(a.out), Path(a.cache)
     groups: dict[str, list[Path]] = {}
     for g in a.group:
         label, sep, pattern = g.partition("=")
@@ -96,18 +98,19 @@ def main() -> None:
         data = [f"data={s}", f"data.root={Path(a.data) / root}"]
         res = {"name": name, "baselines": {}, "groups": {}}
         for label, arg in (("UKF", "baseline=ukf"), ("CV", "baseline=cv")):
-            m = evaluate(out / "evals" / f"{s}-{label.lower()}", arg, *data)
+            m = evaluate(cache / f"{s}-{label.lower()}", arg, *data)
             res["baselines"][label] = {"metrics": m["metrics"], "samples": m.get("samples")}
         for label, runs in groups.items():
             rows = []
             for run in runs:
                 key = f"{s}-{run.parent.name}-{run.name}".replace("/", "_")
-                m = evaluate(out / "evals" / key, f"ckpt_path={run / 'checkpoints' / 'last.ckpt'}", *data)
+                m = evaluate(cache / key, f"ckpt_path={run / 'checkpoints' / 'last.ckpt'}", *data)
                 rows.append({"run": str(run), "metrics": m["metrics"], "samples": m.get("samples"),
                              "seen": s in trained_sources(run)})
             res["groups"][label] = rows
         results["sources"][s] = res
         print(f"{name}: evaluated", flush=True)
+    out.mkdir(parents=True, exist_ok=True)
     atomic_write_text(out / "results.json", json.dumps(results, indent=1))
     atomic_write_text(out / "table.md", table(results))
     print(table(results))
