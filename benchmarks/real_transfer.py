@@ -21,7 +21,6 @@ import glob
 import json
 import os
 import statistics
-import subprocess
 import sys
 from pathlib import Path
 
@@ -31,24 +30,21 @@ os.environ.setdefault("MTP_ROOT", str(ROOT))
 from mtp.data.store import atomic_write_text  # noqa: E402
 from mtp.hardware import describe_cpu  # noqa: E402
 
-SOURCES = {  # data config: (name in the table, root under the sample data folder)
-    "av2": ("Argoverse 2 (4 scenarios)", "av2-forecasting"),
-    "waymo": ("Waymo Open Motion (1 scenario)", "womd/motion_data_one_scenario.tfrecord"),
-    "scenarionet": ("nuScenes via ScenarioNet (3 scenes)", "nuscenes-scenarionet"),
-}
+sys.path.insert(0, str(Path(__file__).parent))
+from cross_dataset import SOURCES as ROOTS  # noqa: E402
+from cross_dataset import evaluate as run_eval  # noqa: E402
+
+ROOT_OF = dict(ROOTS.values())           # data config -> its root under the sample data folder
+SOURCES = {"av2": "Argoverse 2 (4 scenarios)", "waymo": "Waymo Open Motion (1 scenario)",  # name in the table
+           "scenarionet": "nuScenes via ScenarioNet (3 scenes)"}
 KEYS = ("at_1s", "at_6s", "ade", "fde")
 
 
 def evaluate(out: Path, *args: str) -> dict:
-    """One ``src/eval.py`` run into ``out`` (reused when its metrics.json exists)."""
+    """One ``src/eval.py ... split=all`` into ``out``, reused when its metrics.json exists."""
     if (out / "metrics.json").is_file():
         return json.loads((out / "metrics.json").read_text())
-    cmd = [sys.executable, str(ROOT / "src" / "eval.py"), *args, "split=all", f"hydra.run.dir={out}",
-           "evaluation.progress=false"]
-    r = subprocess.run(cmd, capture_output=True, text=True)
-    if r.returncode != 0:
-        raise SystemExit(f"{' '.join(cmd)} failed:\n{r.stderr[-2000:]}")
-    return json.loads((out / "metrics.json").read_text())
+    return run_eval(out, *args)
 
 
 def trained_sources(run: Path) -> set[str]:
@@ -94,8 +90,8 @@ def main() -> None:
             raise SystemExit(f"error: --sources: '{s}' is not one of {', '.join(SOURCES)}")
     results: dict = {"cpu": describe_cpu(), "sources": {}}
     for s in sources:
-        name, root = SOURCES[s]
-        data = [f"data={s}", f"data.root={Path(a.data) / root}"]
+        name = SOURCES[s]
+        data = [f"data={s}", f"data.root={Path(a.data) / ROOT_OF[s]}"]
         res = {"name": name, "baselines": {}, "groups": {}}
         for label, arg in (("UKF", "baseline=ukf"), ("CV", "baseline=cv")):
             m = evaluate(cache / f"{s}-{label.lower()}", arg, *data)

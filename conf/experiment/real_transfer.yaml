@@ -1,8 +1,9 @@
 # @package _global_
 # Issue 25 (open): a model trained on the built-in world only, for real driving it never saw.
 #   python src/train.py experiment=real_transfer
-# 3 epochs of 2,551 steps: ~2.3 min each at 18.5 steps/s plus validation on a 2-core Xeon @ 2.00GHz (fp32),
-# and ~5 min to precompute its world the first time (measured 2026-12-18; docs/RESULTS.md).
+# 3 epochs of 2,551 steps: ~2.3 min each at 18.5 steps/s plus validation on the 2-core Intel Xeon @ 2.00GHz
+# (no native bf16: fp32), and ~5 min to precompute its world the first time (measured 2026-12-18 on the last
+# epoch of its no-acceleration variant, the same model and steps; wall times in docs/RESULTS.md).
 # What the measurements of docs/RESULTS.md ("A model of ours on real driving") chose, one change at a time:
 # - the CV prior (the modes are offsets from the constant-velocity rollout);
 # - the state alone (model.inputs=[state]): the raster of a synthetic town is what does not transfer
