@@ -11,7 +11,14 @@ samples' rasters per source, one row each: what the model sees).
 Definitions (actor frame at t, 10 Hz): *static*: speed at t < 0.5 m/s; *stopping*: moving at t
 (> 3 m/s) and below 0.5 m/s at some future step; *track noise*: the RMS of the second difference
 of the 1-s history positions (m per step², 0 for a perfectly smooth track), a measure of how much
-the positions jitter; *CV error*: the final displacement error of the constant-velocity rollout.
+the positions jitter; *CV error*: the final displacement error of the constant-velocity rollout;
+*acceleration carried*: the least-squares k in ``along-track residual of CV at 6 s = k · a · t² / 2``
+over the samples with a full 6-s future (a: the acceleration at t in the state): 1 when the
+acceleration at t lasts the whole horizon, 0 when it says nothing about the next 6 s — how much of
+the acceleration a model trained on that source learns to extrapolate; *slowing*: the mean
+along-track residual of CV at 6 s (m; negative: the actor covers less than CV says) of the
+full-future samples moving faster than 6 m/s at t, by speed in the figure — what a model learns
+to subtract from CV.
 """
 import argparse
 import io
@@ -52,7 +59,23 @@ def statistics(f: dict) -> dict[str, np.ndarray]:
     return {"speed (m/s)": speed, "|acceleration| (m/s²)": np.abs(accel), "|heading rate| (rad/s)": np.abs(rate),
             "6-s displacement (m)": np.linalg.norm(end, axis=-1), "|heading change| (deg)": np.degrees(np.abs(f["heading_change"])),
             "track noise (m/step²)": jitter, "CV final error (m)": cv_err,
+            "_full": ok.all(1), "_residual": end[:, 0] - speed * t_end, "_accel_term": 0.5 * accel * t_end ** 2,
             "_static": speed < 0.5, "_stopping": (speed > 3) & (slowest < 0.5), "_turn": f["maneuver"] != 1}
+
+
+def carried(s: dict) -> float:
+    """The least-squares k of ``residual = k · accel_term`` over the full-future samples (docstring above)."""
+    c, r = s["_accel_term"][s["_full"]], s["_residual"][s["_full"]]
+    return float((c * r).sum() / (c * c).sum()) if (c * c).sum() > 0 else float("nan")
+
+
+SPEED_BINS = (0.0, 3.0, 6.0, 9.0, 12.0, 15.0, 30.0)
+
+
+def slowing(s: dict, lo: float = 6.0, hi: float = np.inf) -> float:
+    """Mean along-track residual of CV at 6 s over the full-future samples with speed in [lo, hi)."""
+    m = s["_full"] & (s["speed (m/s)"] >= lo) & (s["speed (m/s)"] < hi)
+    return float(s["_residual"][m].mean()) if m.any() else float("nan")
 
 
 def raster_row(ds, index: np.ndarray) -> np.ndarray:
@@ -86,10 +109,11 @@ def main() -> None:
     out = Path(a.out)
     out.mkdir(parents=True, exist_ok=True)
     names = [k for k in next(iter(stats.values())) if not k.startswith("_")]
-    head = ["source", "samples", "static", "stopping", "turning"] + [f"{n} p10 / p50 / p90" for n in names]
+    head = ["source", "samples", "static", "stopping", "turning", "acceleration carried k", "slowing > 6 m/s (m)"] + [f"{n} p10 / p50 / p90" for n in names]
     rows = []
     for src, s in stats.items():
         rows.append([src, str(len(s["speed (m/s)"]))] + [f"{100 * s[k].mean():.0f}%" for k in ("_static", "_stopping", "_turn")]
+                    + [f"{carried(s):.2f}", f"{slowing(s):+.2f}"]
                     + [" / ".join(f"{np.percentile(s[n], q):.2f}" for q in (10, 50, 90)) for n in names])
     table = "\n".join(["| " + " | ".join(head) + " |", "|" + "|".join(["---"] + ["---:"] * (len(head) - 1)) + "|"]
                       + ["| " + " | ".join(r) + " |" for r in rows])
@@ -98,7 +122,7 @@ def main() -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, axes = plt.subplots(2, 4, figsize=(15, 6.5))
+    fig, axes = plt.subplots(3, 4, figsize=(15, 9.5))
     for ax, n in zip(axes.flat, names):
         hi = max(np.percentile(s[n], 99) for s in stats.values()) or 1.0
         bins = np.linspace(0, hi, 40)
@@ -112,6 +136,16 @@ def main() -> None:
         ax.bar(np.arange(3) + i * 0.8 / len(stats), shares[i], width=0.8 / len(stats), label=src)
     ax.set_xticks(np.arange(3) + 0.4 - 0.4 / len(stats), ["static", "stopping", "turning"], fontsize=8)
     ax.set_title("shares of the samples (%)", fontsize=9)
+    ax = axes.flat[len(names) + 1]
+    mids = [0.5 * (a + b) if b < 30 else a + 1.5 for a, b in zip(SPEED_BINS[:-1], SPEED_BINS[1:])]
+    for src, s in stats.items():
+        ax.plot(mids, [slowing(s, a, b) for a, b in zip(SPEED_BINS[:-1], SPEED_BINS[1:])], marker="o", label=src)
+    ax.axhline(0.0, color="grey", lw=0.8)
+    ax.set_xlabel("speed at t (m/s)", fontsize=8)
+    ax.set_title("CV along-track residual at 6 s (m), mean by speed", fontsize=9)
+    ax.tick_params(labelsize=7)
+    for extra in axes.flat[len(names) + 2:]:
+        extra.axis("off")
     axes.flat[0].legend(fontsize=7)
     fig.suptitle(f"Motion statistics per source ({a.split} split; density, clipped at the 99th percentile)", fontsize=10)
     fig.tight_layout()

@@ -89,6 +89,23 @@ def test_kinematic_prior_adds_the_constant_velocity_rollout():
         build("ukf")
 
 
+def test_an_infinite_state_scale_leaves_that_quantity_out():
+    def build(scale):
+        torch.manual_seed(0)
+        return TrajectoryPredictor(ConvHeadNet(), partial(MultiModalHead, modes=2, horizon=5, hidden=(8,)), MTPLoss(),
+                                   optimizer=partial(torch.optim.Adam, lr=1e-3), raster_size=32, state_scale=scale,
+                                   inputs=("state",), kinematic_prior="cv").eval()
+    raster = torch.zeros(2, 3, 32, 32, dtype=torch.uint8)
+    a, b = torch.tensor([[8.0, 3.0, 0.1], [8.0, 3.0, 0.1]]), torch.tensor([[8.0, -6.0, 0.1], [8.0, 0.0, 0.1]])
+    blind, seeing = build([1.0, float("inf"), 1.0]), build([1.0, 1.0, 1.0])
+    assert torch.equal(blind(raster, a)["traj"], blind(raster, b)["traj"])          # the acceleration is not seen
+    assert not torch.allclose(seeing(raster, a)["traj"], seeing(raster, b)["traj"])  # with a finite scale it is
+    assert not torch.equal(blind(raster, a)["traj"], blind(raster, a * torch.tensor([2.0, 1.0, 1.0]))["traj"])
+    for bad in ([1.0, 0.0, 1.0], [1.0, 1.0], [1.0, -2.0, 1.0]):
+        with pytest.raises(ValueError, match="state_scale"):
+            build(bad)
+
+
 def test_input_ablations_state_only_and_raster_only():
     from mtp.models.module import ExportedPredictor
 

@@ -60,3 +60,40 @@ def test_real_transfer_table_by_hand(tmp_path):
     assert s.trained_sources(run.parent) == {"av2"}
     (run / "config.yaml").write_text("data:\n  name: synthetic\n")
     assert s.trained_sources(run.parent) == set()
+
+
+def test_domain_gap_motion_statistics_by_hand():
+    """Three actors with a full 6-s future (60 steps) and one cut short: speeds 10, 10, 4 m/s, accelerations
+    1, -1, 0 m/s²; the first two cover 70 and 40 m, the third 24 m, so CV's along-track residuals are
+    +10, -20 and 0 m and a·t²/2 is +18, -18 and 0 m."""
+    g = _script("domain_gap")
+    T = 60
+    t = np.arange(1, T + 1) / 10.0
+    dist = np.array([70.0, 40.0, 24.0, 5.0])[:, None] * (t / 6.0)[None]      # uniform along x: only the ends matter
+    f = {"state": np.array([[10.0, 1.0, 0.0], [10.0, -1.0, 0.0], [4.0, 0.0, 0.0], [8.0, 0.0, 0.0]], np.float32),
+         "future": np.stack([dist, np.zeros_like(dist)], -1), "future_valid": np.ones((4, T), bool),
+         "history": np.zeros((4, 10, 2)), "history_valid": np.ones((4, 10), bool),
+         "maneuver": np.ones(4, int), "heading_change": np.zeros(4)}
+    f["future_valid"][3, 30:] = False                                             # 3 s of future only
+    s = g.statistics(f)
+    np.testing.assert_allclose(s["_residual"][:3], [10.0, -20.0, 0.0], atol=1e-9)
+    assert list(s["_full"]) == [True, True, True, False]
+    assert g.carried(s) == pytest.approx((18 * 10 + (-18) * (-20)) / (18 ** 2 * 2))   # 540 / 648 = 0.833
+    assert g.slowing(s) == pytest.approx(-5.0)                                    # (10 - 20) / 2: above 6 m/s
+    assert g.slowing(s, 0.0, 6.0) == pytest.approx(0.0)
+    assert np.isnan(g.slowing(s, 20.0))
+
+
+def test_transfer_diagnosis_fit_by_hand():
+    """Two actors at 10 m/s over 6 s: one at a = +1 (a·t²/2 = 18 m) the model puts 9 m past CV, one at
+    a = -1 it puts 9 m short: slope 0.5, intercept 0; the truths at 62 and 58 m: slope 2/18, intercept 0."""
+    d = _script("transfer_diagnosis")
+    rows = np.array([[10.0, 1.0, 0.0, 62.0, 0.0, 69.0, 0.0, 6.0],
+                     [10.0, -1.0, 0.0, 58.0, 0.0, 51.0, 0.0, 6.0]])
+    out = d.diagnose(rows)
+    assert out["model"]["slope"] == pytest.approx(0.5) and out["model"]["intercept"] == pytest.approx(0.0, abs=1e-9)
+    assert out["truth"]["slope"] == pytest.approx(2 / 18) and out["truth"]["intercept"] == pytest.approx(0.0, abs=1e-9)
+    assert out["model_fde"] == pytest.approx(7.0) and out["cv_fde"] == pytest.approx(2.0)
+    assert out["loss_vs_cv"] == pytest.approx([5.0, 5.0])
+    slope, intercept = d.fit(np.zeros(3), np.array([1.0, 2.0, 3.0]))       # no spread in a: only the mean
+    assert np.isnan(slope) and intercept == pytest.approx(2.0)

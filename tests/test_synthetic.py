@@ -4,7 +4,7 @@ from conftest import DEBUG_WORLD
 from mtp.data.scene import LEFT, RIGHT, STRAIGHT
 from mtp.data.sources.synthetic import SyntheticSource
 from mtp.data.sources.town import build_town
-from mtp.data.sources.traffic import TrafficConfig, TrafficSim
+from mtp.data.sources.traffic import TrafficConfig, TrafficSim, annotate_keyframes
 
 
 def test_town_has_four_way_and_t_intersections_with_all_connector_kinds():
@@ -77,3 +77,83 @@ def test_maneuver_probs_follow_the_configured_choice():
         else:  # no right exit: the prior falls back to the exits that exist
             assert p[RIGHT] == 0.0 and p.sum() == 1.0
     assert checked > 10
+
+
+def test_keyframe_annotation_is_piecewise_linear_like_scenarionet_nuscenes():
+    """annotate_keyframes: boxes every 5 steps with noise, linear in between, the velocity constant on
+    each segment (what ../shared/data/nuscenes-scenarionet shows), so the speed jumps only at keyframes."""
+    rng = np.random.default_rng(0)
+    t = np.arange(23) * 0.1
+    truth = np.stack([np.stack([8.0 * t + 0.5 * t ** 2, 0.2 * t, np.full_like(t, 0.1)], -1)] * 4)  # (4, 23, 3)
+    pos, vel, head = annotate_keyframes(truth, rng, 0.1, every=5, pos_noise_m=0.05)
+    keys = [0, 5, 10, 15, 20, 22]
+    err = np.linalg.norm(pos[:, keys] - truth[:, keys, :2], axis=-1)
+    assert 0.0 < err.mean() < 0.15                               # observed with noise at the keyframes
+    second = np.abs(np.diff(pos, n=2, axis=1)).max(-1)           # (4, 21): step t+1's kink
+    kinks = np.flatnonzero(second.max(0) > 1e-9) + 1
+    np.testing.assert_array_equal(kinks, [5, 10, 15, 20])        # straight between the keyframes
+    for a, b in zip(keys[:-1], keys[1:]):                         # the segment's slope, constant on it
+        np.testing.assert_allclose(vel[:, a:b], np.broadcast_to((pos[:, b:b + 1] - pos[:, a:a + 1]) / ((b - a) * 0.1),
+                                                                vel[:, a:b].shape), atol=1e-9)
+    assert np.abs(head - 0.1).max() < 0.1
+    exact, _, _ = annotate_keyframes(truth, rng, 0.1, every=1, pos_noise_m=1e-12)
+    np.testing.assert_allclose(exact, truth[..., :2], atol=1e-9)
+
+
+def test_wandering_speeds_and_keyframe_scenes_are_off_by_default_and_change_the_world_when_on():
+    plain = SyntheticSource(**DEBUG_WORLD).load("synth-000001")
+    off = SyntheticSource(**{**DEBUG_WORLD, "traffic": {**DEBUG_WORLD.get("traffic", {}), "speed_drift_mps": 0.0},
+                             "tracker": {**DEBUG_WORLD.get("tracker", {}), "keyframe_fraction": 0.0}}).load("synth-000001")
+    np.testing.assert_array_equal(plain.tracks.position, off.tracks.position)   # the default world as it was
+
+    # On: each driver's desired speed wanders as an OU process of the configured std and correlation time.
+    town = build_town(np.random.default_rng(2), grid=(3, 3))
+    sim = TrafficSim(town, TrafficConfig(speed_drift_mps=2.0, speed_drift_s=2.0), np.random.default_rng(2))
+    drift = []
+    for _ in range(600):
+        sim.step()
+        drift.append([d.drift for d in sim.drivers])
+    drift = np.array(drift)                                                    # (600, N) m/s, every 0.1 s
+    assert 1.6 < drift.std() < 2.4
+    lag = np.corrcoef(drift[:-20].ravel(), drift[20:].ravel())[0, 1]          # 2 s apart: exp(-1) = 0.37
+    assert 0.2 < lag < 0.55
+    wander = SyntheticSource(**{**DEBUG_WORLD, "traffic": {"speed_drift_mps": 2.0}}).load("synth-000001")
+    assert not np.allclose(wander.meta["true_pose"], plain.meta["true_pose"])
+    kf = SyntheticSource(**{**DEBUG_WORLD, "tracker": {"keyframe_fraction": 1.0, "keyframe_noise_m": [0.05, 0.1]}})
+    v = np.linalg.norm(kf.load("synth-000001").tracks.velocity, axis=-1)
+    steps = np.abs(np.diff(v, axis=1)) > 1e-9
+    assert steps.any() and not steps[:, [i for i in range(steps.shape[1]) if (i + 1) % 5]].any()  # jumps at keyframes only
+
+
+def test_bad_drift_or_keyframe_settings_are_one_line_errors():
+    import pytest
+    with pytest.raises(ValueError, match="speed_drift"):
+        TrafficConfig(speed_drift_mps=-1.0)
+    with pytest.raises(ValueError, match="keyframe_fraction"):
+        SyntheticSource(tracker={"keyframe_fraction": 1.5})
+    with pytest.raises(ValueError, match="keyframe_noise_m"):
+        SyntheticSource(tracker={"keyframe_noise_m": [0.2, 0.1]})
+
+
+def test_priority_right_of_way_lets_the_major_road_through_and_makes_the_minor_one_wait():
+    def waits(rule):
+        town = build_town(np.random.default_rng(4), grid=(3, 3), block_m=(120.0, 200.0))
+        sim = TrafficSim(town, TrafficConfig(right_of_way=rule, stop_sign_fraction=0.0, vehicles_per_km=20.0),
+                         np.random.default_rng(4))
+        major = TrafficSim(town, TrafficConfig(right_of_way="priority"), np.random.default_rng(0)).major
+        stopped = {True: 0, False: 0}          # driver-steps standing within 25 m of a stop line
+        for _ in range(800):
+            sim.step()
+            for d in sim.drivers:
+                g = town.lanes[d.lane]
+                if not g.is_connector and d.v < 0.5 and g.length - d.s < 25.0:
+                    stopped[major[d.lane]] += 1
+        return stopped, major
+    first, major = waits("first_come")
+    prio, _ = waits("priority")
+    assert 0 < sum(major.values()) < len(major)          # every node has a major road, not every lane is on one
+    assert first[True] > 100 and first[False] > 100       # first come: both roads stop
+    assert prio[True] == 0 and prio[False] > 100          # priority: only the minor road does
+    import pytest
+    with pytest.raises(ValueError, match="right_of_way"):
+        TrafficConfig(right_of_way="signals")

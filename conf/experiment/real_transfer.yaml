@@ -1,19 +1,22 @@
 # @package _global_
-# Issue 25 (open): a model trained on the built-in world only, for real driving it never saw.
+# Issue 25: a model trained on the built-in world only, for real driving it never saw.
 #   python src/train.py experiment=real_transfer
-# 3 epochs of 2,551 steps: ~2.3 min each at 18.5 steps/s plus validation on the 2-core Intel Xeon @ 2.00GHz
-# (no native bf16: fp32), and ~5 min to precompute its world the first time (measured 2026-12-18 on the last
-# epoch of its no-acceleration variant, the same model and steps; wall times in docs/RESULTS.md).
+# 3 epochs of 1,441 steps, about 3.5 min in all with its world's shards cached (+ ~1 min to precompute them
+# the first time) on the 2-core Intel Xeon of 2026-12-18 (AVX-512 BF16 + AMX; fp32 here on every CPU).
 # What the measurements of docs/RESULTS.md ("A model of ours on real driving") chose, one change at a time:
 # - the CV prior (the modes are offsets from the constant-velocity rollout);
 # - the state alone (model.inputs=[state]): the raster of a synthetic town is what does not transfer
 #   (with it the cross-track error on the real samples was 4-8x CV's: real maps have several lanes per
 #   direction, parked cars and dense traffic, which the built-in world never draws);
-# - a built-in world calibrated toward the real sources' motion statistics (benchmarks/domain_gap.py):
-#   longer blocks, fewer turns and stop signs, denser traffic, a wider spread of desired speeds, and the
-#   tracker's jitter of the real tracks (0.01-0.03 m/step^2, the built-in default ~0.09).
-# Not reached yet: it beats CV at 6 s on the Argoverse 2 samples, not on the WOMD and nuScenes ones, where
-# the acceleration in the state is what it loses on (measured: without it, close to CV there).
+# - a built-in world calibrated toward the real sources (benchmarks/domain_gap.py): fewer turns and stop
+#   signs, the real tracks' jitter, long blocks in a 3x3 town, faster drivers, and priority roads (with
+#   first-come right of way everywhere, vehicles above 6 m/s ended 6.7 m short of CV in 6 s, 5.0 m with
+#   priority, the real samples from 1.0 m beyond to 3.5 m short: the head learnt to predict braking);
+#   desired speeds that wander (OU, 1.5 m/s, 3 s); and most scenes observed the way nuScenes is (2-Hz
+#   boxes with annotation noise, linearly interpolated), so that an acceleration read off a track is
+#   often noise, as it is on nuScenes (benchmarks/transfer_diagnosis.py).
+# Where it stands (3 seeds, docs/RESULTS.md): beats CV at 6 s and 1 s on the Argoverse 2 samples, at 6 s
+# on the nuScenes ones (0.01 m worse at 1 s), not at 6 s on the one WOMD scenario (better at 1 s).
 defaults:
   - cpu_small
   - _self_
@@ -22,12 +25,21 @@ model:
   inputs: [state]
 data:
   source:
-    block_m: [120.0, 200.0]
+    grid: [3, 3]
+    block_m: [200.0, 350.0]
     tracker:
       pos_noise_m: 0.03
       heading_noise_rad: 0.01
+      keyframe_fraction: 0.8      # most scenes as a 2-Hz annotated dataset reports them (nuScenes)
+      keyframe_every: 5           # steps between keyframes (2 Hz at 10 Hz)
+      keyframe_noise_m: [0.05, 0.4]   # annotation noise per scene, drawn log-uniformly
     traffic:
-      vehicles_per_km: 20.0
+      vehicles_per_km: 12.0
       maneuver_probs: [0.1, 0.8, 0.1]
       stop_sign_fraction: 0.1
-      desired_speed_mps: [9.0, 4.0]
+      desired_speed_mps: [14.0, 4.0]
+      right_of_way: priority      # a major road through each node whose traffic does not stop
+      speed_drift_mps: 1.5        # desired speeds wander (3-s correlation): accelerations come and go
+      speed_drift_s: 3.0
+trainer:
+  precision: 32-true              # a small MLP on the state: bf16 buys nothing and makes results CPU-dependent

@@ -52,7 +52,9 @@ class TrajectoryPredictor(L.LightningModule):
     (B, M, H, 3) when the loss asks for it (MDN). The state (speed m/s, acceleration m/s²,
     heading-change rate rad/s) is divided by ``state_scale`` before it enters the head (default 1:
     its own units, as in the paper; the former (10, 2, 0.5) left the state nearly unused by a head
-    that also sees the raster features, docs/RESULTS.md).
+    that also sees the raster features, docs/RESULTS.md); an infinite scale (``.inf`` in YAML,
+    ``inf`` on the command line) leaves that quantity out: it enters the head as exactly 0
+    (``experiment=real_transfer`` leaves out the acceleration; the CV prior still uses the speed).
 
     Args:
         backbone: a module with the timm contract (:mod:`mtp.models.backbones`).
@@ -98,6 +100,9 @@ class TrajectoryPredictor(L.LightningModule):
         self.head = head(in_features=pooled_width(backbone) if "raster" in self.inputs else 0,
                          state_dim=len(state_scale) if "state" in self.inputs else 0,
                          covariance="cov" in loss.outputs)
+        if len(state_scale) != 3 or not all(float(x) > 0 for x in state_scale):
+            raise ValueError(f"model.state_scale must be 3 positive divisors (speed, acceleration, heading rate; inf "
+                             f"leaves one out), got {list(state_scale)}")
         self.register_buffer("state_scale", torch.tensor(state_scale, dtype=torch.float32), persistent=False)
         self.optimizer_factory, self.scheduler_factory = optimizer, scheduler
         self.run_config = run_config

@@ -10,7 +10,7 @@ import numpy as np
 from mtp.data.scene import VEHICLE, Scene, Tracks
 from mtp.data.sources.base import SceneSource
 from mtp.data.sources.town import build_town
-from mtp.data.sources.traffic import TrafficConfig, simulate, track
+from mtp.data.sources.traffic import TrafficConfig, annotate_keyframes, simulate, track
 
 TRACKER_CONVERGE_STEPS = 30  # tracked but not recorded: the filter's start-up transient
 
@@ -25,7 +25,12 @@ class SyntheticSource(SceneSource):
         warmup_s: simulated before recording so traffic is in a steady state.
         grid: town size in intersections (nx, ny).
         traffic: :class:`TrafficConfig` fields.
-        tracker: keyword arguments of :func:`mtp.data.sources.traffic.track`.
+        tracker: keyword arguments of :func:`mtp.data.sources.traffic.track`, and three of its own:
+            ``keyframe_fraction`` (default 0): the share of scenes observed instead as a dataset
+            annotated at keyframes reports them (:func:`~mtp.data.sources.traffic.annotate_keyframes`:
+            nuScenes' 2-Hz boxes interpolated to 10 Hz), drawn per scene; ``keyframe_every`` (5
+            steps); ``keyframe_noise_m``: the annotation noise, one value or a ``[low, high]`` range
+            drawn log-uniformly per scene (default [0.02, 0.2] m).
     """
 
     name = "synthetic"
@@ -44,6 +49,19 @@ class SyntheticSource(SceneSource):
         self.traffic = TrafficConfig(**{k: tuple(v) if isinstance(v, (list, tuple)) else v
                                         for k, v in dict(traffic or {}).items()})
         self.tracker = dict(tracker or {})
+        self.keyframe_fraction = float(self.tracker.pop("keyframe_fraction", 0.0))
+        self.keyframe_every = int(self.tracker.pop("keyframe_every", 5))
+        noise = self.tracker.pop("keyframe_noise_m", (0.02, 0.2))
+        try:
+            noise = (float(noise),) * 2 if isinstance(noise, (int, float)) else tuple(float(x) for x in noise)
+        except (TypeError, ValueError):
+            raise ValueError(f"data.source.tracker.keyframe_noise_m must be a value or [low, high] in metres, got {noise}") from None
+        if not 0.0 <= self.keyframe_fraction <= 1.0:
+            raise ValueError(f"data.source.tracker.keyframe_fraction must be in [0, 1], got {self.keyframe_fraction}")
+        if len(noise) != 2 or not 0.0 < noise[0] <= noise[1] or self.keyframe_every < 1:
+            raise ValueError("data.source.tracker: keyframe_noise_m must be a value or [low, high] with 0 < low <= high "
+                             f"and keyframe_every >= 1, got {list(noise)} and {self.keyframe_every}")
+        self.keyframe_noise = noise
 
     def scene_ids(self) -> list[str]:
         return [f"synth-{i:06d}" for i in range(self.num_scenes)]
@@ -54,7 +72,12 @@ class SyntheticSource(SceneSource):
         town = build_town(rng, **self.town_kwargs)
         lead = min(TRACKER_CONVERGE_STEPS, self.warmup_steps)
         poses, probs, junction, sizes = simulate(town, self.traffic, rng, self.steps + lead, self.warmup_steps - lead, self.dt)
-        pos, vel, head = track(poses, rng, self.dt, **self.tracker)
+        # Drawn only when on, so a world without keyframe scenes stays what it was.
+        if self.keyframe_fraction > 0 and rng.random() < self.keyframe_fraction:
+            lo, hi = np.log(self.keyframe_noise)
+            pos, vel, head = annotate_keyframes(poses, rng, self.dt, self.keyframe_every, float(np.exp(rng.uniform(lo, hi))))
+        else:
+            pos, vel, head = track(poses, rng, self.dt, **self.tracker)
         n = poses.shape[0]
         tracks = Tracks(
             ids=[str(i) for i in range(n)], object_type=[VEHICLE] * n,

@@ -1,8 +1,11 @@
 """Traffic on a :class:`~mtp.data.sources.town.Town`: drivers with their own desired speed,
 headway and lateral-acceleration limit; IDM car following (no overlaps along a lane);
-slowing for bends from the lane curvature ahead; first-come intersection right of way;
+slowing for bends from the lane curvature ahead; first-come intersection right of way, or
+(``right_of_way="priority"``) a major road through every node whose traffic does not stop;
 some drivers that stop at every stop line (stop and go); maneuver choice at each
-intersection with configurable probabilities.
+intersection with configurable probabilities; optionally a desired speed that wanders
+(``speed_drift_mps``: an Ornstein-Uhlenbeck process per driver), so that accelerations come
+and go within seconds instead of lasting until the driver reaches a fixed speed.
 
 The simulation is exact and noise-free; :func:`track` then observes it with noise and
 estimates what a tracker would report.
@@ -36,6 +39,21 @@ class TrafficConfig:
     max_grant_s: float = 6.0            # one approach holds right of way at most this long
     length_m: tuple = (3.9, 5.2)
     width_m: tuple = (1.7, 2.1)
+    speed_drift_mps: float = 0.0        # std of each driver's wandering desired speed (m/s); 0: fixed
+    speed_drift_s: float = 4.0          # its correlation time (s)
+    # "first_come": one approach at a time, in order of arrival (every approach may have to stop);
+    # "priority": at every node one road (two opposite approaches, the straighter pair) is major: its
+    # drivers go unless a minor driver is already crossing; minor drivers wait until no major driver is
+    # within ``priority_gap_m`` of the node or crossing it, then take turns first come, first served.
+    right_of_way: str = "first_come"
+    priority_gap_m: float = 40.0
+
+    def __post_init__(self):
+        if self.right_of_way not in ("first_come", "priority"):
+            raise ValueError(f"data.source.traffic.right_of_way must be first_come or priority, got {self.right_of_way!r}")
+        if self.speed_drift_mps < 0 or self.speed_drift_s <= 0:
+            raise ValueError(f"data.source.traffic: speed_drift_mps must be >= 0 and speed_drift_s > 0, "
+                             f"got {self.speed_drift_mps} and {self.speed_drift_s}")
 
 
 @dataclass
@@ -54,6 +72,7 @@ class Driver:
     stopped_for: float = 0.0
     dwell: float = 1.0
     waiting_since: float | None = None
+    drift: float = 0.0  # current offset of the desired speed (m/s), see TrafficConfig.speed_drift_mps
 
 
 def _maneuver_prior(town: Town, lane: int, probs) -> np.ndarray:
@@ -71,6 +90,7 @@ class TrafficSim:
         self.time = 0.0
         self.grants: dict[int, tuple[int, float]] = {}  # node -> (incoming lane, granted at)
         self.drivers = self._spawn()
+        self.major = self._major_lanes() if cfg.right_of_way == "priority" else None
 
     def _spawn(self) -> list[Driver]:
         cfg, rng, town = self.cfg, self.rng, self.town
@@ -93,7 +113,26 @@ class TrafficSim:
                 headway=rng.uniform(*cfg.headway_s), length=rng.uniform(*cfg.length_m),
                 width=rng.uniform(*cfg.width_m), stop_sign=bool(rng.random() < cfg.stop_sign_fraction),
                 dwell=rng.uniform(*cfg.stop_dwell_s)))
+        if cfg.speed_drift_mps > 0:  # drawn only when on: the default world stays what it was
+            for d in drivers:
+                d.drift = float(rng.normal(0.0, cfg.speed_drift_mps))
         return drivers
+
+    def _major_lanes(self) -> dict[int, bool]:
+        """Road lane -> whether it approaches its node on the node's major road: the pair of incoming
+        lanes whose end headings are most nearly opposite (one straight road through the node); at a
+        node with a single approach, that one."""
+        town, by_node = self.town, {}
+        for lid in town.road_lanes:
+            by_node.setdefault(town.lanes[lid].node, []).append(lid)
+        major = {lid: False for lid in town.road_lanes}
+        for lids in by_node.values():
+            ends = [float(town.lanes[lid].heading[-1]) for lid in lids]
+            pairs = [(abs(abs(wrap_angle(ends[a] - ends[b])) - np.pi), a, b)
+                     for a in range(len(lids)) for b in range(a + 1, len(lids))]
+            for k in (min(pairs)[1:] if pairs else (0,)):
+                major[lids[k]] = True
+        return major
 
     # --- observation of the state -------------------------------------------------------
     def poses(self) -> np.ndarray:
@@ -161,6 +200,15 @@ class TrafficSim:
         """Right of way at the node ahead: first come, first served, one approach at a time."""
         d = self.drivers[i]
         node = self.town.lanes[d.lane].node
+        if self.major is not None:
+            crossing = [self.major[self.town.lanes[o.lane].source_lane] for o in self.drivers
+                        if self.town.lanes[o.lane].is_connector and self.town.lanes[o.lane].node == node]
+            if self.major[d.lane]:  # the major road goes unless a minor driver is already crossing
+                return all(crossing)
+            if any(crossing) or any(
+                    self.major.get(o.lane, False) and self.town.lanes[o.lane].node == node
+                    and self.town.lanes[o.lane].length - o.s < self.cfg.priority_gap_m for o in self.drivers):
+                return False
         holder = self.grants.get(node)
         if holder is not None and holder[0] == d.lane:
             return self.time - holder[1] < self.cfg.max_grant_s
@@ -168,7 +216,8 @@ class TrafficSim:
             waiting = [(self.drivers[j].waiting_since, j) for j in range(len(self.drivers))
                        if self.drivers[j].waiting_since is not None
                        and self.town.lanes[self.drivers[j].lane].node == node
-                       and not self.town.lanes[self.drivers[j].lane].is_connector]
+                       and not self.town.lanes[self.drivers[j].lane].is_connector
+                       and not (self.major is not None and self.major[self.drivers[j].lane])]
             if min(waiting)[1] == i:
                 self.grants[node] = (d.lane, self.time)
                 return True
@@ -185,6 +234,11 @@ class TrafficSim:
             if node not in busy and self.time - self.grants[node][1] > 0.5:
                 del self.grants[node]
 
+        if cfg.speed_drift_mps > 0:  # exact OU update over dt: stationary std speed_drift_mps
+            keep = np.exp(-dt / cfg.speed_drift_s)
+            kicks = self.rng.normal(0.0, cfg.speed_drift_mps * np.sqrt(1 - keep ** 2), len(self.drivers))
+            for d, k in zip(self.drivers, kicks):
+                d.drift = keep * d.drift + float(k)
         accel = np.zeros(len(self.drivers))
         for i, d in enumerate(self.drivers):
             g = town.lanes[d.lane]
@@ -202,7 +256,7 @@ class TrafficSim:
                 if must_stop or not self._may_enter(i):
                     if to_end < gap:  # stop line acts as a standing leader
                         gap, v_lead = to_end - 0.5 * d.length + 0.5, 0.0
-            v0 = min(d.v_des, self._curve_speed(d, route))
+            v0 = min(max(d.v_des + d.drift, 1.0), self._curve_speed(d, route))
             s_star = cfg.min_gap_m + d.v * d.headway + d.v * (d.v - v_lead) / (2 * np.sqrt(d.a_max * cfg.comfort_decel_mps2))
             a = d.a_max * (1 - (d.v / max(v0, 0.1)) ** 4)
             if np.isfinite(gap):
@@ -277,4 +331,35 @@ def track(poses: np.ndarray, rng: np.random.Generator, dt: float = 0.1, pos_nois
             P = P - np.outer(k, P[0])
             h = wrap_angle(h + heading_gain * wrap_angle(obs_h[:, t] - h))
         pos[:, t], vel[:, t], head[:, t] = x[:, :, 0], x[:, :, 1], h
+    return pos, vel, head
+
+
+def annotate_keyframes(poses: np.ndarray, rng: np.random.Generator, dt: float = 0.1, every: int = 5,
+                       pos_noise_m: float = 0.1, heading_noise_rad: float = 0.02):
+    """What a dataset annotated at keyframes reports at the simulation's rate, from ``poses`` (N, T, 3).
+
+    nuScenes annotates boxes at 2 Hz and ScenarioNet interpolates them linearly to 10 Hz
+    (``../shared/data/nuscenes-scenarionet/SOURCE.md``): the boxes of every ``every``-th step (and
+    the last) are observed with Gaussian noise, positions and headings are interpolated linearly
+    between them, and the velocity is the slope of the segment a step lies on, piecewise constant,
+    so a speed difference over a window that crosses a keyframe is the annotation noise's jump.
+    Returns position (N, T, 2), velocity (N, T, 2) in m/s, heading (N, T) in rad, like :func:`track`.
+    """
+    n, steps, _ = poses.shape
+    if every < 1:
+        raise ValueError(f"data.source.tracker.keyframe_every must be >= 1, got {every}")
+    keys = np.arange(0, steps, every)
+    if keys[-1] != steps - 1:
+        keys = np.append(keys, steps - 1)
+    if len(keys) < 2:  # a single step: nothing to interpolate between
+        return poses[..., :2].copy(), np.zeros((n, steps, 2)), poses[..., 2].copy()
+    obs = poses[:, keys, :2] + rng.normal(0.0, pos_noise_m, size=(n, len(keys), 2))
+    obs_h = np.unwrap(poses[:, keys, 2] + rng.normal(0.0, heading_noise_rad, size=(n, len(keys))), axis=1)
+    t = np.arange(steps)
+    seg = np.clip(np.searchsorted(keys, t, side="right") - 1, 0, len(keys) - 2)   # (T,) segment of each step
+    span = (keys[seg + 1] - keys[seg]).astype(float)
+    w = ((t - keys[seg]) / span)[None, :, None]
+    pos = obs[:, seg] * (1 - w) + obs[:, seg + 1] * w
+    vel = (obs[:, seg + 1] - obs[:, seg]) / (span[None, :, None] * dt)
+    head = wrap_angle(obs_h[:, seg] * (1 - w[..., 0]) + obs_h[:, seg + 1] * w[..., 0])
     return pos, vel, head
