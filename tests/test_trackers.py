@@ -3,6 +3,7 @@ the run's files as artifacts, readable back through MLflow's own client and equa
 folder's numbers; a resumed run continues the same MLflow run; a bad tracking URI is one line
 before any work."""
 import json
+import time
 
 import pytest
 
@@ -77,7 +78,12 @@ def test_wandb_offline_writes_its_run_folder_with_the_same_content(tmp_path, mon
     assert len(runs) == 1 and list(runs[0].glob("run-*.wandb"))          # the run, ready for `wandb sync`
     # The run log (run-<id>.wandb, protobuf records for `wandb sync`; this wandb keeps the summary and
     # config only there): the config's keys and the metrics' exact JSON values are in it.
-    log = next(runs[0].glob("run-*.wandb")).read_bytes()
+    # wandb's service process may still be flushing it when finish() has returned (seen once under a
+    # loaded 2-core CI-like machine: only the file header was there): wait for it, 60 s at most.
+    log_file, deadline = next(runs[0].glob("run-*.wandb")), time.monotonic() + 60
+    while b"test/ade" not in log_file.read_bytes() and time.monotonic() < deadline:
+        time.sleep(0.5)
+    log = log_file.read_bytes()
     metrics = json.loads((tmp_path / "run" / "metrics.json").read_text())["metrics"]
     assert b"test/ade" in log and json.dumps(metrics["ade"]).encode() in log
     assert b"val/ade" in log and b"cfg/modes" in log and b"cfg/data/name" in log

@@ -1,8 +1,8 @@
 # @package _global_
 # Issue 25: a model trained on the built-in world only, for real driving it never saw.
 #   python src/train.py experiment=real_transfer
-# 3 epochs of 1,441 steps, about 3.5 min in all with its world's shards cached (+ ~1 min to precompute them
-# the first time) on the 2-core Intel Xeon of 2026-12-18 (AVX-512 BF16 + AMX; fp32 here on every CPU).
+# 3 epochs of 1,439 steps: 2.8 min in all with its world's shards cached, 3.7 min with their precompute
+# (measured 2026-12-18, seeds 1-2 and 0, on the 2-core Intel Xeon with AVX-512 BF16 + AMX; fp32 on every CPU).
 # What the measurements of docs/RESULTS.md ("A model of ours on real driving") chose, one change at a time:
 # - the CV prior (the modes are offsets from the constant-velocity rollout);
 # - the state alone (model.inputs=[state]): the raster of a synthetic town is what does not transfer
@@ -10,13 +10,13 @@
 #   direction, parked cars and dense traffic, which the built-in world never draws);
 # - a built-in world calibrated toward the real sources (benchmarks/domain_gap.py): fewer turns and stop
 #   signs, the real tracks' jitter, long blocks in a 3x3 town, faster drivers, and priority roads (with
-#   first-come right of way everywhere, vehicles above 6 m/s ended 6.7 m short of CV in 6 s, 5.0 m with
+#   first-come right of way everywhere, vehicles above 6 m/s ended 6.7 m short of CV in 6 s, 4.8 m with
 #   priority, the real samples from 1.0 m beyond to 3.5 m short: the head learnt to predict braking);
-#   desired speeds that wander (OU, 1.5 m/s, 3 s); and most scenes observed the way nuScenes is (2-Hz
-#   boxes with annotation noise, linearly interpolated), so that an acceleration read off a track is
-#   often noise, as it is on nuScenes (benchmarks/transfer_diagnosis.py).
-# Where it stands (3 seeds, docs/RESULTS.md): beats CV at 6 s and 1 s on the Argoverse 2 samples, at 6 s
-# on the nuScenes ones (0.01 m worse at 1 s), not at 6 s on the one WOMD scenario (better at 1 s).
+#   and most scenes observed the way nuScenes is (2-Hz boxes with annotation noise, linearly
+#   interpolated), so that an acceleration read off a track is often noise, as it is on nuScenes
+#   (benchmarks/transfer_diagnosis.py).
+# Where it stands (3 seeds, docs/RESULTS.md): beats CV at 6 s on the Argoverse 2, WOMD and nuScenes
+# samples; at 1 s better on WOMD and (in the mean) AV2, 0.02 m worse on nuScenes.
 defaults:
   - cpu_small
   - _self_
@@ -39,7 +39,7 @@ data:
       stop_sign_fraction: 0.1
       desired_speed_mps: [14.0, 4.0]
       right_of_way: priority      # a major road through each node whose traffic does not stop
-      speed_drift_mps: 1.5        # desired speeds wander (3-s correlation): accelerations come and go
+      speed_drift_mps: 0.0        # wandering desired speeds (1.5 m/s, 3 s) measured worse on WOMD: off
       speed_drift_s: 3.0
 trainer:
   precision: 32-true              # a small MLP on the state: bf16 buys nothing and makes results CPU-dependent
