@@ -54,7 +54,8 @@ class TrajectoryPredictor(L.LightningModule):
     its own units, as in the paper; the former (10, 2, 0.5) left the state nearly unused by a head
     that also sees the raster features, docs/RESULTS.md); an infinite scale (``.inf`` in YAML,
     ``inf`` on the command line) leaves that quantity out: it enters the head as exactly 0
-    (``experiment=real_transfer`` leaves out the acceleration; the CV prior still uses the speed).
+    (docs/RESULTS.md measures ``experiment=real_transfer`` without the acceleration that way; the CV prior
+    still uses the raw speed).
 
     Args:
         backbone: a module with the timm contract (:mod:`mtp.models.backbones`).
