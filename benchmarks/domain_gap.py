@@ -18,7 +18,11 @@ acceleration at t lasts the whole horizon, 0 when it says nothing about the next
 the acceleration a model trained on that source learns to extrapolate; *slowing*: the mean
 along-track residual of CV at 6 s (m; negative: the actor covers less than CV says) of the
 full-future samples moving faster than 6 m/s at t, by speed in the figure — what a model learns
-to subtract from CV.
+to subtract from CV; *heading off motion*: for actors faster than 4 m/s with the 0.5 s before and
+after t observed, the angle between the heading at t (+x) and the mean direction of the two 0.5-s
+displacements around t (turning cancels to first order), median in degrees — how far a box's
+heading is off the way it moves (annotated or tracked yaw noise), which a CV rollout along the
+heading pays for and the history shows.
 """
 import argparse
 import io
@@ -60,7 +64,20 @@ def statistics(f: dict) -> dict[str, np.ndarray]:
             "6-s displacement (m)": np.linalg.norm(end, axis=-1), "|heading change| (deg)": np.degrees(np.abs(f["heading_change"])),
             "track noise (m/step²)": jitter, "CV final error (m)": cv_err,
             "_full": ok.all(1), "_residual": end[:, 0] - speed * t_end, "_accel_term": 0.5 * accel * t_end ** 2,
+            "_off_motion": off_motion(hist, hok, fut, ok, speed),
             "_static": speed < 0.5, "_stopping": (speed > 3) & (slowest < 0.5), "_turn": f["maneuver"] != 1}
+
+
+def off_motion(hist, hok, fut, ok, speed, half: int = 5) -> np.ndarray:
+    """(N,) degrees between the heading at t and the mean direction of the displacements over the
+    ``half`` steps before and after t (history and future in the actor frame at t); NaN where the
+    actor is slower than 4 m/s or those steps are not observed."""
+    if hist.shape[1] < half or fut.shape[1] < half:
+        return np.full(len(speed), np.nan)
+    before, after = -hist[:, -half], fut[:, half - 1]           # t - 0.5 s -> t and t -> t + 0.5 s
+    a = np.arctan2(before[:, 1], before[:, 0]) + np.arctan2(after[:, 1], after[:, 0])
+    deg = np.degrees(np.abs(np.angle(np.exp(0.5j * a))))
+    return np.where((speed > 4.0) & hok[:, -half] & ok[:, half - 1], deg, np.nan)
 
 
 def carried(s: dict) -> float:
@@ -109,11 +126,13 @@ def main() -> None:
     out = Path(a.out)
     out.mkdir(parents=True, exist_ok=True)
     names = [k for k in next(iter(stats.values())) if not k.startswith("_")]
-    head = ["source", "samples", "static", "stopping", "turning", "acceleration carried k", "slowing > 6 m/s (m)"] + [f"{n} p10 / p50 / p90" for n in names]
+    head = ["source", "samples", "static", "stopping", "turning", "acceleration carried k", "slowing > 6 m/s (m)",
+            "heading off motion (deg, median)"] + [f"{n} p10 / p50 / p90" for n in names]
     rows = []
     for src, s in stats.items():
         rows.append([src, str(len(s["speed (m/s)"]))] + [f"{100 * s[k].mean():.0f}%" for k in ("_static", "_stopping", "_turn")]
-                    + [f"{carried(s):.2f}", f"{slowing(s):+.2f}"]
+                    + [f"{carried(s):.2f}", f"{slowing(s):+.2f}",
+                       f"{np.nanmedian(s['_off_motion']):.2f}" if np.isfinite(s["_off_motion"]).any() else "–"]
                     + [" / ".join(f"{np.percentile(s[n], q):.2f}" for q in (10, 50, 90)) for n in names])
     table = "\n".join(["| " + " | ".join(head) + " |", "|" + "|".join(["---"] + ["---:"] * (len(head) - 1)) + "|"]
                       + ["| " + " | ".join(r) + " |" for r in rows])

@@ -128,6 +128,72 @@ def test_input_ablations_state_only_and_raster_only():
         build(["lidar"])
 
 
+def test_history_input_is_the_departure_from_constant_velocity_and_reaches_the_head():
+    from mtp.models.module import ExportedPredictor, history_input, model_args
+
+    speed = torch.tensor([[10.0, 0.0, 0.0], [4.0, 0.0, 0.0]])
+    back = torch.arange(4, 0, -1.0) * 0.1                                 # P = 4: 0.4 ... 0.1 s before t
+    smooth = torch.stack([-speed[:, :1] * back, torch.zeros(2, 4)], -1)   # on the CV line: (B, P, 2)
+    valid = torch.ones(2, 4, dtype=torch.bool)
+    feats = history_input(speed, smooth, valid)
+    assert feats.shape == (2, 12) and torch.allclose(feats[:, :8], torch.zeros(2, 8), atol=1e-6)
+    assert torch.equal(feats[:, 8:], torch.ones(2, 4))
+    bumped, gone = smooth.clone(), valid.clone()
+    bumped[0, 1] += torch.tensor([0.3, -0.2])                             # a keyframe jump 0.3 s before t
+    gone[1, 0] = False                                                     # 0.4 s before t not observed
+    bumped[1, 0] = 99.0                                                    # ... whatever it holds
+    feats = history_input(speed, bumped, gone)
+    assert torch.allclose(feats[0, 2:4], torch.tensor([0.3, -0.2])) and torch.allclose(feats[1, :8], torch.zeros(8), atol=1e-6)
+    assert feats[1, 8] == 0 and feats[0, 8] == 1
+
+    def build(inputs):
+        torch.manual_seed(0)
+        return TrajectoryPredictor(ConvHeadNet(), partial(MultiModalHead, modes=2, horizon=5, hidden=(8,)), MTPLoss(),
+                                   optimizer=partial(torch.optim.Adam, lr=1e-3), raster_size=32, inputs=inputs,
+                                   kinematic_prior="cv", history_steps=4).eval()
+    model = build(["state", "history"])
+    assert model.head.mlp[0].in_features == 3 + 12 and model.extra_inputs == ("history", "history_valid")
+    raster = torch.zeros(2, 3, 32, 32, dtype=torch.uint8)
+    batch = {"raster": raster, "state": speed, "history": smooth, "history_valid": valid}
+    a, b = model(*model_args(model, batch)), model(raster, speed, bumped, gone)
+    assert not torch.allclose(a["traj"], b["traj"])                        # the head sees the history
+    traj, _ = ExportedPredictor(model)(raster, speed, bumped, gone)       # and so does what export traces
+    assert torch.allclose(traj, b["traj"])
+    assert build(["state"]).extra_inputs == () and len(model_args(build(["state"]), batch)) == 2
+    with pytest.raises(ValueError, match="history_valid"):
+        model(raster, speed)
+    with pytest.raises(ValueError, match="model.inputs"):
+        build(["history"])                                                 # the history alone is not a model
+
+
+def test_cut_history_marks_all_but_the_last_steps_unobserved_for_a_share_of_the_rows():
+    from mtp.models.module import cut_batch_history, cut_history
+
+    valid = torch.ones(4000, 10, dtype=torch.bool)
+    cut = cut_history(valid, 0.25, torch.Generator().manual_seed(0))
+    kept = cut.sum(1)
+    assert 0.22 < (kept < 10).float().mean() < 0.28                       # the share of rows cut
+    assert set(kept[kept < 10].tolist()) == set(range(0, 10))             # 0 ... P-1 steps kept
+    for row in cut[kept < 10][:50]:                                       # a prefix unobserved, the rest as it was
+        k = int(row.sum())
+        assert not row[:10 - k].any() and row[10 - k:].all()
+    holes = valid.clone()
+    holes[:, 3] = False
+    assert not (cut_history(holes, 1.0) & ~holes).any()                   # never marks an unobserved step observed
+    assert torch.equal(cut_history(valid, 0.0), valid)
+    state = torch.tensor([[8.0, 1.5, 0.2]]).expand(4000, 3)
+    torch.manual_seed(0)
+    out = cut_batch_history({"history_valid": valid, "state": state, "other": 1}, 0.5)
+    gone = ~out["history_valid"].any(1)
+    assert gone.any() and out["other"] == 1
+    assert torch.equal(out["state"][gone], torch.tensor([[8.0, 0.0, 0.0]]).expand(int(gone.sum()), 3))   # first seen at t
+    assert torch.equal(out["state"][~gone], state[~gone])
+    with pytest.raises(ValueError, match="history_dropout"):
+        TrajectoryPredictor(ConvHeadNet(), partial(MultiModalHead, modes=2, horizon=5, hidden=(8,)), MTPLoss(),
+                            optimizer=partial(torch.optim.Adam, lr=1e-3), raster_size=32, inputs=["state", "history"],
+                            history_dropout=1.5)
+
+
 def test_backbone_kwargs_reach_the_backbone(tmp_path):
     from mtp.run.builders import build_model
 

@@ -84,6 +84,24 @@ def test_domain_gap_motion_statistics_by_hand():
     assert np.isnan(g.slowing(s, 20.0))
 
 
+def test_domain_gap_heading_off_motion_by_hand():
+    """Four actors: one moving straight at 3 deg off its heading (3), one turning through its heading,
+    the 0.5 s before t at -2 deg and after at +2 deg (0), one at 2 m/s (too slow: NaN), one with t - 0.5 s
+    unobserved (NaN)."""
+    g = _script("domain_gap")
+
+    def line(deg, n, sign):                      # (n, 2) positions 1..n steps from t along deg at 10 m/s
+        k = np.arange(1, n + 1)[:, None] * 1.0
+        return sign * k * np.array([np.cos(np.radians(deg)), np.sin(np.radians(deg))])
+    hist = np.stack([line(3, 10, -1)[::-1], line(-2, 10, -1)[::-1], line(0, 10, -1)[::-1], line(0, 10, -1)[::-1]])
+    fut = np.stack([line(3, 60, 1), line(2, 60, 1), line(0, 60, 1), line(0, 60, 1)])
+    hok, ok = np.ones((4, 10), bool), np.ones((4, 60), bool)
+    hok[3, 5] = False                                                            # history[:, -5] is t - 0.5 s
+    out = g.off_motion(hist, hok, fut, ok, np.array([10.0, 10.0, 2.0, 10.0]))
+    np.testing.assert_allclose(out[:2], [3.0, 0.0], atol=1e-9)
+    assert np.isnan(out[2:]).all()
+
+
 def test_transfer_diagnosis_fit_by_hand():
     """Two actors at 10 m/s over 6 s: one at a = +1 (a·t²/2 = 18 m) the model puts 9 m past CV, one at
     a = -1 it puts 9 m short: slope 0.5, intercept 0; the truths at 62 and 58 m: slope 2/18, intercept 0."""

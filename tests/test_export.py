@@ -61,3 +61,38 @@ def test_export_refuses_to_overwrite(tmp_path, tiny_ckpt):
     assert r.returncode == 2 and r.stderr.strip().splitlines()[-1] == f"error: out: {out} exists; choose another " \
                                                                        f"file or pass overwrite=true"
     assert out.read_text() == "someone's file"
+
+
+def test_a_model_that_sees_the_history_trains_evaluates_and_exports_with_it(tmp_path, shared_data_dir):
+    """``model.inputs=[state,history]``: the training step, the evaluation loop and the exported file
+    all feed the samples' history; the exported model takes it after the state and matches eager."""
+    from conftest import eval_cfg, train_cfg
+
+    from mtp.run.builders import load_model
+    from mtp.run.evaluate import evaluate
+    from mtp.run.export import example_inputs, run_exported
+    from mtp.run.train import train
+
+    run = tmp_path / "run"
+    train(train_cfg(run, shared_data_dir, "trainer.max_steps=2", "trainer.limit_val_batches=1", "logger=none",
+                    "model.inputs=[state,history]", "model.kinematic_prior=cv"))
+    ckpt = run / "checkpoints" / "last.ckpt"
+    model, saved = load_model(ckpt)
+    assert model.extra_inputs == ("history", "history_valid") and model.head.mlp[0].in_features == 3 + 3 * 10
+    metrics = evaluate(eval_cfg(tmp_path / "eval", shared_data_dir, f"ckpt_path={ckpt}"))
+    assert metrics["samples"] > 0 and np.isfinite(metrics["metrics"]["ade"])
+    out = tmp_path / "model.pt"
+    r = cli("export.py", f"ckpt_path={ckpt}", "format=torchscript", f"out={out}", f"paths.output_dir={tmp_path}")
+    assert r.returncode == 0, r.stderr[-2000:]
+    info = json.loads((tmp_path / "model.pt.json").read_text())
+    assert info["inputs"]["history"]["shape"] == ["batch", 10, 2] and "history_valid" in info["inputs"]
+    from mtp.run.builders import dataset_spec
+
+    inputs = example_inputs(dataset_spec(saved).raster, 4, seed=3, history_steps=10)
+    traj, probs = run_exported(out, "torchscript", *inputs)
+    with torch.no_grad():
+        ref = model.float()(*inputs)
+    assert np.abs(traj - ref["traj"].numpy()).max() < 1e-4
+    moved = list(inputs)
+    moved[2] = moved[2] + 0.5                                          # another history, another prediction
+    assert np.abs(run_exported(out, "torchscript", *moved)[0] - traj).max() > 1e-3

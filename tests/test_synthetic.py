@@ -133,6 +133,22 @@ def test_bad_drift_or_keyframe_settings_are_one_line_errors():
         SyntheticSource(tracker={"keyframe_fraction": 1.5})
     with pytest.raises(ValueError, match="keyframe_noise_m"):
         SyntheticSource(tracker={"keyframe_noise_m": [0.2, 0.1]})
+    for bad in ([0.05, 0.01], "wide", [0.0, 0.1], [0.01, 0.02, 0.03]):
+        with pytest.raises(ValueError, match="keyframe_heading_noise_rad"):
+            SyntheticSource(tracker={"keyframe_heading_noise_rad": bad})
+
+
+def test_keyframe_heading_noise_sets_how_far_the_annotated_heading_is_off_the_motion():
+    def heading_error(world):
+        scene = SyntheticSource(**{**DEBUG_WORLD, "num_scenes": 2, "tracker": world}).load("synth-000001")
+        true = scene.meta["true_pose"][..., 2]
+        keys = np.arange(0, true.shape[1], 5)
+        return np.abs(np.angle(np.exp(1j * (scene.tracks.heading[:, keys] - true[:, keys])))).mean()
+    kf = {"keyframe_fraction": 1.0, "keyframe_noise_m": 0.05}
+    default, same = heading_error(kf), heading_error({**kf, "keyframe_heading_noise_rad": 0.02})
+    wide = heading_error({**kf, "keyframe_heading_noise_rad": [0.06, 0.1]})
+    assert 0.012 < default < 0.02 and abs(same - default) < 0.004        # mean |N(0, 0.02)| = 0.016 rad
+    assert 0.045 < wide < 0.08                                            # log-uniform 0.06-0.1 rad: ~0.062
 
 
 def test_priority_right_of_way_lets_the_major_road_through_and_makes_the_minor_one_wait():

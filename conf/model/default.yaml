@@ -27,7 +27,10 @@ raster_size: ${raster.size}
 state_scale: [1.0, 1.0, 1.0]    # the state enters the head in its own units (m/s, m/s², rad/s), as in the paper;
                                 # divided by (10, 2, 0.5) the head hardly used it (docs/RESULTS.md, the 1-s gap)
 channels_last: false
-inputs: [raster, state]         # what the head sees (ablations: [state] or [raster]); the paper: both
+inputs: [raster, state]         # what the head sees (ablations: [state] or [raster]); the paper: both;
+                                # history adds the past positions' departure from constant velocity
+history_steps: ${data.samples.history_steps}   # P, for the history input's width
+history_dropout: 0.0            # with history: share of training samples whose history is cut short
 kinematic_prior: none           # cv: modes are offsets from the constant-velocity rollout (not the paper)
 compile: false                  # torch.compile the backbone for training (CUDA; the first steps compile)
 freeze_backbone_steps: 0        # fine-tuning (init_from=<ckpt>): backbone weights and BN statistics fixed for N steps

@@ -30,6 +30,9 @@ class LaneFollowingPredictor:
     def __init__(self, model: torch.nn.Module, raster: RasterConfig, lanes: LaneConfig = LaneConfig(),
                  state_window: int = 5):
         check_lane_raster(raster)
+        if getattr(model, "extra_inputs", ()):
+            raise ValueError(f"lane following: the model takes {', '.join(model.extra_inputs)} (model.inputs); "
+                             f"only raster and state models are supported here")
         self.model, self.raster, self.lanes, self.window = model.eval(), raster, lanes, state_window
 
     @torch.inference_mode()
@@ -68,6 +71,10 @@ class LaneFollowingModel(nn.Module):
                  fallback_label: str = "fallback"):
         super().__init__()
         check_lane_raster(raster)
+        for name, m in (("the lane model", lane_model), ("the fallback", fallback)):
+            if getattr(m, "extra_inputs", ()):
+                raise ValueError(f"lane following: {name} takes {', '.join(m.extra_inputs)} (model.inputs); "
+                                 f"only raster and state models are supported here")
         self.lane_model, self.fallback, self.raster, self.lanes = lane_model, fallback, raster, lanes
         self.fallback_label = fallback_label
         self.modes = max(lanes.max_candidates, int(fallback.modes))

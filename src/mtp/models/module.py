@@ -26,10 +26,59 @@ def add_cv_prior(traj: torch.Tensor, state: torch.Tensor, times: torch.Tensor) -
     return traj + constant_velocity(state[:, 0], times)[:, None]
 
 
+INPUTS = ("raster", "state", "history")
+HISTORY_INPUTS = ("history", "history_valid")     # the batch fields the ``history`` input reads
+
+
+def history_input(state: torch.Tensor, history: torch.Tensor, history_valid: torch.Tensor,
+                  dt: float = 0.1) -> torch.Tensor:
+    """(B, 3P) what the head sees of the past: each past position's departure from the constant-
+    velocity line through the actor at t (speed ``state[:, 0]`` m/s along +x of its frame), metres,
+    0 where ``history_valid`` is False, then the valid flags (0/1).
+
+    ``history`` (B, P, 2) is in the actor frame at t, ``history[:, p]`` at ``t - (P - p) dt``
+    (:mod:`mtp.data.samples`). A smooth track at constant speed gives zeros; braking, turning and
+    track noise (the jumps of interpolated 2-Hz keyframes, a tracker's jitter) each leave their
+    own pattern, which the speed, acceleration and heading rate alone cannot tell apart."""
+    P = history.shape[1]
+    back = torch.arange(P, 0, -1, device=history.device, dtype=torch.float32) * dt          # (P,) s before t
+    speed = state[:, :1].float()
+    cv = torch.stack([-speed * back, torch.zeros_like(speed * back)], dim=-1)                # (B, P, 2)
+    valid = history_valid.to(torch.float32)
+    dev = (history.float() - cv) * valid[..., None]
+    return torch.cat([dev.flatten(1), valid], dim=1)
+
+
+def cut_history(history_valid: torch.Tensor, share: float, generator: torch.Generator | None = None) -> torch.Tensor:
+    """``history_valid`` (B, P) with, for a random ``share`` of the rows, all but the last k steps
+    marked unobserved (k uniform in 0 … P − 1 per row): tracks that began k steps before t (k = 0:
+    first seen at t, as real logs have them)."""
+    B, P = history_valid.shape
+    if share <= 0:
+        return history_valid
+    dev = history_valid.device
+    cut = torch.rand(B, device=dev, generator=generator) < share
+    keep = torch.randint(0, P, (B,), device=dev, generator=generator)                 # steps kept, 0 … P - 1
+    older = torch.arange(P, device=dev)[None, :] < (P - keep)[:, None]               # (B, P) before them
+    return history_valid & ~(cut[:, None] & older)
+
+
+def cut_batch_history(batch: dict, share: float) -> dict:
+    """``batch`` with its history cut (:func:`cut_history`); where nothing of the history is left the
+    acceleration and heading rate are 0, as :func:`mtp.data.samples.actor_state` gives an actor first
+    seen at t."""
+    valid = cut_history(batch["history_valid"], share)
+    state = torch.where(valid.any(1, keepdim=True) | (torch.arange(3, device=valid.device) == 0), batch["state"],
+                        torch.zeros_like(batch["state"]))
+    return {**batch, "history_valid": valid, "state": state}
+
+
 def predict(backbone: nn.Module, head: nn.Module, raster: torch.Tensor, state: torch.Tensor,
-            state_scale: torch.Tensor, inputs=("raster", "state"), prior_time: torch.Tensor | None = None) -> dict:
+            state_scale: torch.Tensor, inputs=("raster", "state"), prior_time: torch.Tensor | None = None,
+            history: torch.Tensor | None = None, history_valid: torch.Tensor | None = None) -> dict:
     """Head outputs for a float raster (B, C, S, S) in [0, 1] and the raw state (B, 3): the inputs
-    ``inputs`` names (the backbone is not run without ``raster``), the head in fp32 even under
+    ``inputs`` names (the backbone is not run without ``raster``; ``history`` needs ``history``
+    (B, P, 2) and ``history_valid`` (B, P), :func:`history_input`), the head in fp32 even under
     autocast, the constant-velocity prior added when ``prior_time`` (H,) is given. The one forward
     of :class:`TrajectoryPredictor` and :class:`ExportedPredictor`."""
     B = state.shape[0]
@@ -38,6 +87,10 @@ def predict(backbone: nn.Module, head: nn.Module, raster: torch.Tensor, state: t
     # (bf16 keeps 8 significant bits: a 60 m end point would land on a 0.25 m grid).
     with torch.autocast(raster.device.type, enabled=False):
         state_in = state.float() / state_scale if "state" in inputs else state.new_zeros(B, 0).float()
+        if "history" in inputs:
+            if history is None or history_valid is None:
+                raise ValueError("model.inputs has history: the forward needs history (B, P, 2) and history_valid (B, P)")
+            state_in = torch.cat([state_in, history_input(state, history, history_valid, getattr(head, "dt", 0.1))], 1)
         out = head(features.float(), state_in)
         if prior_time is not None:
             out = {**out, "traj": add_cv_prior(out["traj"], state, prior_time)}
@@ -70,9 +123,18 @@ class TrajectoryPredictor(L.LightningModule):
         kinematic_prior: ``none`` (the paper: the head's outputs are the trajectories) or ``cv``: the
             head predicts every mode as an offset from the constant-velocity rollout of the actor's
             speed along its heading (+x of the actor frame, 10 Hz steps), which is added to it.
-        inputs: what the head sees, ``raster`` and/or ``state`` (the paper: both). Without ``raster``
-            the backbone is not run (a state-only model); without ``state`` the head gets the
-            pooled raster features alone. For ablations (docs/TRAINING.md).
+        inputs: what the head sees, ``raster``, ``state`` and/or ``history`` (the paper: the first
+            two). Without ``raster`` the backbone is not run (a state-only model); without ``state``
+            the head gets the pooled raster features alone; ``history`` adds the past positions'
+            departure from the constant-velocity line (:func:`history_input`, ``3 * history_steps``
+            numbers), so the forward then also takes the batch's ``history`` and ``history_valid``
+            (``extra_inputs``). For ablations (docs/TRAINING.md) and real transfer (docs/RESULTS.md).
+        history_steps: P, the samples' ``data.samples.history_steps`` (read only with ``history``).
+        history_dropout: with ``history``, the share of training samples whose history is cut to its
+            last k steps (k uniform in 0 … P − 1; the older ones marked unobserved, and with none left
+            the acceleration and heading rate 0: :func:`cut_batch_history`), so the head meets tracks
+            that began less than P steps before t, as real logs have them (6 % of the nuScenes
+            samples, half of those first seen at t) and the built-in world never does.
         freeze_backbone_steps: fine-tuning (``init_from``): the backbone's weights and its
             batch-norm statistics stay fixed for the first N optimizer steps, only the head learns.
         run_config: the resolved run config, saved in every checkpoint so ``eval.py`` can rebuild
@@ -83,7 +145,8 @@ class TrajectoryPredictor(L.LightningModule):
                  optimizer: Callable, scheduler: Callable | None = None, metrics: MetricCollection | None = None,
                  raster_size: int = 300, state_scale=(1.0, 1.0, 1.0), channels_last: bool = False,
                  compile: bool = False, kinematic_prior: str = "none", inputs=("raster", "state"),
-                 freeze_backbone_steps: int = 0, run_config: dict | None = None):
+                 freeze_backbone_steps: int = 0, history_steps: int = 10, history_dropout: float = 0.0,
+                 run_config: dict | None = None):
         super().__init__()
         self.save_hyperparameters(ignore=["backbone", "head", "loss", "optimizer", "scheduler", "metrics",
                                           "run_config"])
@@ -96,10 +159,17 @@ class TrajectoryPredictor(L.LightningModule):
             raise ValueError(f"loss: {type(loss).__name__} is not an mtp.models.losses.Loss")
         self.loss = loss
         self.inputs = tuple(inputs)
-        if not self.inputs or set(self.inputs) - {"raster", "state"}:
-            raise ValueError(f"model.inputs must name raster and/or state, got {list(inputs)}")
+        if not self.inputs or set(self.inputs) - set(INPUTS) or not {"raster", "state"} & set(self.inputs):
+            raise ValueError(f"model.inputs must name raster and/or state (and optionally history), got {list(inputs)}")
+        if "history" in self.inputs and int(history_steps) < 1:
+            raise ValueError(f"model.history_steps must be >= 1 with model.inputs history, got {history_steps}")
+        self.extra_inputs = HISTORY_INPUTS if "history" in self.inputs else ()
+        if not 0.0 <= float(history_dropout) <= 1.0:
+            raise ValueError(f"model.history_dropout must be in [0, 1], got {history_dropout}")
+        self.history_dropout = float(history_dropout)
         self.head = head(in_features=pooled_width(backbone) if "raster" in self.inputs else 0,
-                         state_dim=len(state_scale) if "state" in self.inputs else 0,
+                         state_dim=(len(state_scale) if "state" in self.inputs else 0)
+                         + (3 * int(history_steps) if "history" in self.inputs else 0),
                          covariance="cov" in loss.outputs)
         if len(state_scale) != 3 or not all(float(x) > 0 for x in state_scale):
             raise ValueError(f"model.state_scale must be 3 positive divisors (speed, acceleration, heading rate; inf "
@@ -148,16 +218,17 @@ class TrajectoryPredictor(L.LightningModule):
         self.channels_last = on
         self.to(memory_format=torch.channels_last if on else torch.contiguous_format)
 
-    def forward(self, raster: torch.Tensor, state: torch.Tensor) -> dict[str, torch.Tensor]:
+    def forward(self, raster: torch.Tensor, state: torch.Tensor, history: torch.Tensor | None = None,
+                history_valid: torch.Tensor | None = None) -> dict[str, torch.Tensor]:
         if raster.dtype == torch.uint8:  # rasters travel as uint8 (4x less data); scaled on the device
             raster = raster.float().div_(255.0)
         if self.channels_last:
             raster = raster.contiguous(memory_format=torch.channels_last)
         return predict(self.backbone, self.head, raster, state, self.state_scale, self.inputs,
-                       self.prior_time if self.kinematic_prior == "cv" else None)
+                       self.prior_time if self.kinematic_prior == "cv" else None, history, history_valid)
 
     def _step(self, batch):
-        pred = self(batch["raster"], batch["state"])
+        pred = self(*model_args(self, batch))
         out = self.loss(pred, batch["future"], batch["future_valid"])
         return pred, out
 
@@ -172,12 +243,14 @@ class TrajectoryPredictor(L.LightningModule):
             self._backbone_frozen = frozen
 
     def training_step(self, batch, batch_idx):
+        if self.extra_inputs and self.history_dropout > 0:
+            batch = cut_batch_history(batch, self.history_dropout)
         _, out = self._step(batch)
         self.log("train/loss", out["loss"], prog_bar=True, batch_size=len(batch["state"]))
         return out["loss"]
 
     def validation_step(self, batch, batch_idx):
-        pred = self(batch["raster"], batch["state"])
+        pred = self(*model_args(self, batch))
         inputs, target = M.inputs(pred, batch), {"future": batch["future"], "mask": batch["future_valid"]}
         sources = getattr(self, "source_metrics", None)
         if sources is not None and "source" in batch:   # per source, then the pool of the trained ones
@@ -218,6 +291,13 @@ class TrajectoryPredictor(L.LightningModule):
 
 
 
+def model_args(model: nn.Module, batch: dict, n: int | None = None) -> tuple:
+    """The positional inputs ``model`` takes from ``batch`` (the first ``n`` rows of each): raster,
+    state, then what its ``extra_inputs`` names (e.g. the history)."""
+    keys = ("raster", "state", *getattr(model, "extra_inputs", ()))
+    return tuple(batch[k] if n is None else batch[k][:n] for k in keys)
+
+
 def _rows(d: dict, keep: torch.Tensor) -> dict:
     """``d`` with only the rows ``keep`` (B,) of its per-sample tensors."""
     return {k: v[keep] if isinstance(v, torch.Tensor) and v.ndim and len(v) == len(keep) else v for k, v in d.items()}
@@ -225,7 +305,9 @@ def _rows(d: dict, keep: torch.Tensor) -> dict:
 
 class ExportedPredictor(nn.Module):
     """What an exported model runs (``src/export.py``): ``forward(raster (B, C, S, S) uint8, state
-    (B, 3) float32) -> (traj (B, M, H, 2) actor frame at t in metres, probs (B, M))``.
+    (B, 3) float32) -> (traj (B, M, H, 2) actor frame at t in metres, probs (B, M))``; a model whose
+    inputs include ``history`` also takes ``history`` (B, P, 2) float32 (actor frame at t, metres) and
+    ``history_valid`` (B, P) bool after the state (``extra_inputs``).
 
     The softmax is taken here, once; the trained module returns logits. A plain ``nn.Module`` of
     the predictor's backbone and head (a LightningModule cannot be traced outside a Trainer), fp32,
@@ -236,9 +318,11 @@ class ExportedPredictor(nn.Module):
         self.backbone, self.head = model.backbone, model.head
         self.register_buffer("state_scale", model.state_scale.clone())
         self.prior, self.inputs = model.kinematic_prior == "cv", model.inputs
+        self.extra_inputs = tuple(model.extra_inputs)
         self.register_buffer("prior_time", model.prior_time.clone())
 
-    def forward(self, raster: torch.Tensor, state: torch.Tensor):
+    def forward(self, raster: torch.Tensor, state: torch.Tensor, history: torch.Tensor | None = None,
+                history_valid: torch.Tensor | None = None):
         out = predict(self.backbone, self.head, raster.float() / 255.0, state, self.state_scale, self.inputs,
-                      self.prior_time if self.prior else None)
+                      self.prior_time if self.prior else None, history, history_valid)
         return out["traj"], out["logits"].softmax(dim=-1)

@@ -145,7 +145,7 @@ def _draw(raster: torch.Tensor, r, scale: int, future: np.ndarray, trajs: np.nda
 
 @torch.inference_mode()
 def _panel(model, saved, sample: dict, scale: int) -> np.ndarray:
-    pred = model(sample["raster"][None], sample["state"][None])
+    pred = model(*(sample[k][None] for k in ("raster", "state", *getattr(model, "extra_inputs", ()))))
     future = sample["future"].numpy()[sample["future_valid"].numpy()]
     return _draw(sample["raster"], saved.raster, scale, future, pred["traj"][0].numpy(),
                  pred["logits"].softmax(-1)[0].numpy())

@@ -9,6 +9,7 @@ import torch
 
 from mtp.data.raster import RenderContext
 from mtp.evaluation.pictures import prediction_grid, write_png
+from mtp.models.module import model_args
 
 
 class ValidationPictures(L.Callback):
@@ -51,7 +52,7 @@ class ValidationPictures(L.Callback):
             return
         n = min(self.num_images, len(batch["state"]))
         with torch.no_grad():
-            pred = pl_module(batch["raster"][:n], batch["state"][:n])
+            pred = pl_module(*model_args(pl_module, batch, n))
         img = prediction_grid(batch["raster"][:n].cpu().numpy(), self.ctx, pred["traj"].float().cpu().numpy(),
                               pred["logits"].float().softmax(-1).cpu().numpy(),
                               batch["future"][:n].float().cpu().numpy(),

@@ -27,12 +27,24 @@ log = logging.getLogger(__name__)
 FORMATS = ("onnx", "torchscript")
 
 
-def example_inputs(raster_cfg, batch: int, seed: int = 0) -> tuple[torch.Tensor, torch.Tensor]:
+def example_inputs(raster_cfg, batch: int, seed: int = 0, history_steps: int | None = None) -> tuple[torch.Tensor, ...]:
+    """(raster, state) of ``batch`` random samples, plus (history, history_valid) of ``history_steps``
+    past positions near the constant-velocity line (a few unobserved) when that is given."""
     g = torch.Generator().manual_seed(seed)
     raster = torch.randint(0, 256, (batch, raster_cfg.channels, raster_cfg.size, raster_cfg.size), dtype=torch.uint8,
                            generator=g)
     state = torch.rand(batch, 3, generator=g) * torch.tensor([15.0, 2.0, 0.3])
-    return raster, state
+    if not history_steps:
+        return raster, state
+    back = torch.arange(history_steps, 0, -1, dtype=torch.float32) * 0.1
+    history = torch.stack([-state[:, :1] * back, torch.zeros(batch, history_steps)], -1)
+    history = history + 0.2 * torch.randn(history.shape, generator=g)
+    valid = torch.rand(batch, history_steps, generator=g) > 0.2
+    return raster, state, history, valid
+
+
+def _history_steps(model: TrajectoryPredictor) -> int | None:
+    return int(model.hparams.get("history_steps", 10)) if model.extra_inputs else None
 
 
 def write(model: TrajectoryPredictor, raster_cfg, fmt: str, out: Path) -> ExportedPredictor:
@@ -40,7 +52,7 @@ def write(model: TrajectoryPredictor, raster_cfg, fmt: str, out: Path) -> Export
     if fmt not in FORMATS:
         raise ValueError(f"format must be one of {', '.join(FORMATS)}, got '{fmt}'")
     wrapper = ExportedPredictor(model).eval()
-    args = example_inputs(raster_cfg, 2)
+    args = example_inputs(raster_cfg, 2, history_steps=_history_steps(model))
     tmp = out.with_name(f".{out.name}.tmp-{os.getpid()}")
     try:
         with torch.no_grad():
@@ -52,26 +64,28 @@ def write(model: TrajectoryPredictor, raster_cfg, fmt: str, out: Path) -> Export
                 except ImportError as e:
                     raise ImportError("format=onnx needs onnx and onnxscript: pip install -e '.[export]'") from e
                 batch = torch.export.Dim("batch")
-                torch.onnx.export(wrapper, args, str(tmp), input_names=["raster", "state"],
-                                  output_names=["traj", "probs"], dynamic_shapes=({0: batch}, {0: batch}), dynamo=True,
-                                  verbose=False)
+                torch.onnx.export(wrapper, args, str(tmp), input_names=["raster", "state", *wrapper.extra_inputs],
+                                  output_names=["traj", "probs"], dynamic_shapes=tuple({0: batch} for _ in args),
+                                  dynamo=True, verbose=False)
         os.replace(tmp, out)
     finally:
         tmp.unlink(missing_ok=True)
     return wrapper
 
 
-def run_exported(path: Path, fmt: str, raster: torch.Tensor, state: torch.Tensor):
-    """(traj, probs) of an exported file, as numpy arrays."""
+def run_exported(path: Path, fmt: str, raster: torch.Tensor, state: torch.Tensor, *extra: torch.Tensor):
+    """(traj, probs) of an exported file, as numpy arrays; ``extra``: (history, history_valid) for a
+    model that takes them."""
     if fmt == "torchscript":
         module = torch.jit.load(str(path))
         with torch.no_grad():
-            traj, probs = module(raster, state)
+            traj, probs = module(raster, state, *extra)
         return traj.numpy(), probs.numpy()
     import onnxruntime as ort
 
     session = ort.InferenceSession(str(path), providers=["CPUExecutionProvider"])
-    traj, probs = session.run(None, {"raster": raster.numpy(), "state": state.numpy()})
+    names = ("raster", "state", "history", "history_valid")[:2 + len(extra)]
+    traj, probs = session.run(None, {n: x.numpy() for n, x in zip(names, (raster, state, *extra))})
     return traj, probs
 
 
@@ -96,14 +110,20 @@ def export(cfg: DictConfig) -> dict:
                                  "frame": "actor at t (origin at the box centre, +x forward, +y left), metres",
                                  "dt_s": 0.1},
                         "probs": {"shape": ["batch", int(saved.modes)], "note": "softmax applied; rows sum to 1"}}}
-    raster, state = example_inputs(raster_cfg, 3, seed=1)      # another batch size than the traced one
+    if model.extra_inputs:
+        P = _history_steps(model)
+        info["inputs"].update({"history": {"dtype": "float32", "shape": ["batch", P, 2],
+                                           "frame": "actor at t, metres; history[:, p] at t - (P - p) * 0.1 s",
+                                           "from": "the samples' history (mtp.data.samples)"},
+                               "history_valid": {"dtype": "bool", "shape": ["batch", P]}})
+    inputs = example_inputs(raster_cfg, 3, seed=1, history_steps=_history_steps(model))   # another batch size
     try:
-        traj, probs = run_exported(out, str(cfg.format), raster, state)
+        traj, probs = run_exported(out, str(cfg.format), *inputs)
     except ImportError:
         info["check"] = "not run: onnxruntime is not installed (pip install -e '.[export]')"
     else:
         with torch.no_grad():
-            ref_traj, ref_probs = wrapper(raster, state)
+            ref_traj, ref_probs = wrapper(*inputs)
         err = float(max(abs(traj - ref_traj.numpy()).max(), abs(probs - ref_probs.numpy()).max()))
         info["check"] = {"batch": 3, "max_abs_error_vs_eager": err}
         if err > 1e-4:

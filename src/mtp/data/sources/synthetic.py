@@ -15,6 +15,18 @@ from mtp.data.sources.traffic import TrafficConfig, annotate_keyframes, simulate
 TRACKER_CONVERGE_STEPS = 30  # tracked but not recorded: the filter's start-up transient
 
 
+def _range(key: str, value, unit: str) -> tuple[float, float]:
+    """``data.source.tracker.<key>``: one positive value or ``[low, high]`` with 0 < low <= high."""
+    try:
+        out = (float(value),) * 2 if isinstance(value, (int, float)) else tuple(float(x) for x in value)
+    except (TypeError, ValueError):
+        out = ()
+    if len(out) != 2 or not 0.0 < out[0] <= out[1]:
+        raise ValueError(f"data.source.tracker.{key} must be a value or [low, high] in {unit} with 0 < low <= high, "
+                         f"got {value}")
+    return out
+
+
 class SyntheticSource(SceneSource):
     """Source of ``num_scenes`` synthetic scenes.
 
@@ -30,7 +42,9 @@ class SyntheticSource(SceneSource):
             annotated at keyframes reports them (:func:`~mtp.data.sources.traffic.annotate_keyframes`:
             nuScenes' 2-Hz boxes interpolated to 10 Hz), drawn per scene; ``keyframe_every`` (5
             steps); ``keyframe_noise_m``: the annotation noise, one value or a ``[low, high]`` range
-            drawn log-uniformly per scene (default [0.02, 0.2] m).
+            drawn log-uniformly per scene (default [0.02, 0.2] m); ``keyframe_heading_noise_rad``: the
+            same for the annotated heading (default 0.02 rad; a box's yaw is annotated apart from its
+            centre, so the heading can be off the direction of motion by more than the positions say).
     """
 
     name = "synthetic"
@@ -51,17 +65,14 @@ class SyntheticSource(SceneSource):
         self.tracker = dict(tracker or {})
         self.keyframe_fraction = float(self.tracker.pop("keyframe_fraction", 0.0))
         self.keyframe_every = int(self.tracker.pop("keyframe_every", 5))
-        noise = self.tracker.pop("keyframe_noise_m", (0.02, 0.2))
-        try:
-            noise = (float(noise),) * 2 if isinstance(noise, (int, float)) else tuple(float(x) for x in noise)
-        except (TypeError, ValueError):
-            raise ValueError(f"data.source.tracker.keyframe_noise_m must be a value or [low, high] in metres, got {noise}") from None
+        noise = _range("keyframe_noise_m", self.tracker.pop("keyframe_noise_m", (0.02, 0.2)), "metres")
+        heading = self.tracker.pop("keyframe_heading_noise_rad", None)    # None: 0.02 rad, nothing drawn
+        heading = None if heading is None else _range("keyframe_heading_noise_rad", heading, "radians")
         if not 0.0 <= self.keyframe_fraction <= 1.0:
             raise ValueError(f"data.source.tracker.keyframe_fraction must be in [0, 1], got {self.keyframe_fraction}")
-        if len(noise) != 2 or not 0.0 < noise[0] <= noise[1] or self.keyframe_every < 1:
-            raise ValueError("data.source.tracker: keyframe_noise_m must be a value or [low, high] with 0 < low <= high "
-                             f"and keyframe_every >= 1, got {list(noise)} and {self.keyframe_every}")
-        self.keyframe_noise = noise
+        if self.keyframe_every < 1:
+            raise ValueError(f"data.source.tracker.keyframe_every must be >= 1, got {self.keyframe_every}")
+        self.keyframe_noise, self.keyframe_heading_noise = noise, heading
 
     def scene_ids(self) -> list[str]:
         return [f"synth-{i:06d}" for i in range(self.num_scenes)]
@@ -75,7 +86,12 @@ class SyntheticSource(SceneSource):
         # Drawn only when on, so a world without keyframe scenes stays what it was.
         if self.keyframe_fraction > 0 and rng.random() < self.keyframe_fraction:
             lo, hi = np.log(self.keyframe_noise)
-            pos, vel, head = annotate_keyframes(poses, rng, self.dt, self.keyframe_every, float(np.exp(rng.uniform(lo, hi))))
+            pos_noise = float(np.exp(rng.uniform(lo, hi)))
+            extra = {}
+            if self.keyframe_heading_noise is not None:   # drawn only when set: worlds without it stay the same
+                lo, hi = np.log(self.keyframe_heading_noise)
+                extra["heading_noise_rad"] = float(np.exp(rng.uniform(lo, hi)))
+            pos, vel, head = annotate_keyframes(poses, rng, self.dt, self.keyframe_every, pos_noise, **extra)
         else:
             pos, vel, head = track(poses, rng, self.dt, **self.tracker)
         n = poses.shape[0]
