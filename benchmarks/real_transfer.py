@@ -11,7 +11,8 @@ and CV baselines once per source (they are deterministic). Writes ``table.md`` (
 predictor: seeds, samples, @1s / @6s / ADE / FDE of the selected mode, the paper's rule, mean ± std
 over seeds; minADE over the modes; and whether the group beats CV @6s without being worse @1s in its
 mean) and ``results.json`` (every evaluation's metrics) into ``--out``. Evaluations are cached under
-``--cache`` by run and source, so a rerun with one more group evaluates only that group.
+``--cache`` by run and source (and the checkpoint file's size and time), so a rerun with one more
+group evaluates only that group; a run whose training has not finished is refused.
 
 A run's training data is checked: a group whose run trained on (or validated on) a real source
 names that source, and its cells for that source are marked "seen" rather than counted as transfer.
@@ -40,11 +41,27 @@ SOURCES = {"av2": "Argoverse 2 (4 scenarios)", "waymo": "Waymo Open Motion (1 sc
 KEYS = ("at_1s", "at_6s", "ade", "fde")
 
 
-def evaluate(out: Path, *args: str) -> dict:
-    """One ``src/eval.py ... split=all`` into ``out``, reused when its metrics.json exists."""
-    if (out / "metrics.json").is_file():
+def evaluate(out: Path, *args: str, ckpt: Path | None = None) -> dict:
+    """One ``src/eval.py ... split=all`` into ``out``, reused when its metrics.json exists and (for a
+    checkpoint) was made from the same file (its size and modification time, kept in ``checkpoint.json``)."""
+    stamp = None if ckpt is None else {"path": str(ckpt.resolve()), "size": ckpt.stat().st_size,
+                                       "mtime_ns": ckpt.stat().st_mtime_ns}
+    seen = out / "checkpoint.json"
+    if (out / "metrics.json").is_file() and (stamp is None or (seen.is_file() and json.loads(seen.read_text()) == stamp)):
         return json.loads((out / "metrics.json").read_text())
-    return run_eval(out, *args)
+    (out / "metrics.json").unlink(missing_ok=True)
+    metrics = run_eval(out, *args)
+    if stamp is not None:
+        atomic_write_text(seen, json.dumps(stamp))
+    return metrics
+
+
+def finished(run: Path) -> bool:
+    """Whether the run's training ended (its ``train_metrics.json`` says ``complete``)."""
+    try:
+        return bool(json.loads((run / "train_metrics.json").read_text()).get("complete"))
+    except (OSError, ValueError, AttributeError):
+        return False
 
 
 def trained_sources(run: Path) -> set[str]:
@@ -83,6 +100,10 @@ def main() -> None:
         if not sep or not runs:
             raise SystemExit(f"error: --group {g!r}: expected LABEL=GLOB matching run folders with "
                              "checkpoints/last.ckpt, found none")
+        unfinished = [str(r) for r in runs if not finished(r)]
+        if unfinished:
+            raise SystemExit(f"error: --group {label!r}: {', '.join(unfinished)} has not finished training "
+                             "(no train_metrics.json with complete: true); wait for it or narrow the glob")
         groups[label] = runs
     sources = [s.strip() for s in a.sources.split(",") if s.strip()]
     for s in sources:
@@ -100,7 +121,8 @@ def main() -> None:
             rows = []
             for run in runs:
                 key = f"{s}-{run.parent.name}-{run.name}".replace("/", "_")
-                m = evaluate(cache / key, f"ckpt_path={run / 'checkpoints' / 'last.ckpt'}", *data)
+                ckpt = run / "checkpoints" / "last.ckpt"
+                m = evaluate(cache / key, f"ckpt_path={ckpt}", *data, ckpt=ckpt)
                 rows.append({"run": str(run), "metrics": m["metrics"], "samples": m.get("samples"),
                              "seen": s in trained_sources(run)})
             res["groups"][label] = rows

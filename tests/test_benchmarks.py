@@ -1,5 +1,7 @@
 """Hand-computed checks of what benchmark scripts compute (the scripts themselves run by hand)."""
 import importlib.util
+import json
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -62,6 +64,41 @@ def test_real_transfer_table_by_hand(tmp_path):
     assert s.trained_sources(run.parent) == set()
 
 
+def test_real_transfer_refuses_unfinished_runs_and_reevaluates_a_new_checkpoint(tmp_path, monkeypatch):
+    """A run still training (no complete train_metrics.json) is not evaluated; a cached evaluation is
+    reused only for the same checkpoint file."""
+    s = _script("real_transfer")
+    run = tmp_path / "runs" / "a-seed0"
+    (run / "checkpoints").mkdir(parents=True)
+    ckpt = run / "checkpoints" / "last.ckpt"
+    ckpt.write_bytes(b"epoch 1")
+    assert not s.finished(run)
+    (run / "train_metrics.json").write_text('{"complete": false}')
+    assert not s.finished(run)
+    (run / "train_metrics.json").write_text("{not json")
+    assert not s.finished(run)
+    (run / "train_metrics.json").write_text('{"complete": true}')
+    assert s.finished(run)
+    calls = []
+
+    def fake_eval(out, *args):
+        calls.append(args)
+        out.mkdir(parents=True, exist_ok=True)
+        (out / "metrics.json").write_text(json.dumps({"metrics": {"n": len(calls)}}))
+        return {"metrics": {"n": len(calls)}}
+    monkeypatch.setattr(s, "run_eval", fake_eval)
+    cache = tmp_path / "cache" / "av2-a"
+    assert s.evaluate(cache, "ckpt_path=x", ckpt=ckpt)["metrics"]["n"] == 1
+    assert s.evaluate(cache, "ckpt_path=x", ckpt=ckpt)["metrics"]["n"] == 1        # cached
+    ckpt.write_bytes(b"epoch 10, a longer file")                                  # training went on
+    assert s.evaluate(cache, "ckpt_path=x", ckpt=ckpt)["metrics"]["n"] == 2
+    (run / "train_metrics.json").unlink()
+    monkeypatch.setattr(sys, "argv", ["real_transfer.py", "--group", f"a={tmp_path / 'runs' / '*'}",
+                                      "--cache", str(tmp_path / "cache"), "--out", str(tmp_path / "out")])
+    with pytest.raises(SystemExit, match="has not finished training"):
+        s.main()
+
+
 def test_domain_gap_motion_statistics_by_hand():
     """Three actors with a full 6-s future (60 steps) and one cut short: speeds 10, 10, 4 m/s, accelerations
     1, -1, 0 m/s²; the first two cover 70 and 40 m, the third 24 m, so CV's along-track residuals are
@@ -100,6 +137,27 @@ def test_domain_gap_heading_off_motion_by_hand():
     out = g.off_motion(hist, hok, fut, ok, np.array([10.0, 10.0, 2.0, 10.0]))
     np.testing.assert_allclose(out[:2], [3.0, 0.0], atol=1e-9)
     assert np.isnan(out[2:]).all()
+
+
+def test_keyframe_noise_statistics_by_hand():
+    """White noise of 0.1 m on the 2-Hz keyframes of a constant-velocity track, linearly interpolated:
+    lag-1 autocorrelation of the keyframe acceleration -4/6, lag-2 +1/6, std sqrt(96) * 0.1 m; a
+    smoothly varying speed without noise: lag-1 near 1; a stray phase (the keyframes) is found."""
+    from mtp.data.sources.traffic import annotate_keyframes
+
+    k = _script("keyframe_noise")
+    T = 4001
+    truth = np.zeros((1, T, 3))
+    truth[0, :, 0] = 10.0 * np.arange(T) * 0.1
+    pos, _, _ = annotate_keyframes(truth, np.random.default_rng(0), 0.1, every=5, pos_noise_m=0.1)
+    a = k.keyframe_accelerations(pos[0, 2:])                                # keyframes at phase 3, not 0
+    assert k.autocorrelation(a, 1) == pytest.approx(-4 / 6, abs=0.05)
+    assert k.autocorrelation(a, 2) == pytest.approx(1 / 6, abs=0.05)
+    assert a.std() == pytest.approx(np.sqrt(96) * 0.1, rel=0.08)
+    t = np.arange(600) * 0.1
+    smooth = np.stack([10 * t + 3 * np.sin(t / 4), np.zeros_like(t)], 1)     # speed 10 + 0.75 cos(t / 4)
+    assert k.autocorrelation(k.keyframe_accelerations(smooth), 1) > 0.9
+    assert len(k.keyframe_accelerations(smooth[:10])) == 0 and np.isnan(k.autocorrelation(np.ones(3), 1))
 
 
 def test_transfer_diagnosis_fit_by_hand():

@@ -81,6 +81,22 @@ def test_a_model_that_sees_the_history_trains_evaluates_and_exports_with_it(tmp_
     assert model.extra_inputs == ("history", "history_valid") and model.head.mlp[0].in_features == 3 + 3 * 10
     metrics = evaluate(eval_cfg(tmp_path / "eval", shared_data_dir, f"ckpt_path={ckpt}"))
     assert metrics["samples"] > 0 and np.isfinite(metrics["metrics"]["ade"])
+    # predicting from a scene renders the request's history too: the same as on its precomputed sample
+    from conftest import DEBUG, compose as compose_cfg
+
+    from mtp.run.builders import build_datamodule, build_source, ensure_dataset
+    from mtp.run.predict import Predictor, to_world
+
+    pcfg = compose_cfg("precompute", DEBUG + [f"paths.data_dir={shared_data_dir}", "workers=1"])
+    dm = build_datamodule(pcfg, ensure_dataset(pcfg, progress=False))
+    dm.setup()
+    sample = dm.datasets["test"][5]
+    predictor = Predictor.from_checkpoint(ckpt, device="cpu", precision="32")
+    got = predictor.predict(build_source(pcfg.data).load(sample["scene_id"]), actors=[sample["track_id"]],
+                            t=int(sample["t"]))
+    with torch.no_grad():
+        ref = predictor.model.float()(*(sample[k][None] for k in ("raster", "state", "history", "history_valid")))
+    assert np.abs(got["traj"] - to_world(ref["traj"].double().numpy(), sample["actor_pose"][None].numpy())).max() < 1e-4
     out = tmp_path / "model.pt"
     r = cli("export.py", f"ckpt_path={ckpt}", "format=torchscript", f"out={out}", f"paths.output_dir={tmp_path}")
     assert r.returncode == 0, r.stderr[-2000:]

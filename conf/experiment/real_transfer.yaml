@@ -1,8 +1,8 @@
 # @package _global_
 # Issue 25: a model trained on the built-in world only, for real driving it never saw.
 #   python src/train.py experiment=real_transfer
-# 3 epochs of 1,439 steps: 2.8 min in all with its world's shards cached, 3.7 min with their precompute
-# (measured 2026-12-18, seeds 1-2 and 0, on the 2-core Intel Xeon with AVX-512 BF16 + AMX; fp32 on every CPU).
+# 10 epochs of 1,439 steps: 7.3-8.6 min in all with its world's shards cached (measured 2026-12-18,
+# seeds 0-1, on the 2-core AMD EPYC, avx2; fp32 on every CPU), about a minute more with their precompute.
 # What the measurements of docs/RESULTS.md ("A model of ours on real driving") chose, one change at a time:
 # - the CV prior (the modes are offsets from the constant-velocity rollout);
 # - the state alone (model.inputs=[state]): the raster of a synthetic town is what does not transfer
@@ -14,9 +14,9 @@
 #   priority, the real samples from 1.0 m beyond to 3.5 m short: the head learnt to predict braking);
 #   and most scenes observed the way nuScenes is (2-Hz boxes with annotation noise, linearly
 #   interpolated), so that an acceleration read off a track is often noise, as it is on nuScenes
-#   (benchmarks/transfer_diagnosis.py).
-# Where it stands (3 seeds, docs/RESULTS.md): beats CV at 6 s on the Argoverse 2, WOMD and nuScenes
-# samples; at 1 s better on WOMD and (in the mean) AV2, 0.02 m worse on nuScenes.
+#   (benchmarks/transfer_diagnosis.py, benchmarks/keyframe_noise.py);
+# - 10 epochs instead of cpu_small's 3: the first second sharpens (nuScenes @1s 0.46 -> 0.44 over 3 seeds).
+# Where it stands: docs/RESULTS.md, "Third session".
 defaults:
   - cpu_small
   - _self_
@@ -42,4 +42,5 @@ data:
       speed_drift_mps: 0.0        # wandering desired speeds (1.5 m/s, 3 s) measured worse on WOMD: off
       speed_drift_s: 3.0
 trainer:
+  max_epochs: 10                  # 3 (cpu_small's) left nuScenes 0.02 m worse than CV at 1 s
   precision: 32-true              # a small MLP on the state: bf16 buys nothing and makes results CPU-dependent

@@ -1,0 +1,124 @@
+"""How noisy a source's tracks are at the 2-Hz keyframes, and how long its accelerations last (issue 25).
+
+A dataset annotated at 2 Hz and interpolated to 10 Hz (nuScenes via ScenarioNet) has positions that
+are exact only at keyframes. Per vehicle track (moving on average faster than 3 m/s, observed without
+gaps for ≥ 4 s), this takes the positions every ``every`` steps at the phase where the 10-Hz second
+difference peaks (the keyframes; any phase for a tracker's 10-Hz track), the along-track
+acceleration between consecutive 0.5-s segments, and reports per source:
+
+- *std(a)*: the median over tracks of that acceleration's standard deviation (m/s²);
+- *lag-1 / lag-2 autocorrelation*: of the same acceleration, mean over tracks. White annotation noise
+  of σ on each keyframe gives a = (e₊ − 2e₀ + e₋) / 0.25 s², so lag-1 −4/6 = −0.67, lag-2 +1/6 = 0.17
+  and std √96 σ ≈ 9.8 σ; a real acceleration that lasts gives positive lags.
+
+The built-in world is measured at several ``keyframe_noise_m`` values (all scenes keyframed, the
+``experiment=real_transfer`` world otherwise), so its rows say which annotation noise a real source's
+std(a) and lag-1 match, and its lag-2 whether its drivers' accelerations last longer than the real ones.
+
+    python benchmarks/keyframe_noise.py [--data ../shared/data] [--noise 0.05 0.1 0.2 0.4] [--out docs/results/keyframe_noise.md]
+"""
+import argparse
+import os
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+os.environ.setdefault("MTP_ROOT", str(ROOT))
+
+import numpy as np  # noqa: E402
+from hydra import compose, initialize_config_dir  # noqa: E402
+from omegaconf import OmegaConf  # noqa: E402
+
+from mtp.data.store import atomic_write_text  # noqa: E402
+from mtp.hardware import describe_cpu  # noqa: E402
+
+
+def keyframe_accelerations(position: np.ndarray, every: int = 5, dt: float = 0.1) -> np.ndarray:
+    """(K,) along-track accelerations (m/s²) between consecutive segments of ``every`` steps of one
+    gap-free track ``position`` (T, 2), taken at the phase where the second difference peaks."""
+    if len(position) < 3 * every + 2:
+        return np.zeros(0)
+    d2 = np.linalg.norm(position[2:] - 2 * position[1:-1] + position[:-2], axis=1)   # at steps 1 … T-2
+    phase = 1 + int(np.argmax([d2[k::every].mean() for k in range(every)]))
+    keys = position[phase::every]
+    seg = np.diff(keys, axis=0) / (every * dt)                                      # segment velocities
+    speed = np.linalg.norm(seg, axis=1)
+    along = seg[1:] / np.maximum(speed[1:, None], 1e-9)
+    return np.sum(np.diff(seg, axis=0) * along, axis=1) / (every * dt)
+
+
+def autocorrelation(a: np.ndarray, lag: int) -> float:
+    a = a - a.mean()
+    den = float((a * a).sum())
+    return float((a[:-lag] * a[lag:]).sum() / den) if len(a) > lag and den > 0 else float("nan")
+
+
+def track_statistics(scenes, min_speed: float = 3.0, min_steps: int = 40) -> dict:
+    """Median std(a), mean lag-1 and lag-2 autocorrelation over the vehicle tracks of ``scenes``."""
+    stds, lag1, lag2 = [], [], []
+    for scene in scenes:
+        tr = scene.tracks
+        for i in range(len(tr.ids)):
+            if tr.object_type[i] not in ("vehicle", "bus"):
+                continue
+            idx = np.flatnonzero(tr.valid[i])
+            if len(idx) < min_steps or not tr.valid[i, idx[0]:idx[-1] + 1].all():
+                continue
+            p = tr.position[i, idx[0]:idx[-1] + 1].astype(np.float64)
+            if np.linalg.norm(p[-1] - p[0]) / ((len(p) - 1) * scene.dt) < min_speed:
+                continue
+            a = keyframe_accelerations(p, dt=scene.dt)
+            if len(a) < 4:
+                continue
+            stds.append(a.std())
+            lag1.append(autocorrelation(a, 1))
+            lag2.append(autocorrelation(a, 2))
+    if not stds:
+        return {"tracks": 0}
+    return {"tracks": len(stds), "std_a": float(np.median(stds)), "lag1": float(np.nanmean(lag1)),
+            "lag2": float(np.nanmean(lag2))}
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--data", default=str(ROOT.parent / "shared" / "data"))
+    p.add_argument("--noise", type=float, nargs="+", default=[0.05, 0.1, 0.2, 0.4])
+    p.add_argument("--scenes", type=int, default=8, help="built-in world scenes per noise level")
+    p.add_argument("--out", default=None, help="a markdown file for the table")
+    a = p.parse_args()
+    from hydra.utils import instantiate
+
+    sys.path.insert(0, str(Path(__file__).parent))
+    from cross_dataset import SOURCES  # noqa: E402
+
+    rows = []
+    with initialize_config_dir(config_dir=str(ROOT / "conf"), version_base="1.3"):
+        for label, (config, sub) in SOURCES.items():
+            root = Path(a.data) / sub
+            if not root.exists():
+                continue
+            cfg = compose("train", overrides=[f"data={config}", f"data.root={root}"])
+            src = instantiate(cfg.data.source)
+            rows.append((label, track_statistics(src.load(s) for s in src.scene_ids())))
+        world = compose("train", overrides=["experiment=real_transfer"]).data.source
+    for noise in a.noise:
+        cfg = OmegaConf.merge(world, {"num_scenes": a.scenes, "tracker": {"keyframe_fraction": 1.0,
+                                                                           "keyframe_noise_m": noise}})
+        src = instantiate(cfg)
+        rows.append((f"built-in world, every scene keyframed at {noise:g} m", track_statistics(
+            src.load(s) for s in src.scene_ids())))
+    lines = ["| source | tracks | std(a) median (m/s²) | lag-1 autocorrelation | lag-2 autocorrelation |",
+             "|---|---:|---:|---:|---:|"]
+    for label, s in rows:
+        lines.append(f"| {label} | {s['tracks']} | " + (" | ".join(f"{s[k]:+.2f}" if k != "std_a" else f"{s[k]:.2f}"
+                                                                   for k in ("std_a", "lag1", "lag2"))
+                                                         if s["tracks"] else "– | – | –") + " |")
+    text = (f"`python benchmarks/keyframe_noise.py {' '.join(sys.argv[1:])}` ({describe_cpu()}); white keyframe "
+            f"noise alone gives lag-1 −0.67, lag-2 +0.17.\n\n" + "\n".join(lines) + "\n")
+    if a.out:
+        atomic_write_text(Path(a.out), text)
+    print(text)
+
+
+if __name__ == "__main__":
+    main()
