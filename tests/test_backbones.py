@@ -162,6 +162,8 @@ def test_history_input_is_the_departure_from_constant_velocity_and_reaches_the_h
     assert build(["state"]).extra_inputs == () and len(model_args(build(["state"]), batch)) == 2
     with pytest.raises(ValueError, match="history_valid"):
         model(raster, speed)
+    with pytest.raises(ValueError, match="model.history_steps=4"):
+        model(raster, speed, torch.zeros(2, 6, 2), torch.ones(2, 6, dtype=torch.bool))
     with pytest.raises(ValueError, match="model.inputs"):
         build(["history"])                                                 # the history alone is not a model
 

@@ -224,6 +224,9 @@ class TrajectoryPredictor(L.LightningModule):
             raster = raster.float().div_(255.0)
         if self.channels_last:
             raster = raster.contiguous(memory_format=torch.channels_last)
+        if self.extra_inputs and history is not None and history.shape[1] != int(self.hparams.history_steps):
+            raise ValueError(f"history: {history.shape[1]} past steps, the model was trained on "
+                             f"model.history_steps={self.hparams.history_steps} (data.samples.history_steps)")
         return predict(self.backbone, self.head, raster, state, self.state_scale, self.inputs,
                        self.prior_time if self.kinematic_prior == "cv" else None, history, history_valid)
 
