@@ -5,8 +5,9 @@ source's sample scenes (``split=all``: none of them was trained on), beside UKF 
         --group "ours, no CV prior=outputs/real_transfer/no_prior-seed*" [--data ../shared/data] \
         [--out docs/results/real_transfer]
 
-Each ``--group LABEL=GLOB`` names run folders (one per seed); every run's ``checkpoints/last.ckpt`` is
-evaluated on each source (``src/eval.py ckpt_path=… data=<source> data.root=… split=all``), the UKF
+Each ``--group LABEL=GLOB`` names run folders (one per seed); every run's best checkpoint by ``val/ade``
+on the built-in world's validation split (``train_metrics.json``'s ``best_checkpoint``; no real data
+chooses it) is evaluated on each source (``src/eval.py ckpt_path=… data=<source> data.root=… split=all``), the UKF
 and CV baselines once per source (they are deterministic). Writes ``table.md`` (per source and
 predictor: seeds, samples, @1s / @6s / ADE / FDE of the selected mode, the paper's rule, mean ± std
 over seeds; minADE over the modes; and whether the group beats CV @6s without being worse @1s in its
@@ -54,6 +55,18 @@ def evaluate(out: Path, *args: str, ckpt: Path | None = None) -> dict:
     if stamp is not None:
         atomic_write_text(seen, json.dumps(stamp))
     return metrics
+
+
+def chosen_checkpoint(run: Path) -> Path:
+    """The run's best checkpoint by ``val/ade`` on its own (built-in world) validation split, as its
+    ``train_metrics.json`` names it (the file, looked up in the run's ``checkpoints/``), else ``last.ckpt``."""
+    try:
+        best = json.loads((run / "train_metrics.json").read_text()).get("best_checkpoint")
+    except (OSError, ValueError, AttributeError):
+        best = None
+    if best and (run / "checkpoints" / Path(best).name).is_file():
+        return run / "checkpoints" / Path(best).name
+    return run / "checkpoints" / "last.ckpt"
 
 
 def finished(run: Path) -> bool:
@@ -121,7 +134,7 @@ def main() -> None:
             rows = []
             for run in runs:
                 key = f"{s}-{run.parent.name}-{run.name}".replace("/", "_")
-                ckpt = run / "checkpoints" / "last.ckpt"
+                ckpt = chosen_checkpoint(run)
                 m = evaluate(cache / key, f"ckpt_path={ckpt}", *data, ckpt=ckpt)
                 rows.append({"run": str(run), "metrics": m["metrics"], "samples": m.get("samples"),
                              "seen": s in trained_sources(run)})

@@ -46,6 +46,18 @@ def _last_ckpt(run_dir):
     return run_dir / "checkpoints" / "last.ckpt"
 
 
+def test_last_ckpt_is_the_latest_state_not_the_best(tmp_path, shared_data_dir):
+    """With a learning rate of 0 val/ade ties every epoch, so the best checkpoint stays epoch 0's;
+    last.ckpt must still be the final step's (Lightning 2.6 alone left it at the best's, and a run
+    resumed from it went back there)."""
+    run = tmp_path / "run"
+    result = train(train_cfg(run, shared_data_dir, "trainer.max_epochs=3", "trainer.limit_train_batches=2",
+                             "trainer.limit_val_batches=1", "model.optimizer.lr=0.0", "logger=none"))
+    assert result["global_step"] == 6
+    assert torch.load(_last_ckpt(run), weights_only=False)["global_step"] == 6
+    assert torch.load(result["best_checkpoint"], weights_only=False)["global_step"] == 2
+
+
 def test_resume_continues_steps_and_schedule(tmp_path, shared_data_dir):
     common = ["trainer.limit_val_batches=2", "model.scheduler.step_size=2", "logger=none"]
     first = train_cfg(tmp_path / "a", shared_data_dir, "trainer.max_steps=4", *common)

@@ -1,5 +1,5 @@
 checkpoint:
-  _target_: lightning.pytorch.callbacks.ModelCheckpoint
+  _target_: mtp.run.callbacks.ModelCheckpoint      # Lightning's, with last.ckpt the latest state (not the best)
   dirpath: ${paths.run_dir}/checkpoints
   filename: "epoch{epoch:03d}-step{step:07d}"   # no metric names: they contain "/"
   auto_insert_metric_name: false

@@ -108,3 +108,27 @@ class SampleLog(L.Callback):
 
     def on_fit_end(self, trainer, pl_module):
         self._write(trainer)
+
+
+class ModelCheckpoint(L.pytorch.callbacks.ModelCheckpoint):
+    """Lightning's ``ModelCheckpoint`` with ``last.ckpt`` the run's latest state at every save point.
+
+    Lightning 2.6 writes ``last.ckpt`` only when it saves a top-k checkpoint in the same step, so with
+    ``monitor: val/ade`` it held the best epoch so far, not the last one, and a run resumed from it
+    went back to that epoch (measured: 10 epochs, the best at epoch 8, ``last.ckpt`` byte-identical
+    to it). Here ``last.ckpt`` is also written after every validation (or training-epoch end, where
+    the checkpointing runs there) at which the parent did not write it."""
+
+    def _write_last(self, trainer) -> None:
+        if self.save_last and not self._should_skip_saving_checkpoint(trainer):
+            self._save_last_checkpoint(trainer, self._monitor_candidates(trainer))
+
+    def on_validation_end(self, trainer, pl_module) -> None:
+        super().on_validation_end(trainer, pl_module)
+        if not self._should_save_on_train_epoch_end(trainer):
+            self._write_last(trainer)
+
+    def on_train_epoch_end(self, trainer, pl_module) -> None:
+        super().on_train_epoch_end(trainer, pl_module)
+        if self._should_save_on_train_epoch_end(trainer):
+            self._write_last(trainer)
