@@ -10,8 +10,11 @@ how much slower (negative) than CV it predicts an actor at a = 0 — beside the 
 The selected mode is the one ``eval.py`` scores (the paper's rule, ``metrics.metrics.trajectory.min_prob``:
 the lowest-ADE mode among those at least that probable, else the most probable).
 
-    python benchmarks/transfer_diagnosis.py outputs/real_transfer/preset-seed0/checkpoints/last.ckpt \
+    python benchmarks/transfer_diagnosis.py outputs/real_transfer/preset-seed0/checkpoints/<best>.ckpt \
         [--sources av2,waymo,scenarionet] [--data ../shared/data] [--worst 8] [--out results.json]
+
+(``<best>``: the run's ``train_metrics.json`` ``best_checkpoint``, the one ``real_transfer.py`` scores;
+``last.ckpt`` is the run's final state.)
 """
 import argparse
 import json

@@ -126,7 +126,7 @@ def test_validation_and_test_are_reported_per_source(mix_run):
 
 def test_per_source_metrics_equal_the_single_source_evaluation_exactly(mix_run, tmp_path):
     tmp, result = mix_run
-    ckpt = result["last_checkpoint"]
+    ckpt = result["best_checkpoint"] or result["last_checkpoint"]      # the one the run evaluated after fit
     cfg = compose("eval", [f"ckpt_path={ckpt}", f"paths.data_dir={tmp}/data", f"paths.run_dir={tmp_path}",
                            "evaluation.num_workers=0", "evaluation.progress=false"])
     for name, shards in result["shard_dir"].items():
