@@ -15,7 +15,8 @@
 #   and most scenes observed the way nuScenes is (2-Hz boxes with annotation noise, linearly
 #   interpolated), so that an acceleration read off a track is often noise, as it is on nuScenes
 #   (benchmarks/transfer_diagnosis.py, benchmarks/keyframe_noise.py);
-# - 10 epochs instead of cpu_small's 3: the first second sharpens (nuScenes @1s 0.46 -> 0.44 over 3 seeds).
+# - 10 epochs instead of cpu_small's 3, scored at the best by the built-in world's val/ade (benchmarks/real_transfer.py):
+#   the first second sharpens (nuScenes @1s 0.46 -> 0.44 over 3 seeds).
 # Where it stands: docs/RESULTS.md, "Third session".
 defaults:
   - cpu_small
