@@ -2,7 +2,8 @@
 # Issue 25: a model trained on the built-in world only, for real driving it never saw.
 #   python src/train.py experiment=real_transfer
 # 10 epochs of 1,439 steps: 7.3-8.6 min in all with its world's shards cached (measured 2026-12-18,
-# seeds 0-1, on the 2-core AMD EPYC, avx2; fp32 on every CPU), about a minute more with their precompute.
+# seeds 0-1, on the 2-core AMD EPYC, avx2; fp32 on every CPU); their precompute added 0.9 min on the Intel Xeon
+# (AVX-512 BF16 + AMX) of the second session, not measured on the AMD.
 # What the measurements of docs/RESULTS.md ("A model of ours on real driving") chose, one change at a time:
 # - the CV prior (the modes are offsets from the constant-velocity rollout);
 # - the state alone (model.inputs=[state]): the raster of a synthetic town is what does not transfer

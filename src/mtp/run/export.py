@@ -20,7 +20,7 @@ from omegaconf import DictConfig
 
 from mtp.data.samples import STATE_NAMES
 from mtp.data.store import atomic_write_text
-from mtp.models.module import ExportedPredictor, TrajectoryPredictor
+from mtp.models.module import HISTORY_INPUTS, ExportedPredictor, TrajectoryPredictor
 from mtp.run.builders import dataset_spec, load_model, plain
 
 log = logging.getLogger(__name__)
@@ -84,7 +84,7 @@ def run_exported(path: Path, fmt: str, raster: torch.Tensor, state: torch.Tensor
     import onnxruntime as ort
 
     session = ort.InferenceSession(str(path), providers=["CPUExecutionProvider"])
-    names = ("raster", "state", "history", "history_valid")[:2 + len(extra)]
+    names = ("raster", "state", *HISTORY_INPUTS)[:2 + len(extra)]
     traj, probs = session.run(None, {n: x.numpy() for n, x in zip(names, (raster, state, *extra))})
     return traj, probs
 
