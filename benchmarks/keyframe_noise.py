@@ -9,13 +9,21 @@ acceleration between consecutive 0.5-s segments, and reports per source:
 - *std(a)*: the median over tracks of that acceleration's standard deviation (m/s²);
 - *lag-1 / lag-2 autocorrelation*: of the same acceleration, mean over tracks. White annotation noise
   of σ on each keyframe gives a = (e₊ − 2e₀ + e₋) / 0.25 s², so lag-1 −4/6 = −0.67, lag-2 +1/6 = 0.17
-  and std √96 σ ≈ 9.8 σ; a real acceleration that lasts gives positive lags.
+  and std √96 σ ≈ 9.8 σ; a real acceleration that lasts gives positive lags;
+- *interpolated keyframes*: the mean over tracks of the share of inner keyframes within 5 mm of the
+  midpoint of their neighbours (an annotation tool's interpolation, not an annotated box);
+- *speed = slope ahead / behind*: at the steps where the displacement speed jumps by > 0.3 m/s, how
+  often the source's own speed (what ``state[0]`` and the CV baseline use) is the slope of the step
+  ahead or of the step behind (within 0.05 m/s). "Ahead" means the state at t knows where the actor
+  is at the next keyframe — the nuScenes prediction helper differences the current and previous
+  annotations instead.
 
 The built-in world is measured at several ``keyframe_noise_m`` values (all scenes keyframed, the
 ``experiment=real_transfer`` world otherwise), so its rows say which annotation noise a real source's
 std(a) and lag-1 match, and its lag-2 whether its drivers' accelerations last longer than the real ones.
 
-    python benchmarks/keyframe_noise.py [--data ../shared/data] [--noise 0.05 0.1 0.2 0.4] [--out docs/results/keyframe_noise.md]
+    python benchmarks/keyframe_noise.py [--data ../shared/data] [--noise 0.05 0.1 0.2 0.4] [--interpolated 0 0.35] \
+        [--out docs/results/keyframe_noise.md]
 """
 import argparse
 import os
@@ -33,14 +41,42 @@ from mtp.data.store import atomic_write_text  # noqa: E402
 from mtp.hardware import describe_cpu  # noqa: E402
 
 
+def keyframes(position: np.ndarray, every: int = 5) -> np.ndarray:
+    """(K, 2) positions every ``every`` steps of one gap-free track ``position`` (T, 2), at the phase
+    where the 10-Hz second difference peaks (the keyframes); empty when the track is too short."""
+    if len(position) < 3 * every + 2:
+        return np.zeros((0, 2))
+    d2 = np.linalg.norm(position[2:] - 2 * position[1:-1] + position[:-2], axis=1)   # at steps 1 … T-2
+    phase = 1 + int(np.argmax([d2[k::every].mean() for k in range(every)]))
+    return position[phase::every]
+
+
+def interpolated_share(keys: np.ndarray, tol_m: float = 0.005) -> float:
+    """The share of inner keyframes ``keys`` (K, 2) within ``tol_m`` of the midpoint of their two
+    neighbours: boxes the annotation tool interpolated rather than annotated (NaN below 3 keyframes)."""
+    if len(keys) < 3:
+        return float("nan")
+    return float((np.linalg.norm(keys[1:-1] - (keys[:-2] + keys[2:]) / 2, axis=1) < tol_m).mean())
+
+
+def speed_slopes(position: np.ndarray, speed: np.ndarray, dt: float = 0.1, jump: float = 0.3,
+                 tol: float = 0.05) -> tuple[int, int, int]:
+    """At the steps of one gap-free track ``position`` (T, 2) where the displacement speed changes by
+    more than ``jump`` m/s, how often the source's ``speed`` (T,) there is the slope of the step ahead,
+    of the step behind (within ``tol`` m/s): ``(steps, ahead, behind)``. A speed that equals the slope
+    ahead knows where the actor will be at the next step (and, between keyframes, the next keyframe)."""
+    back = np.linalg.norm(np.diff(position, axis=0), axis=1) / dt          # (T-1,) step s-1 -> s
+    s = 1 + np.flatnonzero(np.abs(back[1:] - back[:-1]) > jump)            # steps where it changes
+    ahead, behind = np.abs(speed[s] - back[s]) < tol, np.abs(speed[s] - back[s - 1]) < tol
+    return len(s), int(ahead.sum()), int(behind.sum())
+
+
 def keyframe_accelerations(position: np.ndarray, every: int = 5, dt: float = 0.1) -> np.ndarray:
     """(K,) along-track accelerations (m/s²) between consecutive segments of ``every`` steps of one
     gap-free track ``position`` (T, 2), taken at the phase where the second difference peaks."""
-    if len(position) < 3 * every + 2:
+    keys = keyframes(position, every)
+    if not len(keys):
         return np.zeros(0)
-    d2 = np.linalg.norm(position[2:] - 2 * position[1:-1] + position[:-2], axis=1)   # at steps 1 … T-2
-    phase = 1 + int(np.argmax([d2[k::every].mean() for k in range(every)]))
-    keys = position[phase::every]
     seg = np.diff(keys, axis=0) / (every * dt)                                      # segment velocities
     speed = np.linalg.norm(seg, axis=1)
     along = seg[1:] / np.maximum(speed[1:, None], 1e-9)
@@ -54,8 +90,10 @@ def autocorrelation(a: np.ndarray, lag: int) -> float:
 
 
 def track_statistics(scenes, min_speed: float = 3.0, min_steps: int = 40) -> dict:
-    """Median std(a), mean lag-1 and lag-2 autocorrelation over the vehicle tracks of ``scenes``."""
-    stds, lag1, lag2 = [], [], []
+    """Median std(a), mean lag-1 and lag-2 autocorrelation and the mean share of interpolated
+    keyframes over the vehicle tracks of ``scenes``."""
+    stds, lag1, lag2, interp = [], [], [], []
+    slopes = np.zeros(3, int)                    # steps where the speed jumps, its speed ahead / behind
     for scene in scenes:
         tr = scene.tracks
         for i in range(len(tr.ids)):
@@ -71,12 +109,18 @@ def track_statistics(scenes, min_speed: float = 3.0, min_steps: int = 40) -> dic
             if len(a) < 4:
                 continue
             stds.append(a.std())
+            interp.append(interpolated_share(keyframes(p)))
+            if tr.velocity is not None:
+                v = np.linalg.norm(tr.velocity[i, idx[0]:idx[-1] + 1].astype(np.float64), axis=-1)
+                slopes += speed_slopes(p, v, scene.dt)
             lag1.append(autocorrelation(a, 1))
             lag2.append(autocorrelation(a, 2))
     if not stds:
         return {"tracks": 0}
     return {"tracks": len(stds), "std_a": float(np.median(stds)), "lag1": float(np.nanmean(lag1)),
-            "lag2": float(np.nanmean(lag2))}
+            "lag2": float(np.nanmean(lag2)), "interpolated": float(np.nanmean(interp)),
+            "speed_ahead": float(slopes[1] / slopes[0]) if slopes[0] else float("nan"),
+            "speed_behind": float(slopes[2] / slopes[0]) if slopes[0] else float("nan")}
 
 
 def main() -> None:
@@ -84,6 +128,8 @@ def main() -> None:
     p.add_argument("--data", default=str(ROOT.parent / "shared" / "data"))
     p.add_argument("--noise", type=float, nargs="+", default=[0.05, 0.1, 0.2, 0.4])
     p.add_argument("--scenes", type=int, default=8, help="built-in world scenes per noise level")
+    p.add_argument("--interpolated", type=float, nargs="+", default=None,
+                   help="the world's keyframe_interpolated_fraction values to measure (default: the preset's)")
     p.add_argument("--out", default=None, help="a markdown file for the table")
     a = p.parse_args()
     from hydra.utils import instantiate
@@ -101,18 +147,25 @@ def main() -> None:
             src = instantiate(cfg.data.source)
             rows.append((label, track_statistics(src.load(s) for s in src.scene_ids())))
         world = compose("train", overrides=["experiment=real_transfer"]).data.source
-    for noise in a.noise:
-        cfg = OmegaConf.merge(world, {"num_scenes": a.scenes, "tracker": {"keyframe_fraction": 1.0,
-                                                                           "keyframe_noise_m": noise}})
-        src = instantiate(cfg)
-        rows.append((f"built-in world, every scene keyframed at {noise:g} m", track_statistics(
-            src.load(s) for s in src.scene_ids())))
-    lines = ["| source | tracks | std(a) median (m/s²) | lag-1 autocorrelation | lag-2 autocorrelation |",
-             "|---|---:|---:|---:|---:|"]
+    OmegaConf.set_struct(world, False)          # keyframe_interpolated_fraction may be absent from the preset
+    fractions = a.interpolated if a.interpolated is not None else [
+        float(world.tracker.get("keyframe_interpolated_fraction", 0.0))]
+    for interpolated in fractions:
+        for noise in a.noise:
+            cfg = OmegaConf.merge(world, {"num_scenes": a.scenes, "tracker": {
+                "keyframe_fraction": 1.0, "keyframe_noise_m": noise, "keyframe_interpolated_fraction": interpolated}})
+            src = instantiate(cfg)
+            rows.append((f"built-in world, every scene keyframed at {noise:g} m"
+                         + (f", {interpolated:.0%} of keyframes interpolated" if interpolated else ""),
+                         track_statistics(src.load(s) for s in src.scene_ids())))
+    lines = ["| source | tracks | std(a) median (m/s²) | lag-1 autocorrelation | lag-2 autocorrelation | "
+             "interpolated keyframes | speed = slope ahead / behind |", "|---|---:|---:|---:|---:|---:|---|"]
+    fmt = {"std_a": "{:.2f}", "lag1": "{:+.2f}", "lag2": "{:+.2f}", "interpolated": "{:.0%}"}
     for label, s in rows:
-        lines.append(f"| {label} | {s['tracks']} | " + (" | ".join(f"{s[k]:+.2f}" if k != "std_a" else f"{s[k]:.2f}"
-                                                                   for k in ("std_a", "lag1", "lag2"))
-                                                         if s["tracks"] else "– | – | –") + " |")
+        slope = ("–" if not s["tracks"] or np.isnan(s["speed_ahead"])
+                 else f"{s['speed_ahead']:.0%} / {s['speed_behind']:.0%}")
+        lines.append(f"| {label} | {s['tracks']} | " + (" | ".join(f.format(s[k]) for k, f in fmt.items())
+                                                         if s["tracks"] else "– | – | – | –") + f" | {slope} |")
     text = (f"`python benchmarks/keyframe_noise.py {' '.join(sys.argv[1:])}` ({describe_cpu()}); white keyframe "
             f"noise alone gives lag-1 −0.67, lag-2 +0.17.\n\n" + "\n".join(lines) + "\n")
     if a.out:

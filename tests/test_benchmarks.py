@@ -158,6 +158,17 @@ def test_keyframe_noise_statistics_by_hand():
     smooth = np.stack([10 * t + 3 * np.sin(t / 4), np.zeros_like(t)], 1)     # speed 10 + 0.75 cos(t / 4)
     assert k.autocorrelation(k.keyframe_accelerations(smooth), 1) > 0.9
     assert len(k.keyframe_accelerations(smooth[:10])) == 0 and np.isnan(k.autocorrelation(np.ones(3), 1))
+    assert k.interpolated_share(k.keyframes(pos[0, 2:])) < 0.01                # every one annotated: 5 mm by chance only
+    line = np.stack([np.arange(6) * 5.0, np.zeros(6)], 1)                      # 6 keyframes, 4 inner
+    line[2, 1] = 0.2                                                           # keyframe 2 annotated off the line
+    assert k.interpolated_share(line) == pytest.approx(1 / 4)                 # 1, 2, 3 off their midpoints; 4 on
+    assert np.isnan(k.interpolated_share(line[:2]))
+    # A speed of 10 m/s then 12: the slope ahead at the jump (step 5) is 12, behind 10.
+    x = np.concatenate([np.arange(6) * 1.0, 5.0 + np.arange(1, 6) * 1.2])   # (11,) positions every 0.1 s
+    track = np.stack([x, np.zeros_like(x)], 1)
+    ahead_speed = np.r_[np.full(5, 10.0), np.full(6, 12.0)]                # step 5 already 12 (ScenarioNet)
+    assert k.speed_slopes(track, ahead_speed) == (1, 1, 0)
+    assert k.speed_slopes(track, np.r_[np.full(6, 10.0), np.full(5, 12.0)]) == (1, 0, 1)
 
 
 def test_transfer_diagnosis_fit_by_hand():
@@ -173,3 +184,21 @@ def test_transfer_diagnosis_fit_by_hand():
     assert out["loss_vs_cv"] == pytest.approx([5.0, 5.0])
     slope, intercept = d.fit(np.zeros(3), np.array([1.0, 2.0, 3.0]))       # no spread in a: only the mean
     assert np.isnan(slope) and intercept == pytest.approx(2.0)
+
+    # The 1-s breakdown: three samples at 10 m/s (CV at x = 10 after 1 s), two scenes, two checkpoints.
+    rows = np.zeros((3, 12))
+    rows[:, 0] = 10.0
+    rows[:, 1] = [0.1, 3.0, -3.0]                               # |a| bins: < 0.25, >= 2, >= 2
+    rows[:, 2] = [0.0, 0.3, 0.0]                                # |heading rate| bins: < 0.02, >= 0.2, < 0.02
+    rows[:, 8:10] = [[10.0, 0.0], [10.3, 0.4], [9.0, 0.0]]      # truth at 1 s: CV errors 0, 0.5, 1.0
+    model = np.array([[0.2, 0.1, 1.5], [0.4, 0.3, 0.5]])        # two checkpoints' 1-s errors; mean 0.3, 0.2, 1.0
+    out = d.one_second(rows, np.array(["a", "b", "b"]), model)
+    assert out["scenes"]["a"] == {"samples": 1, "cv": pytest.approx(0.0), "model": pytest.approx([0.2, 0.4])}
+    assert out["scenes"]["b"]["cv"] == pytest.approx(0.75) and out["scenes"]["b"]["model"] == pytest.approx([0.8, 0.4])
+    acc = {b["bin"]: b for b in out["bins"]["|acceleration| (m/s²)"]}
+    assert acc["< 0.25"]["samples"] == 1 and acc["< 0.25"]["loss_sum"] == pytest.approx(0.3)
+    assert acc["≥ 2"]["samples"] == 2 and acc["≥ 2"]["loss_sum"] == pytest.approx((0.2 - 0.5) + (1.0 - 1.0))
+    assert acc["0.5–1"]["samples"] == 0 and np.isnan(acc["0.5–1"]["cv"])
+    rate = {b["bin"]: b for b in out["bins"]["|heading rate| (rad/s)"]}
+    assert rate["≥ 0.2"]["model"] == pytest.approx(0.2) and rate["< 0.02"]["cv"] == pytest.approx(0.5)
+    assert sum(b["samples"] for b in out["bins"]["speed (m/s)"]) == 3

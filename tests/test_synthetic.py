@@ -138,6 +138,45 @@ def test_bad_drift_or_keyframe_settings_are_one_line_errors():
             SyntheticSource(tracker={"keyframe_heading_noise_rad": bad})
 
 
+def test_interpolated_keyframes_lie_on_the_line_between_the_annotated_ones_as_in_nuscenes():
+    """interpolated_fraction: about that share of a track's inner keyframes is not annotated but on the
+    straight line between the annotated boxes around it (the speed constant across it); the first and
+    last are always annotated, the annotated ones are the boxes of the same draw without the option,
+    and the velocity is the slope between annotated keyframes. 0 is the former arithmetic, bit for bit."""
+    import pytest
+
+    t = np.arange(401) * 0.1
+    truth = np.stack([np.stack([8.0 * t + 0.4 * np.sin(t), 0.3 * np.sin(t / 3), np.zeros_like(t)], -1)] * 30)
+    plain, plain_v, plain_h = annotate_keyframes(truth, np.random.default_rng(3), 0.1, 5, 0.1)
+    zero = annotate_keyframes(truth, np.random.default_rng(3), 0.1, 5, 0.1, interpolated_fraction=0.0)
+    for a, b in zip((plain, plain_v, plain_h), zero):
+        np.testing.assert_array_equal(a, b)
+    pos, vel, head = annotate_keyframes(truth, np.random.default_rng(3), 0.1, 5, 0.1, interpolated_fraction=0.35)
+    keys = np.arange(0, 401, 5)
+    on_line = np.linalg.norm(pos[:, keys[1:-1]] - (pos[:, keys[:-2]] + pos[:, keys[2:]]) / 2, axis=-1) < 1e-9
+    assert 0.30 < on_line.mean() < 0.40                       # 30 tracks x 79 inner keyframes, p = 0.35
+    annotated = np.ones((30, len(keys)), bool)
+    annotated[:, 1:-1] = ~on_line
+    np.testing.assert_allclose(pos[:, keys][annotated], plain[:, keys][annotated], atol=1e-12)  # the same boxes
+    for i in range(3):
+        ak = keys[annotated[i]]
+        for a, b in zip(ak[:-1], ak[1:]):                      # constant slope from one annotated box to the next
+            np.testing.assert_allclose(vel[i, a:b], np.broadcast_to((pos[i, b] - pos[i, a]) / ((b - a) * 0.1),
+                                                                    (b - a, 2)), atol=1e-9)
+    assert np.isfinite(head).all() and pos.shape == plain.shape and vel.shape == plain_v.shape
+    with pytest.raises(ValueError, match="keyframe_interpolated_fraction"):
+        annotate_keyframes(truth, np.random.default_rng(3), 0.1, 5, 0.1, interpolated_fraction=1.0)
+    for bad in (1.0, -0.1):
+        with pytest.raises(ValueError, match="keyframe_interpolated_fraction"):
+            SyntheticSource(tracker={"keyframe_interpolated_fraction": bad})
+    world = {**DEBUG_WORLD, "tracker": {"keyframe_fraction": 1.0, "keyframe_noise_m": 0.1}}
+    before = SyntheticSource(**world).load("synth-000001").tracks.position
+    again = SyntheticSource(**{**world, "tracker": {**world["tracker"], "keyframe_interpolated_fraction": 0.0}})
+    np.testing.assert_array_equal(before, again.load("synth-000001").tracks.position)  # off: the world as it was
+    on = SyntheticSource(**{**world, "tracker": {**world["tracker"], "keyframe_interpolated_fraction": 0.5}})
+    assert not np.allclose(before, on.load("synth-000001").tracks.position)
+
+
 def test_keyframe_heading_noise_sets_how_far_the_annotated_heading_is_off_the_motion():
     def heading_error(world):
         scene = SyntheticSource(**{**DEBUG_WORLD, "num_scenes": 2, "tracker": world}).load("synth-000001")

@@ -37,14 +37,16 @@ class SyntheticSource(SceneSource):
         warmup_s: simulated before recording so traffic is in a steady state.
         grid: town size in intersections (nx, ny).
         traffic: :class:`TrafficConfig` fields.
-        tracker: keyword arguments of :func:`mtp.data.sources.traffic.track`, and three of its own:
+        tracker: keyword arguments of :func:`mtp.data.sources.traffic.track`, and five of its own:
             ``keyframe_fraction`` (default 0): the share of scenes observed instead as a dataset
             annotated at keyframes reports them (:func:`~mtp.data.sources.traffic.annotate_keyframes`:
             nuScenes' 2-Hz boxes interpolated to 10 Hz), drawn per scene; ``keyframe_every`` (5
             steps); ``keyframe_noise_m``: the annotation noise, one value or a ``[low, high]`` range
             drawn log-uniformly per scene (default [0.02, 0.2] m); ``keyframe_heading_noise_rad``: the
             same for the annotated heading (default 0.02 rad; a box's yaw is annotated apart from its
-            centre, so the heading can be off the direction of motion by more than the positions say).
+            centre, so the heading can be off the direction of motion by more than the positions say);
+            ``keyframe_interpolated_fraction`` (default 0): the share of inner keyframes interpolated
+            by the annotation tool rather than annotated, drawn per keyframe of each track.
     """
 
     name = "synthetic"
@@ -68,6 +70,10 @@ class SyntheticSource(SceneSource):
         noise = _range("keyframe_noise_m", self.tracker.pop("keyframe_noise_m", (0.02, 0.2)), "metres")
         heading = self.tracker.pop("keyframe_heading_noise_rad", None)    # None: 0.02 rad, nothing drawn
         heading = None if heading is None else _range("keyframe_heading_noise_rad", heading, "radians")
+        self.keyframe_interpolated = float(self.tracker.pop("keyframe_interpolated_fraction", 0.0))
+        if not 0.0 <= self.keyframe_interpolated < 1.0:
+            raise ValueError("data.source.tracker.keyframe_interpolated_fraction must be in [0, 1), got "
+                             f"{self.keyframe_interpolated}")
         if not 0.0 <= self.keyframe_fraction <= 1.0:
             raise ValueError(f"data.source.tracker.keyframe_fraction must be in [0, 1], got {self.keyframe_fraction}")
         if self.keyframe_every < 1:
@@ -91,6 +97,8 @@ class SyntheticSource(SceneSource):
             if self.keyframe_heading_noise is not None:   # drawn only when set: worlds without it stay the same
                 lo, hi = np.log(self.keyframe_heading_noise)
                 extra["heading_noise_rad"] = float(np.exp(rng.uniform(lo, hi)))
+            if self.keyframe_interpolated > 0:        # passed only when on: worlds without it draw what they drew
+                extra["interpolated_fraction"] = self.keyframe_interpolated
             pos, vel, head = annotate_keyframes(poses, rng, self.dt, self.keyframe_every, pos_noise, **extra)
         else:
             pos, vel, head = track(poses, rng, self.dt, **self.tracker)

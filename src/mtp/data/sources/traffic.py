@@ -335,7 +335,7 @@ def track(poses: np.ndarray, rng: np.random.Generator, dt: float = 0.1, pos_nois
 
 
 def annotate_keyframes(poses: np.ndarray, rng: np.random.Generator, dt: float = 0.1, every: int = 5,
-                       pos_noise_m: float = 0.1, heading_noise_rad: float = 0.02):
+                       pos_noise_m: float = 0.1, heading_noise_rad: float = 0.02, interpolated_fraction: float = 0.0):
     """What a dataset annotated at keyframes reports at the simulation's rate, from ``poses`` (N, T, 3).
 
     nuScenes annotates boxes at 2 Hz and ScenarioNet interpolates them linearly to 10 Hz
@@ -343,6 +343,13 @@ def annotate_keyframes(poses: np.ndarray, rng: np.random.Generator, dt: float = 
     the last) are observed with Gaussian noise, positions and headings are interpolated linearly
     between them, and the velocity is the slope of the segment a step lies on, piecewise constant,
     so a speed difference over a window that crosses a keyframe is the annotation noise's jump.
+
+    ``interpolated_fraction``: the share of each track's inner keyframes (not its first or last) that
+    were not annotated but interpolated from the annotated ones around them, drawn independently per
+    keyframe (0: every keyframe annotated, nothing drawn). On the moving vehicles of
+    ``../shared/data/nuscenes-scenarionet`` about a third of the keyframes lie on the straight line
+    between their neighbours (``benchmarks/keyframe_noise.py``): the speed is then constant over
+    several segments and jumps at the annotated boxes.
     Returns position (N, T, 2), velocity (N, T, 2) in m/s, heading (N, T) in rad, like :func:`track`.
     """
     n, steps, _ = poses.shape
@@ -355,7 +362,21 @@ def annotate_keyframes(poses: np.ndarray, rng: np.random.Generator, dt: float = 
         return poses[..., :2].copy(), np.zeros((n, steps, 2)), poses[..., 2].copy()
     obs = poses[:, keys, :2] + rng.normal(0.0, pos_noise_m, size=(n, len(keys), 2))
     obs_h = np.unwrap(poses[:, keys, 2] + rng.normal(0.0, heading_noise_rad, size=(n, len(keys))), axis=1)
+    if not 0.0 <= interpolated_fraction < 1.0:
+        raise ValueError(f"data.source.tracker.keyframe_interpolated_fraction must be in [0, 1), got {interpolated_fraction}")
     t = np.arange(steps)
+    if interpolated_fraction == 0 or n == 0:   # every keyframe annotated: the arithmetic (and world) of before the option
+        return _interpolate(keys, obs, obs_h, t, dt)
+    annotated = rng.random((n, len(keys))) >= interpolated_fraction
+    annotated[:, [0, -1]] = True
+    out = [_interpolate(keys[m], obs[i:i + 1, m], obs_h[i:i + 1, m], t, dt) for i, m in enumerate(annotated)]
+    return tuple(np.concatenate(parts) for parts in zip(*out))
+
+
+def _interpolate(keys: np.ndarray, obs: np.ndarray, obs_h: np.ndarray, t: np.ndarray, dt: float):
+    """Positions (N, K, 2) and unwrapped headings (N, K) observed at steps ``keys`` (K,), linear
+    between them at steps ``t``; the velocity is the slope of the segment a step lies on (at a keyframe,
+    the one that starts there)."""
     seg = np.clip(np.searchsorted(keys, t, side="right") - 1, 0, len(keys) - 2)   # (T,) segment of each step
     span = (keys[seg + 1] - keys[seg]).astype(float)
     w = ((t - keys[seg]) / span)[None, :, None]
