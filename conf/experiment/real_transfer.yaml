@@ -1,9 +1,8 @@
 # @package _global_
 # Issue 25: a model trained on the built-in world only, for real driving it never saw.
 #   python src/train.py experiment=real_transfer
-# 10 epochs of 1,439 steps: 7.3-8.6 min in all with its world's shards cached (measured 2026-12-18,
-# seeds 0-1, on the 2-core AMD EPYC, avx2; fp32 on every CPU); their precompute added 0.9 min on the Intel Xeon
-# (AVX-512 BF16 + AMX) of the second session, not measured on the AMD.
+# 10 epochs of 1,440 steps: 7.9 min in all with its world's shards cached, 9.4 min with their precompute
+# (measured 2026-12-18 on the 2-core AMD EPYC, avx2; fp32 on every CPU).
 # What the measurements of docs/RESULTS.md ("A model of ours on real driving") chose, one change at a time:
 # - the CV prior (the modes are offsets from the constant-velocity rollout);
 # - the state alone (model.inputs=[state]): the raster of a synthetic town is what does not transfer
@@ -15,10 +14,12 @@
 #   priority, the real samples from 1.0 m beyond to 3.5 m short: the head learnt to predict braking);
 #   and most scenes observed the way nuScenes is (2-Hz boxes with annotation noise, linearly
 #   interpolated), so that an acceleration read off a track is often noise, as it is on nuScenes
-#   (benchmarks/transfer_diagnosis.py, benchmarks/keyframe_noise.py);
+#   (benchmarks/transfer_diagnosis.py, benchmarks/keyframe_noise.py), and a third of their keyframes
+#   interpolated rather than annotated, as 35 % of nuScenes' are (the speed then holds over several
+#   segments and jumps at the annotated boxes): nuScenes @1s 0.435 -> 0.428, 3 of 3 seeds below CV;
 # - 10 epochs instead of cpu_small's 3, scored at the best by the built-in world's val/ade (benchmarks/real_transfer.py):
 #   the first second sharpens (nuScenes @1s 0.46 -> 0.44 over 3 seeds).
-# Where it stands: docs/RESULTS.md, "Third session".
+# Where it stands: docs/RESULTS.md, "Fourth session".
 defaults:
   - cpu_small
   - _self_
@@ -35,6 +36,7 @@ data:
       keyframe_fraction: 0.8      # most scenes as a 2-Hz annotated dataset reports them (nuScenes)
       keyframe_every: 5           # steps between keyframes (2 Hz at 10 Hz)
       keyframe_noise_m: [0.05, 0.4]   # annotation noise per scene, drawn log-uniformly
+      keyframe_interpolated_fraction: 0.35   # inner keyframes the annotation tool interpolated (nuScenes: 35 %)
     traffic:
       vehicles_per_km: 12.0
       maneuver_probs: [0.1, 0.8, 0.1]
