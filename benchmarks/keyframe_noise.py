@@ -23,7 +23,7 @@ The built-in world is measured at several ``keyframe_noise_m`` values (all scene
 std(a) and lag-1 match, and its lag-2 whether its drivers' accelerations last longer than the real ones.
 
     python benchmarks/keyframe_noise.py [--data ../shared/data] [--noise 0.05 0.1 0.2 0.4] [--interpolated 0 0.35] \
-        [--out docs/results/keyframe_noise.md]
+        [--per-scene] [--out docs/results/keyframe_noise.md]
 """
 import argparse
 import os
@@ -74,8 +74,12 @@ def speed_slopes(position: np.ndarray, speed: np.ndarray, dt: float = 0.1, jump:
 def keyframe_accelerations(position: np.ndarray, every: int = 5, dt: float = 0.1) -> np.ndarray:
     """(K,) along-track accelerations (m/s²) between consecutive segments of ``every`` steps of one
     gap-free track ``position`` (T, 2), taken at the phase where the second difference peaks."""
-    keys = keyframes(position, every)
-    if not len(keys):
+    return _accelerations(keyframes(position, every), every, dt)
+
+
+def _accelerations(keys: np.ndarray, every: int = 5, dt: float = 0.1) -> np.ndarray:
+    """(K-2,) along-track accelerations (m/s²) between the consecutive segments of keyframes ``keys`` (K, 2)."""
+    if len(keys) < 3:
         return np.zeros(0)
     seg = np.diff(keys, axis=0) / (every * dt)                                      # segment velocities
     speed = np.linalg.norm(seg, axis=1)
@@ -105,11 +109,12 @@ def track_statistics(scenes, min_speed: float = 3.0, min_steps: int = 40) -> dic
             p = tr.position[i, idx[0]:idx[-1] + 1].astype(np.float64)
             if np.linalg.norm(p[-1] - p[0]) / ((len(p) - 1) * scene.dt) < min_speed:
                 continue
-            a = keyframe_accelerations(p, dt=scene.dt)
+            keys = keyframes(p)
+            a = _accelerations(keys, dt=scene.dt)
             if len(a) < 4:
                 continue
             stds.append(a.std())
-            interp.append(interpolated_share(keyframes(p)))
+            interp.append(interpolated_share(keys))
             if tr.velocity is not None:
                 v = np.linalg.norm(tr.velocity[i, idx[0]:idx[-1] + 1].astype(np.float64), axis=-1)
                 slopes += speed_slopes(p, v, scene.dt)
@@ -130,6 +135,7 @@ def main() -> None:
     p.add_argument("--scenes", type=int, default=8, help="built-in world scenes per noise level")
     p.add_argument("--interpolated", type=float, nargs="+", default=None,
                    help="the world's keyframe_interpolated_fraction values to measure (default: the preset's)")
+    p.add_argument("--per-scene", action="store_true", help="also a row per scene of each real source")
     p.add_argument("--out", default=None, help="a markdown file for the table")
     a = p.parse_args()
     from hydra.utils import instantiate
@@ -146,6 +152,8 @@ def main() -> None:
             cfg = compose("train", overrides=[f"data={config}", f"data.root={root}"])
             src = instantiate(cfg.data.source)
             rows.append((label, track_statistics(src.load(s) for s in src.scene_ids())))
+            if a.per_scene:
+                rows += [(f"{label}: {s}", track_statistics([src.load(s)])) for s in src.scene_ids()]
         world = compose("train", overrides=["experiment=real_transfer"]).data.source
     OmegaConf.set_struct(world, False)          # keyframe_interpolated_fraction may be absent from the preset
     fractions = a.interpolated if a.interpolated is not None else [

@@ -16,9 +16,10 @@
 #   interpolated), so that an acceleration read off a track is often noise, as it is on nuScenes
 #   (benchmarks/transfer_diagnosis.py, benchmarks/keyframe_noise.py), and a third of their keyframes
 #   interpolated rather than annotated, as 35 % of nuScenes' are (the speed then holds over several
-#   segments and jumps at the annotated boxes): nuScenes @1s 0.435 -> 0.428, 3 of 3 seeds below CV;
+#   segments and jumps at the annotated boxes): nuScenes @1s 0.435 -> 0.428, 3 of 3 seeds below CV
+#   (3 seeds, measured on the 2-core AMD EPYC, avx2);
 # - 10 epochs instead of cpu_small's 3, scored at the best by the built-in world's val/ade (benchmarks/real_transfer.py):
-#   the first second sharpens (nuScenes @1s 0.46 -> 0.44 over 3 seeds).
+#   the first second sharpens (nuScenes @1s 0.46 -> 0.44 over 3 seeds, AMD EPYC).
 # Where it stands: docs/RESULTS.md, "Fourth session".
 defaults:
   - cpu_small

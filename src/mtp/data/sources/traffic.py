@@ -355,6 +355,8 @@ def annotate_keyframes(poses: np.ndarray, rng: np.random.Generator, dt: float = 
     n, steps, _ = poses.shape
     if every < 1:
         raise ValueError(f"data.source.tracker.keyframe_every must be >= 1, got {every}")
+    if not 0.0 <= interpolated_fraction < 1.0:
+        raise ValueError(f"data.source.tracker.keyframe_interpolated_fraction must be in [0, 1), got {interpolated_fraction}")
     keys = np.arange(0, steps, every)
     if keys[-1] != steps - 1:
         keys = np.append(keys, steps - 1)
@@ -362,8 +364,6 @@ def annotate_keyframes(poses: np.ndarray, rng: np.random.Generator, dt: float = 
         return poses[..., :2].copy(), np.zeros((n, steps, 2)), poses[..., 2].copy()
     obs = poses[:, keys, :2] + rng.normal(0.0, pos_noise_m, size=(n, len(keys), 2))
     obs_h = np.unwrap(poses[:, keys, 2] + rng.normal(0.0, heading_noise_rad, size=(n, len(keys))), axis=1)
-    if not 0.0 <= interpolated_fraction < 1.0:
-        raise ValueError(f"data.source.tracker.keyframe_interpolated_fraction must be in [0, 1), got {interpolated_fraction}")
     t = np.arange(steps)
     if interpolated_fraction == 0 or n == 0:   # every keyframe annotated: the arithmetic (and world) of before the option
         return _interpolate(keys, obs, obs_h, t, dt)
