@@ -3,7 +3,7 @@ source's sample scenes (``split=all``: none of them was trained on), beside UKF 
 
     python benchmarks/real_transfer.py --group "ours=outputs/real_transfer/full-seed*" \
         --group "ours, no CV prior=outputs/real_transfer/no_prior-seed*" [--data ../shared/data] \
-        [--out docs/results/real_transfer]
+        [--out docs/results/real_transfer] [--reference ours]
 
 Each ``--group LABEL=GLOB`` names run folders (one per seed); every run's best checkpoint by ``val/ade``
 on the built-in world's validation split (``train_metrics.json``'s ``best_checkpoint``; no real data
@@ -14,6 +14,8 @@ over seeds; minADE over the modes; and whether the group beats CV @6s without be
 mean) and ``results.json`` (every evaluation's metrics) into ``--out``. Evaluations are cached under
 ``--cache`` by run and source (and the checkpoint file's size and time), so a rerun with one more
 group evaluates only that group; a run whose training has not finished is refused.
+With ``--reference LABEL`` ``table.md`` also holds every other group's mean @1s / @6s minus that
+group's, per source: what each lever off costs.
 
 A run's training data is checked: a group whose run trained on (or validated on) a real source
 names that source, and its cells for that source are marked "seen" rather than counted as transfer.
@@ -104,6 +106,8 @@ def main() -> None:
     p.add_argument("--cache", default=str(ROOT / "outputs" / "real_transfer" / "evals"),
                    help="one folder per evaluation, reused by a rerun")
     p.add_argument("--sources", default=",".join(SOURCES), help="comma-separated data configs")
+    p.add_argument("--reference", help="a group's LABEL: also tabulate every other group's mean @1s / @6s "
+                   "minus its own, per source (what each lever is worth)")
     a = p.parse_args()
     out, cache = Path(a.out), Path(a.cache)
     groups: dict[str, list[Path]] = {}
@@ -118,6 +122,8 @@ def main() -> None:
             raise SystemExit(f"error: --group {label!r}: {', '.join(unfinished)} has not finished training "
                              "(no train_metrics.json with complete: true); wait for it or narrow the glob")
         groups[label] = runs
+    if a.reference is not None and a.reference not in groups:
+        raise SystemExit(f"error: --reference {a.reference!r}: not one of the groups' labels ({', '.join(groups)})")
     sources = [s.strip() for s in a.sources.split(",") if s.strip()]
     for s in sources:
         if s not in SOURCES:
@@ -143,8 +149,9 @@ def main() -> None:
         print(f"{name}: evaluated", flush=True)
     out.mkdir(parents=True, exist_ok=True)
     atomic_write_text(out / "results.json", json.dumps(results, indent=1))
-    atomic_write_text(out / "table.md", table(results))
-    print(table(results))
+    text = table(results) + ("" if a.reference is None else "\n" + deltas(results, a.reference))
+    atomic_write_text(out / "table.md", text)
+    print(text)
 
 
 def table(results: dict) -> str:
@@ -171,6 +178,27 @@ def table(results: dict) -> str:
                        f"{'yes' if mu6 < cv['at_6s'] and mu1 <= cv['at_1s'] else 'no'} ({wins}/{len(rows)} seeds)")
             lines.append(f"| {res['name']} | {label} | {len(rows)} | {rows[0]['samples']} | " + " | ".join(cells)
                          + f" | {mean_std(mins)[0]:.2f} | {verdict} |")
+    return "\n".join(lines) + "\n"
+
+
+def deltas(results: dict, reference: str) -> str:
+    """Each group's mean @1s and @6s minus the ``reference`` group's, per source (metres; negative: the
+    group is better than the reference), beside the reference's own means and CV's."""
+    names = [res["name"] for res in results["sources"].values()]
+    lines = [f"Each group's mean minus that of \"{reference}\" (m, @1s / @6s; negative: better than it):", "",
+             "| predictor | " + " | ".join(names) + " |", "|---|" + "---:|" * len(names)]
+    means = {s: {label: tuple(mean_std([r["metrics"][k] for r in rows])[0] for k in ("at_1s", "at_6s"))
+                 for label, rows in res["groups"].items()} for s, res in results["sources"].items()}
+    cv = {s: tuple(res["baselines"]["CV"]["metrics"][k] for k in ("at_1s", "at_6s"))
+          for s, res in results["sources"].items()}
+    lines.append(f"| {reference} (its means) | " + " | ".join(
+        f"{means[s][reference][0]:.3f} / {means[s][reference][1]:.2f}" for s in means) + " |")
+    lines.append("| CV (its errors) | " + " | ".join(f"{cv[s][0]:.3f} / {cv[s][1]:.2f}" for s in means) + " |")
+    for label in next(iter(means.values())):
+        if label != reference:
+            lines.append(f"| {label} | " + " | ".join(
+                f"{means[s][label][0] - means[s][reference][0]:+.3f} / {means[s][label][1] - means[s][reference][1]:+.2f}"
+                for s in means) + " |")
     return "\n".join(lines) + "\n"
 
 

@@ -41,7 +41,7 @@ from mtp.geometry import ade_per_mode  # noqa: E402
 from mtp.metrics.trajectory import select_mode  # noqa: E402
 from mtp.run.builders import checkpoint_run, model_from_checkpoint  # noqa: E402
 from mtp.run.checkpoints import load_checkpoint  # noqa: E402
-from mtp.run.evaluate import _datamodule  # noqa: E402
+from mtp.run.evaluate import setup_datamodule  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).parent))
 from cross_dataset import SOURCES as ROOTS  # noqa: E402
@@ -104,7 +104,7 @@ def rows_of(ckpt_path: str, source: str, data_root: Path) -> tuple[np.ndarray, n
                                          f"paths.run_dir={ROOT / 'outputs' / 'transfer_diagnosis'}"])
     ckpt, saved = load_checkpoint(ckpt_path, cfg.get("trusted_targets") or ())
     model = model_from_checkpoint(ckpt, saved)
-    datamodule = _datamodule(checkpoint_run(saved, cfg, cfg.data), cfg.evaluation, True)
+    datamodule = setup_datamodule(checkpoint_run(saved, cfg, cfg.data), cfg.evaluation, True)
     out, scenes = [], []
     for batch, pred in forward_batches(model, datamodule.loader("all"), torch.device("cpu"), progress=False):
         full = batch["future_valid"].bool().all(1)

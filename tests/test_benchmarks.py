@@ -56,6 +56,10 @@ def test_real_transfer_table_by_hand(tmp_path):
     assert "| 0.37 ± 0.21 | 6.00 ± 3.00 |" in ours and ours.endswith("| 0.50 | yes (2/3 seeds) |")
     assert next(line for line in text.splitlines() if "| mixed |" in line).endswith("| seen in training |")
     assert "| AV2 | CV | – | 9 | 0.40 | 8.00 |" in text
+    d = s.deltas(res, "ours").splitlines()
+    assert d[2] == "| predictor | AV2 |" and d[4] == "| ours (its means) | 0.367 / 6.00 |"
+    assert d[5] == "| CV (its errors) | 0.400 / 8.00 |"
+    assert d[6] == "| mixed | -0.267 / -5.00 |" and len(d) == 7        # 0.1 - 0.3667, 1 - 6
     run = tmp_path / "run" / ".hydra"
     run.mkdir(parents=True)
     (run / "config.yaml").write_text("data:\n  name: mix\n  sources: {synthetic: {}, av2: {}, waymo: {}}\n  train_on: [synthetic, av2]\n")

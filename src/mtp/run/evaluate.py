@@ -122,13 +122,13 @@ def _evaluate(model, run: DictConfig, info: dict, cfg: DictConfig, out_dir: Path
             raise ValueError("a lane-following checkpoint is evaluated on one source at a time (data=<name>), not on "
                              f"the mix {', '.join(run.data.sources)}")
         runs = source_runs(run)
-        datamodules = {name: _datamodule(r, settings, check_raster) for name, r in runs.items()}
+        datamodules = {name: setup_datamodule(r, settings, check_raster) for name, r in runs.items()}
         with open_dict(run):
             run.data.samples.turn_threshold_deg = next(iter(runs.values())).data.samples.turn_threshold_deg
         metrics = build_metrics(cfg.metrics, run)
         return evaluate_model(model, datamodules, metrics, plain(settings), out_dir, split=split,
                               info={**info, "config": run_config(run)})
-    datamodule = _datamodule(run, settings, check_raster)
+    datamodule = setup_datamodule(run, settings, check_raster)
     if lane_following:
         base = datamodule.datasets[split]
         datamodule.datasets[split] = model.dataset(base, build_source(run.data, cfg.get("trusted_targets") or ()))
@@ -144,9 +144,12 @@ def _evaluate(model, run: DictConfig, info: dict, cfg: DictConfig, out_dir: Path
     return out
 
 
-def _datamodule(run: DictConfig, settings, check_raster: bool):
-    """The set-up DataModule of a single-source ``run`` (precomputed if missing, checked against
-    the run); the labels' turn threshold of ``run`` set to the one the shards were cut with."""
+def setup_datamodule(run: DictConfig, settings, check_raster: bool):
+    """The set-up DataModule of a single-source ``run`` (a run config: a checkpoint's config with the
+    evaluated data in it, :func:`mtp.run.builders.checkpoint_run`), its shards precomputed if missing
+    and checked against the run (``check_raster``: the raster geometry too); ``settings`` is the
+    ``evaluation`` config (its ``progress``). The labels' turn threshold of ``run`` is set to the one
+    the shards were cut with. Used by ``eval.py`` and by ``benchmarks/transfer_diagnosis.py``."""
     shards = Path(run.data.store.dir) if run.data.store.get("dir") else ensure_dataset(run, progress=settings.progress)
     manifest = check_shards(shards, run, check_raster=check_raster)
     with open_dict(run):
