@@ -10,8 +10,8 @@ on the built-in world's validation split (``train_metrics.json``'s ``best_checkp
 chooses it) is evaluated on each source (``src/eval.py ckpt_path=… data=<source> data.root=… split=all``), the UKF
 and CV baselines once per source (they are deterministic). Writes ``table.md`` (per source and
 predictor: seeds, samples, @1s / @6s / ADE / FDE of the selected mode, the paper's rule, mean ± std
-over seeds; minADE over the modes; and whether the group beats CV @6s without being worse @1s in its
-mean) and ``results.json`` (every evaluation's metrics) into ``--out``. Evaluations are cached under
+over seeds; its along- and cross-track ADE (means); minADE over the modes; and whether the group
+beats CV @6s without being worse @1s in its mean) and ``results.json`` (every evaluation's metrics) into ``--out``. Evaluations are cached under
 ``--cache`` by run and source (and the checkpoint file's size and time), so a rerun with one more
 group evaluates only that group; a run whose training has not finished is refused.
 With ``--reference LABEL`` ``table.md`` also holds every other group's mean @1s / @6s minus that
@@ -157,14 +157,15 @@ def main() -> None:
 def table(results: dict) -> str:
     lines = [f"Measured on {results['cpu']}; errors in metres of the selected mode (the paper's rule), mean ± "
              "std over seeds; `split=all` of each source's sample scenes.", "",
-             "| source | predictor | seeds | samples | @1s | @6s | ADE | FDE | minADE (M) | beats CV @6s, not worse @1s |",
-             "|---|---|---:|---:|---:|---:|---:|---:|---:|---|"]
+             "| source | predictor | seeds | samples | @1s | @6s | ADE | FDE | along / cross ADE | minADE (M) "
+             "| beats CV @6s, not worse @1s |",
+             "|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---|"]
     for res in results["sources"].values():
         cv = res["baselines"]["CV"]["metrics"]
         for label, b in res["baselines"].items():
             m = b["metrics"]
             lines.append(f"| {res['name']} | {label} | – | {b['samples']} | "
-                         + " | ".join(f"{m[k]:.2f}" for k in KEYS) + " | – | – |")
+                         + " | ".join(f"{m[k]:.2f}" for k in KEYS) + f" | {along_cross([m])} | – | – |")
         for label, rows in res["groups"].items():
             cells = []
             for k in KEYS:
@@ -177,8 +178,15 @@ def table(results: dict) -> str:
             verdict = ("seen in training" if any(r["seen"] for r in rows) else
                        f"{'yes' if mu6 < cv['at_6s'] and mu1 <= cv['at_1s'] else 'no'} ({wins}/{len(rows)} seeds)")
             lines.append(f"| {res['name']} | {label} | {len(rows)} | {rows[0]['samples']} | " + " | ".join(cells)
-                         + f" | {mean_std(mins)[0]:.2f} | {verdict} |")
+                         + f" | {along_cross([r['metrics'] for r in rows])} | {mean_std(mins)[0]:.2f} | {verdict} |")
     return "\n".join(lines) + "\n"
+
+
+def along_cross(metrics: list[dict]) -> str:
+    """Mean along-track / cross-track ADE (m) over ``metrics`` (one per seed), "–" where not recorded."""
+    if not all("along_ade" in m and "cross_ade" in m for m in metrics):
+        return "–"
+    return f"{mean_std([m['along_ade'] for m in metrics])[0]:.2f} / {mean_std([m['cross_ade'] for m in metrics])[0]:.2f}"
 
 
 def deltas(results: dict, reference: str) -> str:

@@ -55,7 +55,8 @@ def test_real_transfer_table_by_hand(tmp_path):
     # @1s 0.2, 0.6, 0.3: mean 0.3667, std 0.2082; @6s 6, 9, 3: mean 6, std 3
     assert "| 0.37 ± 0.21 | 6.00 ± 3.00 |" in ours and ours.endswith("| 0.50 | yes (2/3 seeds) |")
     assert next(line for line in text.splitlines() if "| mixed |" in line).endswith("| seen in training |")
-    assert "| AV2 | CV | – | 9 | 0.40 | 8.00 |" in text
+    assert "| AV2 | CV | – | 9 | 0.40 | 8.00 |" in text and "| 8.00 | – | – | – |" in text   # no along / cross
+    assert s.along_cross([{"along_ade": 1.0, "cross_ade": 0.2}, {"along_ade": 2.0, "cross_ade": 0.4}]) == "1.50 / 0.30"
     d = s.deltas(res, "ours").splitlines()
     assert d[2] == "| predictor | AV2 |" and d[4] == "| ours (its means) | 0.367 / 6.00 |"
     assert d[5] == "| CV (its errors) | 0.400 / 8.00 |"
