@@ -11,11 +11,11 @@ chooses it) is evaluated on each source (``src/eval.py ckpt_path=… data=<sourc
 and CV baselines once per source (they are deterministic). Writes ``table.md`` (per source and
 predictor: seeds, samples, @1s / @6s / ADE / FDE of the selected mode, the paper's rule, mean ± std
 over seeds; its along- and cross-track ADE (means); minADE over the modes; and whether the group
-beats CV @6s without being worse @1s in its mean) and ``results.json`` (every evaluation's metrics) into ``--out``. Evaluations are cached under
-``--cache`` by run and source (and the checkpoint file's size and time), so a rerun with one more
-group evaluates only that group; a run whose training has not finished is refused.
-With ``--reference LABEL`` ``table.md`` also holds every other group's mean @1s / @6s minus that
-group's, per source: what each lever off costs.
+beats CV @6s without being worse @1s in its mean) and ``results.json`` (every evaluation's metrics)
+into ``--out``. With ``--reference LABEL`` ``table.md`` also holds every other group's mean @1s / @6s
+minus that group's, per source: what each lever off costs. Evaluations are cached under ``--cache``
+by run and source (and the checkpoint file's size and time), so a rerun with one more group
+evaluates only that group; a run whose training has not finished is refused.
 
 A run's training data is checked: a group whose run trained on (or validated on) a real source
 names that source, and its cells for that source are marked "seen" rather than counted as transfer.
