@@ -98,6 +98,11 @@ def mean_std(values: list[float]) -> tuple[float, float]:
     return statistics.fmean(values), (statistics.stdev(values) if len(values) > 1 else 0.0)
 
 
+def group_mean(rows: list[dict], key: str) -> float:
+    """The mean of metric ``key`` over a group's runs (one row per seed)."""
+    return mean_std([r["metrics"][key] for r in rows])[0]
+
+
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--group", action="append", required=True, help="LABEL=GLOB of run folders (one per seed)")
@@ -173,7 +178,7 @@ def table(results: dict) -> str:
                 cells.append(f"{mu:.2f} ± {sd:.2f}")
             mins = [next((v for kk, v in sorted(r["metrics"].items()) if kk.startswith("min_ade")), float("nan"))
                     for r in rows]
-            mu1, mu6 = (mean_std([r["metrics"][k] for r in rows])[0] for k in ("at_1s", "at_6s"))
+            mu1, mu6 = group_mean(rows, "at_1s"), group_mean(rows, "at_6s")
             wins = sum(r["metrics"]["at_6s"] < cv["at_6s"] and r["metrics"]["at_1s"] <= cv["at_1s"] for r in rows)
             verdict = ("seen in training" if any(r["seen"] for r in rows) else
                        f"{'yes' if mu6 < cv['at_6s'] and mu1 <= cv['at_1s'] else 'no'} ({wins}/{len(rows)} seeds)")
@@ -193,10 +198,11 @@ def deltas(results: dict, reference: str) -> str:
     """Each group's mean @1s and @6s minus the ``reference`` group's, per source (metres; negative: the
     group is better than the reference), beside the reference's own means and CV's."""
     names = [res["name"] for res in results["sources"].values()]
-    lines = [f"Each group's mean minus that of \"{reference}\" (m, @1s / @6s; negative: better than it):", "",
+    lines = [f"Measured on {results['cpu']}; each group's mean minus that of \"{reference}\" (m, @1s / @6s; "
+             "negative: better than it):", "",
              "| predictor | " + " | ".join(names) + " |", "|---|" + "---:|" * len(names)]
-    means = {s: {label: tuple(mean_std([r["metrics"][k] for r in rows])[0] for k in ("at_1s", "at_6s"))
-                 for label, rows in res["groups"].items()} for s, res in results["sources"].items()}
+    means = {s: {label: (group_mean(rows, "at_1s"), group_mean(rows, "at_6s")) for label, rows in res["groups"].items()}
+             for s, res in results["sources"].items()}
     cv = {s: tuple(res["baselines"]["CV"]["metrics"][k] for k in ("at_1s", "at_6s"))
           for s, res in results["sources"].items()}
     lines.append(f"| {reference} (its means) | " + " | ".join(
