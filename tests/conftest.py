@@ -10,9 +10,16 @@ import subprocess
 import sys
 from pathlib import Path
 
-import pytest
+# Two pytest-xdist workers share the CI's two cores: one compute thread each, and in every process they
+# start (inherited), or their thread pools oversubscribe the cores and tiny ops spin-wait (measured on
+# the 2-core AMD EPYC, avx2, 2026-12-20: the suite 14.1 -> 12.8 min, its thread-bound files test_overfit.py
+# 201 -> 39 s and test_mix.py 192 -> 70 s of worker time; test_overfit.py alone, one process, 46.8 -> 39.5 s).
+# Set before anything imports torch; a value the user exported wins.
+os.environ.setdefault("OMP_NUM_THREADS", "1")
 
-from mtp.cli import sample_data_dir
+import pytest  # noqa: E402
+
+from mtp.cli import sample_data_dir  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 SAMPLE_DATA = sample_data_dir()

@@ -90,9 +90,10 @@ def test_a_saved_config_may_only_build_mtp_classes(tmp_path, shared_data_dir, ti
     bad = _ckpt_with(tiny_ckpt, tmp_path, "foreign.ckpt", mtp_config=config)
     with pytest.raises(UnsafeCheckpoint, match=r"refusing to build '(shutil|os|builtins|pathlib)"):
         evaluate(eval_cfg(tmp_path / "e", shared_data_dir, f"ckpt_path={bad}"))
-    r = cli("eval.py", f"ckpt_path={bad}", f"paths.output_dir={tmp_path}")
-    line = r.stderr.strip().splitlines()[-1]
-    assert r.returncode == 2 and len(line.replace(str(bad), "<ckpt>")) < 400 and "refusing to build" in r.stderr
+    if where == "model.loss":   # the command line once (each start costs ~10 s of imports): one short line
+        r = cli("eval.py", f"ckpt_path={bad}", f"paths.output_dir={tmp_path}")
+        line = r.stderr.strip().splitlines()[-1]
+        assert r.returncode == 2 and len(line.replace(str(bad), "<ckpt>")) < 400 and "refusing to build" in r.stderr
     assert not marker.exists()
 
 

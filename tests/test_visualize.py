@@ -80,12 +80,17 @@ def test_visualize_cli_on_av2_and_bad_input(tmp_path, av2_dir, tiny_ckpt):
     r = cli("visualize.py", *common, f"scene={sid}")
     assert r.returncode == 2 and r.stderr.strip().splitlines()[-1] == f"error: out: {png} exists; choose another " \
                                                                        "folder or pass overwrite=true"
-    r = cli("visualize.py", *common, "scene=nope")
-    assert r.returncode == 2 and "has no scene 'nope' (4 scenes in av2" in r.stderr.strip().splitlines()[-1]
-    r = cli("visualize.py", *common)
-    assert r.returncode == 2 and "scene: give one with scene=<id>" in r.stderr.strip().splitlines()[-1]
-    r = cli("visualize.py", *common, f"scene={sid}", "overwrite=true", "actors=[nope]")
-    assert r.returncode == 2 and "has no track nope" in r.stderr and "Traceback" not in r.stderr
+    # The other bad inputs in-process (a CLI start costs ~10 s of imports): each is one of the user errors
+    # the entry point prints as one line with status 2, as the run above shows for one of them.
+    from conftest import compose
+    from mtp.cli import USER_ERRORS
+    from mtp.run.visualize import visualize
+
+    for extra, match in ((["scene=nope"], r"has no scene 'nope' \(4 scenes in av2"),
+                         ([], r"scene: give one with scene=<id>"),
+                         ([f"scene={sid}", "overwrite=true", "actors=[nope]"], "has no track nope")):
+        with pytest.raises(USER_ERRORS, match=match):
+            visualize(compose("visualize", common[:-1] + [f"paths.run_dir={tmp_path / 'v'}", *extra]))
 
 
 @pytest.mark.slow
