@@ -69,8 +69,11 @@ def test_ukf_uses_the_turn_rate(tmp_path, shared_data_dir):
 def test_eval_cli_errors(tmp_path, tiny_ckpt):
     r = cli("eval.py", f"paths.output_dir={tmp_path}")
     assert r.returncode == 2 and r.stderr.strip().splitlines()[-1].startswith("error: ckpt_path=")
-    r = cli("eval.py", f"paths.output_dir={tmp_path}", "baseline=ukf", f"ckpt_path={tiny_ckpt}")
-    assert r.returncode == 2 and "not both" in r.stderr.strip().splitlines()[-1]
+    # both given: in-process (a CLI start costs ~10 s of imports), a user error like the one above
+    from mtp.cli import USER_ERRORS
+
+    with pytest.raises(USER_ERRORS, match="not both"):
+        evaluate(eval_cfg(tmp_path / "both", tmp_path / "data", "baseline=ukf", f"ckpt_path={tiny_ckpt}"))
 
 
 def test_train_with_a_baseline_evaluates_it(tmp_path, shared_data_dir):

@@ -70,9 +70,21 @@ def test_predict_cli_on_av2_writes_world_frame_predictions_and_the_submission(tm
     # the folder now holds predictions: refused without overwrite, one line
     r = cli("predict.py", *common)
     assert r.returncode == 2 and r.stderr.strip().splitlines()[-1].startswith(f"error: out: {out}/predictions.parquet exists")
-    assert cli("predict.py", *common, "overwrite=true").returncode == 0
-    r = cli("predict.py", *common, "overwrite=true", "actors=[nope]")
-    assert r.returncode == 2 and "has no track nope" in r.stderr.strip().splitlines()[-1] and "Traceback" not in r.stderr
+    # overwrite=true and an unknown actor in-process (a CLI start costs ~10 s of imports); the unknown actor
+    # is one of the user errors the entry point prints as one line with status 2, as the refusal above shows.
+    from mtp.cli import USER_ERRORS
+    from mtp.run.predict import predict
+
+    inproc = [o for o in common if not o.startswith(("paths.output_dir=", "evaluation.num_workers="))] + [
+        f"paths.run_dir={tmp_path / 'p'}", "evaluation.num_workers=0", "overwrite=true"]
+    before = (out / "predictions.parquet").stat().st_mtime_ns
+    predict(compose("predict", inproc))
+    assert (out / "predictions.parquet").stat().st_mtime_ns > before
+    again = pq.read_table(out / "predictions.parquet").to_pydict()   # every actor now, not format=av2's focal ones
+    assert set(again["scene_id"]) == set(scenes) and len(again["scene_id"]) > len(pred["scene_id"])
+    with pytest.raises(USER_ERRORS, match="has no track nope") as err:
+        predict(compose("predict", inproc + ["actors=[nope]"]))
+    assert "\n" not in str(err.value).strip()
 
 
 def test_predict_cli_on_the_synthetic_world(tmp_path, tiny_ckpt):

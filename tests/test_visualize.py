@@ -89,8 +89,9 @@ def test_visualize_cli_on_av2_and_bad_input(tmp_path, av2_dir, tiny_ckpt):
     for extra, match in ((["scene=nope"], r"has no scene 'nope' \(4 scenes in av2"),
                          ([], r"scene: give one with scene=<id>"),
                          ([f"scene={sid}", "overwrite=true", "actors=[nope]"], "has no track nope")):
-        with pytest.raises(USER_ERRORS, match=match):
+        with pytest.raises(USER_ERRORS, match=match) as err:
             visualize(compose("visualize", common[:-1] + [f"paths.run_dir={tmp_path / 'v'}", *extra]))
+        assert "\n" not in str(err.value).strip()     # what the entry point prints is this one line
 
 
 @pytest.mark.slow
