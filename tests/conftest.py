@@ -5,6 +5,7 @@ Real sample data (Argoverse 2, Waymo, nuScenes files) is found at ``$MTP_SAMPLE_
 (default: ``../shared/data`` beside the repository). Where it is absent the tests that read it are
 skipped with a line saying where it goes, unless ``MTP_REQUIRE_SAMPLE_DATA=1`` (CI) makes that a failure.
 """
+import contextlib
 import os
 import subprocess
 import sys
@@ -123,6 +124,18 @@ def tiny_model(modes: int, horizon: int, loss, hidden=(32,), raster_size: int = 
 
 # Command-line runs of the entry points use the same preset.
 DEBUG_CLI = ["debug=tiny", "logger=none"]
+
+
+@contextlib.contextmanager
+def user_error(match: str):
+    """What a bad input that an entry point ends in ``error: <one line>`` (status 2) raises, checked
+    in-process: one of :data:`mtp.cli.USER_ERRORS`, its message matching ``match`` and one line. For
+    inputs whose command-line run is covered once elsewhere (each CLI start costs ~10 s of imports)."""
+    from mtp.cli import USER_ERRORS
+
+    with pytest.raises(USER_ERRORS, match=match) as err:
+        yield err
+    assert "\n" not in str(err.value).strip(), str(err.value)
 
 
 def cli(script: str, *args: str, timeout: int = 300):

@@ -3,7 +3,7 @@ import json
 
 import pytest
 import torch
-from conftest import DEBUG, DEBUG_RASTER, cli, eval_cfg, train_cfg
+from conftest import DEBUG, DEBUG_RASTER, cli, eval_cfg, train_cfg, user_error
 
 from mtp.run.evaluate import evaluate
 from mtp.run.train import train
@@ -69,10 +69,7 @@ def test_ukf_uses_the_turn_rate(tmp_path, shared_data_dir):
 def test_eval_cli_errors(tmp_path, tiny_ckpt):
     r = cli("eval.py", f"paths.output_dir={tmp_path}")
     assert r.returncode == 2 and r.stderr.strip().splitlines()[-1].startswith("error: ckpt_path=")
-    # both given: in-process (a CLI start costs ~10 s of imports), a user error like the one above
-    from mtp.cli import USER_ERRORS
-
-    with pytest.raises(USER_ERRORS, match="not both"):
+    with user_error("not both"):   # both given: in-process, a user error like the one above
         evaluate(eval_cfg(tmp_path / "both", tmp_path / "data", "baseline=ukf", f"ckpt_path={tiny_ckpt}"))
 
 

@@ -5,7 +5,7 @@ import pyarrow.parquet as pq
 import pytest
 import torch
 
-from conftest import DEBUG, cli, compose
+from conftest import DEBUG, cli, compose, user_error
 from mtp.data.sources.av2 import AV2Source
 from mtp.run.predict import Predictor, to_world
 
@@ -70,9 +70,7 @@ def test_predict_cli_on_av2_writes_world_frame_predictions_and_the_submission(tm
     # the folder now holds predictions: refused without overwrite, one line
     r = cli("predict.py", *common)
     assert r.returncode == 2 and r.stderr.strip().splitlines()[-1].startswith(f"error: out: {out}/predictions.parquet exists")
-    # overwrite=true and an unknown actor in-process (a CLI start costs ~10 s of imports); the unknown actor
-    # is one of the user errors the entry point prints as one line with status 2, as the refusal above shows.
-    from mtp.cli import USER_ERRORS
+    # overwrite=true and an unknown actor in-process (the refusal above is the command line's one-line check)
     from mtp.run.predict import predict
 
     inproc = [o for o in common if not o.startswith(("paths.output_dir=", "evaluation.num_workers="))] + [
@@ -82,9 +80,8 @@ def test_predict_cli_on_av2_writes_world_frame_predictions_and_the_submission(tm
     assert (out / "predictions.parquet").stat().st_mtime_ns > before
     again = pq.read_table(out / "predictions.parquet").to_pydict()   # every actor now, not format=av2's focal ones
     assert set(again["scene_id"]) == set(scenes) and len(again["scene_id"]) > len(pred["scene_id"])
-    with pytest.raises(USER_ERRORS, match="has no track nope") as err:
+    with user_error("has no track nope"):
         predict(compose("predict", inproc + ["actors=[nope]"]))
-    assert "\n" not in str(err.value).strip()
 
 
 def test_predict_cli_on_the_synthetic_world(tmp_path, tiny_ckpt):

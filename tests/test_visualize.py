@@ -6,7 +6,7 @@ import matplotlib
 import numpy as np
 import pytest
 
-from conftest import cli, train_cfg
+from conftest import cli, train_cfg, user_error
 from mtp.data.scene import VEHICLE, LaneSegment, Scene, Tracks, VectorMap
 from mtp.evaluation.pictures import PROB_CMAP, figure_rgb, mode_colors, prediction_picture, scene_figure
 from mtp.data.raster import RenderContext
@@ -80,18 +80,16 @@ def test_visualize_cli_on_av2_and_bad_input(tmp_path, av2_dir, tiny_ckpt):
     r = cli("visualize.py", *common, f"scene={sid}")
     assert r.returncode == 2 and r.stderr.strip().splitlines()[-1] == f"error: out: {png} exists; choose another " \
                                                                        "folder or pass overwrite=true"
-    # The other bad inputs in-process (a CLI start costs ~10 s of imports): each is one of the user errors
-    # the entry point prints as one line with status 2, as the run above shows for one of them.
+    # The other bad inputs in-process (the refusal above is the command line's one-line check)
     from conftest import compose
-    from mtp.cli import USER_ERRORS
     from mtp.run.visualize import visualize
 
+    inproc = [o for o in common if not o.startswith("paths.output_dir=")] + [f"paths.run_dir={tmp_path / 'v'}"]
     for extra, match in ((["scene=nope"], r"has no scene 'nope' \(4 scenes in av2"),
                          ([], r"scene: give one with scene=<id>"),
                          ([f"scene={sid}", "overwrite=true", "actors=[nope]"], "has no track nope")):
-        with pytest.raises(USER_ERRORS, match=match) as err:
-            visualize(compose("visualize", common[:-1] + [f"paths.run_dir={tmp_path / 'v'}", *extra]))
-        assert "\n" not in str(err.value).strip()     # what the entry point prints is this one line
+        with user_error(match):
+            visualize(compose("visualize", inproc + extra))
 
 
 @pytest.mark.slow
