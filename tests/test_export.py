@@ -59,8 +59,18 @@ def test_export_refuses_to_overwrite(tmp_path, tiny_ckpt):
     out.write_text("someone's file")
     r = cli("export.py", f"ckpt_path={tiny_ckpt}", "format=torchscript", f"out={out}", f"paths.output_dir={tmp_path}")
     assert r.returncode == 2 and r.stderr.strip().splitlines()[-1] == f"error: out: {out} exists; choose another " \
-                                                                       f"file or pass overwrite=true"
+                                                                       f"out or pass overwrite=true to replace it"
     assert out.read_text() == "someone's file"
+    # the side file it would write beside the model is anyone's too (in-process: the CLI mapping is checked above)
+    from conftest import compose, user_error
+    from mtp.run.export import export
+
+    side = tmp_path / "other.pt.json"
+    side.write_text("my notes")
+    with user_error(rf"out: {side} exists; choose another out or pass overwrite=true to replace it"):
+        export(compose("export", [f"ckpt_path={tiny_ckpt}", "format=torchscript", f"out={tmp_path / 'other.pt'}",
+                                  f"paths.run_dir={tmp_path / 'e'}"]))
+    assert side.read_text() == "my notes" and not (tmp_path / "other.pt").exists()
 
 
 def test_a_model_that_sees_the_history_trains_evaluates_and_exports_with_it(tmp_path, shared_data_dir):

@@ -69,7 +69,8 @@ def test_predict_cli_on_av2_writes_world_frame_predictions_and_the_submission(tm
         assert len(p) == 2 and sum(p) == pytest.approx(1.0)
     # the folder now holds predictions: refused without overwrite, one line
     r = cli("predict.py", *common)
-    assert r.returncode == 2 and r.stderr.strip().splitlines()[-1].startswith(f"error: out: {out}/predictions.parquet exists")
+    assert r.returncode == 2 and r.stderr.strip().splitlines()[-1].startswith(
+        f"error: out: {out}/predictions.parquet, {out}/predict.json exist; choose another out or pass overwrite=true")
     # overwrite=true and an unknown actor in-process (the refusal above is the command line's one-line check)
     from mtp.run.predict import predict
 
@@ -82,6 +83,16 @@ def test_predict_cli_on_av2_writes_world_frame_predictions_and_the_submission(tm
     assert set(again["scene_id"]) == set(scenes) and len(again["scene_id"]) > len(pred["scene_id"])
     with user_error("has no track nope"):
         predict(compose("predict", inproc + ["actors=[nope]"]))
+    # any file it would write is refused without overwrite, each named, not only predictions.parquet
+    mine = tmp_path / "mine"
+    mine.mkdir()
+    (mine / "predict.json").write_text("my own json")
+    (mine / "submission_av2.parquet").write_text("my own submission")
+    fresh = [o for o in inproc if o != "overwrite=true" and not o.startswith("out=")] + [f"out={mine}", "format=av2"]
+    with user_error(rf"out: {mine}/predict.json, {mine}/submission_av2.parquet exist; choose another out"):
+        predict(compose("predict", fresh))
+    assert (mine / "predict.json").read_text() == "my own json" and not (mine / "predictions.parquet").exists()
+    assert (mine / "submission_av2.parquet").read_text() == "my own submission"
 
 
 def test_predict_cli_on_the_synthetic_world(tmp_path, tiny_ckpt):

@@ -15,7 +15,7 @@ import pytest
 import torch
 
 import faults
-from conftest import DEBUG, ROOT, cli, compose, debug_overrides, eval_cfg, train_cfg
+from conftest import DEBUG, ROOT, cli, compose, debug_overrides, eval_cfg, train_cfg, user_error
 from faults import Payload
 from mtp.data.precompute import DatasetErrors, DatasetSpec, check_failures, precompute
 from mtp.data.scene import LaneSegment
@@ -436,16 +436,72 @@ def test_verify_repairs_corrupt_and_missing_shards_and_a_corrupt_manifest(tmp_pa
     assert repaired["shards"] == manifest["shards"] and repaired["splits"] == manifest["splits"]
 
 
-def test_overwrite_really_rebuilds(tmp_path):
+def test_overwrite_really_rebuilds_and_removes_only_mtp_files(tmp_path):
     over = debug_overrides(tmp_path, **{"data.store.dir": tmp_path / "ds"})
     out = ensure_dataset(compose("precompute", over), progress=False)
     clean = _shards(out)
     for p in out.glob("*.shard"):
         os.utime(p, (0, 0))                            # as if written in 1970
     (out / "stray.txt").write_text("left by someone")
+    (out / "notes").mkdir()
+    (out / "notes" / "a.txt").write_text("mine")
+    (out / ".x.tmp-1").write_text("named like a temp file, but not one of ours")
+    (out / f".{sorted(clean)[0]}.tmp-77").write_bytes(b"ours: a killed run's temp file")
     ensure_dataset(compose("precompute", over + ["overwrite=true"]), progress=False)
     assert all(p.stat().st_mtime > 1e9 for p in out.glob("*.shard")) and _shards(out) == clean
-    assert not (out / "stray.txt").exists()
+    assert (out / "stray.txt").read_text() == "left by someone" and (out / "notes" / "a.txt").read_text() == "mine"
+    assert (out / ".x.tmp-1").exists() and not (out / f".{sorted(clean)[0]}.tmp-77").exists()
+
+
+def _user_folder(tmp_path) -> pathlib.Path:
+    mine = tmp_path / "mine"
+    (mine / "sub").mkdir(parents=True)
+    (mine / "sub" / "thesis.tex").write_text("years of work")
+    (mine / "photo.png").write_bytes(b"\x89PNG")
+    return mine
+
+
+def _tree(folder) -> dict:
+    return {str(p.relative_to(folder)): p.read_bytes() if p.is_file() else None for p in sorted(folder.rglob("*"))}
+
+
+@pytest.mark.parametrize("manifest", [None, '{"config_hash": null, "complete": true}', "not json {", "[1, 2]",
+                                      '{"format": "something-else"}'])
+@pytest.mark.parametrize("flag", [[], ["overwrite=true"], ["verify=true"]])
+def test_a_folder_mtp_did_not_make_is_never_changed(tmp_path, manifest, flag):
+    """data.store.dir=<a folder of mine>: refused in one line that lists what is there and suggests no
+    destructive option, with and without overwrite / verify; every file and sub-folder stays."""
+    mine = _user_folder(tmp_path)
+    if manifest is not None:
+        (mine / "manifest.json").write_text(manifest)
+    before = _tree(mine)
+    over = debug_overrides(tmp_path, **{"data.store.dir": mine}) + flag
+    with user_error(r"mine.*not a dataset mtp made \(.*(photo\.png|manifest\.json).*choose another data\.store\.dir")\
+            as e:
+        ensure_dataset(compose("precompute", over), progress=False)
+    assert "overwrite" not in str(e.value) and "verify" not in str(e.value)
+    assert _tree(mine) == before
+
+
+def test_a_foreign_file_named_like_a_shard_is_never_replaced(tmp_path):
+    over = debug_overrides(tmp_path, **{"data.store.dir": tmp_path / "ds"})
+    out = ensure_dataset(compose("precompute", over), progress=False)
+    name = sorted(_shards(out))[0]
+    (out / name).write_text("a file of mine that happens to carry this name")
+    m = read_manifest(out)
+    (out / "manifest.json").write_text(json.dumps({**m, "complete": False}))    # an interrupted run, resumed
+    for flag in ([], ["verify=true"]):
+        with user_error(rf"{name}: not a shard mtp wrote.*mtp will not replace a file it did not make"):
+            ensure_dataset(compose("precompute", over + flag), progress=False)
+        assert (out / name).read_text().startswith("a file of mine")
+
+
+def test_a_dataset_of_another_config_names_overwrite_as_replacing_only_its_own_files(tmp_path):
+    over = debug_overrides(tmp_path, **{"data.store.dir": tmp_path / "ds"})
+    ensure_dataset(compose("precompute", over), progress=False)
+    with user_error(r"holds an mtp dataset of another config .*overwrite=true to replace that dataset \(its manifest "
+                    r"and shards only\)"):
+        ensure_dataset(compose("precompute", over + ["data.source.num_scenes=4"]), progress=False)
 
 
 def test_resume_after_a_crash_checks_every_raster(tmp_path):

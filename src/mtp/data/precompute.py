@@ -23,7 +23,6 @@ import hashlib
 import json
 import logging
 import multiprocessing as mp
-import shutil
 import time
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from concurrent.futures.process import BrokenProcessPool
@@ -35,7 +34,8 @@ import numpy as np
 from mtp.data.lanes import LaneConfig, LaneGraph, candidate_paths, follow_costs
 from mtp.data.raster import RasterConfig, SceneRasterizer
 from mtp.data.samples import MANEUVER_NAMES, SampleConfig, cut_samples, sample_fields
-from mtp.data.store import (CODECS, SCHEMA_VERSION, Shard, ShardError, atomic_write_json, encode_raster, read_footer,
+from mtp.data.store import (CODECS, DATASET_FORMAT, MAGIC, OWN_TEMP, SCHEMA_VERSION, ForeignFolder, Shard, ShardError,
+                            atomic_write_json, encode_raster, foreign_entries, is_mtp_shard, listing, read_footer,
                             read_manifest, write_shard)
 from mtp.data.validate import ValidatedSource, ValidationConfig
 
@@ -303,12 +303,17 @@ def _totals(shards: list[dict]) -> dict:
     return out
 
 
-def _existing(out_dir: Path, job: ShardJob, spec: DatasetSpec) -> dict | None:
+def _existing(out_dir: Path, job: ShardJob, spec: DatasetSpec, recorded: dict | None = None) -> dict | None:
     """The summary of a shard already on disk if every byte passes its CRC and it was made with
-    this config for this job's scenes, else None (the file is removed)."""
+    this config for this job's scenes, else None (the file, one of ours, is removed to be rendered
+    again). A file of that name that mtp did not write is a :class:`ForeignFolder`, left as it is."""
     path = out_dir / job.file
-    if not path.exists():
+    if not path.exists() and not path.is_symlink():
         return None
+    if not _own_shard_file(path, (recorded or {}).get(job.file)):
+        raise ForeignFolder(f"{path}: not a shard mtp wrote (no mtp header, and not the size the manifest recorded); "
+                            f"mtp will not replace a file it did not make: move it out of {out_dir}, or choose another "
+                            f"data.store.dir")
     try:
         summary = summarize(path, verify=True)
         if summary["config_hash"] != spec.hash() or tuple(summary["scenes"]) != job.scene_ids:
@@ -318,6 +323,56 @@ def _existing(out_dir: Path, job: ShardJob, spec: DatasetSpec) -> dict | None:
         log.warning("re-rendering %s: %s", path, e)
         path.unlink()
         return None
+
+
+def _own_shard_file(path: Path, entry: dict | None) -> bool:
+    """Whether the file at a shard's place is one mtp wrote, damaged or not: it starts with our header,
+    or is a piece of it (cut short), or it is the size the manifest recorded for it (overwritten in
+    place, e.g. zeroed). Never a link or a folder."""
+    if path.is_symlink() or not path.is_file():
+        return False
+    with open(path, "rb") as f:
+        head = f.read(len(MAGIC))
+    if MAGIC.startswith(head):
+        return True
+    return isinstance(entry, dict) and entry.get("bytes") == path.stat().st_size
+
+
+def _claim(out_dir: Path, overwrite: bool, verify: bool) -> dict | None:
+    """The manifest of the mtp dataset in ``out_dir`` (None: a new, empty or shards-only folder, or
+    one ``overwrite`` just cleared). mtp works only in a folder it made: anything else (a manifest
+    that is not ours, files beside no manifest) is a :class:`ForeignFolder` before anything is
+    written. ``overwrite`` removes only mtp's own files (the manifest, shards with our header, our
+    temp files); every other file and every sub-folder stays."""
+    if out_dir.is_symlink() and not out_dir.exists() or out_dir.exists() and not out_dir.is_dir():
+        raise ForeignFolder(f"data.store.dir={out_dir}: not a folder")
+    if not out_dir.exists():
+        return None
+    try:
+        manifest = read_manifest(out_dir)
+    except ForeignFolder:
+        raise
+    except ShardError:              # a corrupt manifest beside nothing but mtp shards
+        if not verify:
+            raise
+        log.warning("%s/manifest.json is corrupt: rebuilding it from the shards", out_dir)
+        manifest = None
+    if manifest is None:
+        others = foreign_entries(out_dir)
+        if others:
+            raise ForeignFolder(f"{out_dir}: not a dataset mtp made (no manifest.json; it holds {listing(others)}); mtp "
+                                f"writes datasets only into a new or empty folder or one of its own: choose another "
+                                f"data.store.dir")
+    if overwrite:
+        removed = [p for p in out_dir.iterdir() if p.name == "manifest.json" or is_mtp_shard(p)
+                   or (OWN_TEMP.fullmatch(p.name) and p.is_file() and not p.is_symlink())]
+        for p in removed:
+            p.unlink()
+        kept = [p.name for p in out_dir.iterdir()]
+        log.info("overwrite: removed %d mtp files from %s%s", len(removed), out_dir,
+                 f"; kept what mtp did not make: {listing(sorted(kept))}" if kept else "")
+        return None
+    return manifest
 
 
 def parse_slice(text) -> tuple[int, int] | None:
@@ -336,8 +391,8 @@ def parse_slice(text) -> tuple[int, int] | None:
 def precompute(source, spec: DatasetSpec, out_dir: Path, workers: int = 2, overwrite: bool = False,
                progress: bool = True, verify: bool = False, part: tuple[int, int] | None = None) -> dict:
     """Make (or finish, or with ``verify`` check and repair) the dataset in ``out_dir``; returns the
-    manifest. ``overwrite`` deletes the folder first and rebuilds it. Shards kept from an earlier
-    run always pass their checksums (every raster's, when finishing an interrupted run or verifying).
+    manifest. ``overwrite`` removes the dataset's own files first (never anything else: :func:`_claim`)
+    and rebuilds it. Shards kept from an earlier run always pass their checksums (every raster's, when finishing an interrupted run or verifying).
 
     ``part=(i, n)``: one task of a cluster array renders only its slice of the shards (every n-th
     shard from the i-th; each shard's content depends on its scenes alone) and writes no manifest;
@@ -348,26 +403,20 @@ def precompute(source, spec: DatasetSpec, out_dir: Path, workers: int = 2, overw
     wanted = spec.hash()
     if part is not None and overwrite:
         raise ValueError("overwrite=true with slice=: the tasks of an array would delete each other's shards; "
-                         "delete the dataset folder before the array starts")
-    if overwrite and out_dir.exists():
-        shutil.rmtree(out_dir)
-    try:
-        manifest = read_manifest(out_dir)
-    except ShardError:
-        if not verify:
-            raise
-        log.warning("%s/manifest.json is corrupt: rebuilding it from the shards", out_dir)
-        manifest = None
+                         "give the array a new data.store.dir")
+    manifest = _claim(out_dir, overwrite, verify)
     if manifest is not None and manifest.get("config_hash") != wanted:
         raise ManifestMismatch(
-            f"{out_dir}/manifest.json was made with another config (hash {manifest.get('config_hash')}, "
-            f"this config {wanted}); use another folder or pass overwrite=true to replace it")
+            f"{out_dir} holds an mtp dataset of another config (hash {manifest.get('config_hash')}, this config "
+            f"{wanted}); choose another data.store.dir, or pass overwrite=true to replace that dataset (its manifest "
+            f"and shards only)")
     if manifest is not None and manifest.get("complete") and not verify:
         check_complete(out_dir, manifest)
         return manifest
     out_dir.mkdir(parents=True, exist_ok=True)
-    for tmp in out_dir.glob(".*.tmp-*") if part is None else ():  # left by a killed run (the tasks of
-        tmp.unlink()                                               # an array write theirs at once)
+    for tmp in out_dir.iterdir() if part is None else ():       # left by a killed run (the tasks of
+        if OWN_TEMP.fullmatch(tmp.name) and tmp.is_file() and not tmp.is_symlink():   # an array write theirs at once)
+            tmp.unlink()
 
     found = source.scene_ids()
     ids = found[:spec.max_scenes] if spec.max_scenes else found
@@ -375,7 +424,7 @@ def precompute(source, spec: DatasetSpec, out_dir: Path, workers: int = 2, overw
     official = {s: source.official_split(s) for s in ids} if spec.split.get("official") else None
     splits = assign_splits(ids, spec.split.get("ratios", (3, 1, 1)), spec.split.get("seed", 0), official)
     jobs = plan(splits, spec.scenes_per_shard)
-    base = {"schema_version": SCHEMA_VERSION, "config_hash": wanted, "config": spec.to_dict(),
+    base = {"format": DATASET_FORMAT, "schema_version": SCHEMA_VERSION, "config_hash": wanted, "config": spec.to_dict(),
             "scene_splits": splits, "shard_files": [j.file for j in jobs]}
     if part is not None:
         return _precompute_part(source, spec, out_dir, jobs[part[0]::part[1]], part, workers, progress)
@@ -454,7 +503,7 @@ def _check_existing(out_dir: Path, jobs: list[ShardJob], spec: DatasetSpec, prog
     done, todo = {}, []
     with tqdm(total=len(jobs), desc=f"check {spec.name}", unit="shard", disable=not progress or not jobs) as bar:
         for job in jobs:
-            summary = _existing(out_dir, job, spec)
+            summary = _existing(out_dir, job, spec, recorded)
             if summary is None:
                 todo.append(job)
             else:
@@ -534,7 +583,7 @@ def ensure(spec: DatasetSpec, out_dir: Path, make_source, workers: int = 2, over
         return precompute(make_source(), spec, out_dir, workers=workers, overwrite=overwrite, progress=progress,
                           part=part)
     out_dir.parent.mkdir(parents=True, exist_ok=True)
-    with open(out_dir.parent / f".{out_dir.name}.lock", "w") as lock:
+    with open(out_dir.parent / f".{out_dir.name}.lock", "a") as lock:     # "a": never truncates a file
         try:
             fcntl.flock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except BlockingIOError:

@@ -18,6 +18,7 @@ from __future__ import annotations
 import io
 import json
 import os
+import re
 import struct
 import zlib
 from pathlib import Path
@@ -76,6 +77,20 @@ def atomic_write_bytes(path: Path, chunks) -> int:
         os.fsync(f.fileno())
     os.replace(tmp, path)
     return size
+
+
+def refuse_to_replace(paths, overwrite: bool, key: str) -> None:
+    """Before any work: a FileExistsError naming every one of ``paths`` (the files a command is about
+    to write) that exists, unless ``overwrite``; a folder or link in their place is refused even then."""
+    paths = [Path(p) for p in paths]
+    odd = [p for p in paths if p.is_symlink() or p.exists() and not p.is_file()]
+    if odd:
+        raise FileExistsError(f"{key}: {odd[0]} is {'a link' if odd[0].is_symlink() else 'not a file'}; mtp writes "
+                              f"only plain files there: choose another {key}")
+    there = [str(p) for p in paths if p.exists()]
+    if there and not overwrite:
+        raise FileExistsError(f"{key}: {', '.join(there)} exist{'s' if len(there) == 1 else ''}; choose another {key} "
+                              f"or pass overwrite=true to replace {'it' if len(there) == 1 else 'them'}")
 
 
 def atomic_write_json(path: Path, obj) -> None:
@@ -193,13 +208,86 @@ class Shard:
         self._fd = None
 
 
+DATASET_FORMAT = "mtp-dataset"  # manifest.json's "format": the folder is a dataset mtp made
+OWN_NAME = re.compile(r"(manifest\.json|(train|val|test)-\d{5}\.shard)")
+OWN_TEMP = re.compile(r"\.(manifest\.json|(train|val|test)-\d{5}\.shard)\.tmp-\d+")
+_HASH = re.compile(r"[0-9a-f]{12}")
+
+
+class ForeignFolder(ShardError):
+    """A dataset folder (or a file in it) that mtp did not make: mtp reads, replaces and deletes
+    nothing there."""
+
+
+def is_mtp_manifest(manifest) -> bool:
+    """Whether a parsed ``manifest.json`` is one mtp wrote: ``format: mtp-dataset`` (or, before the
+    field, the schema of earlier versions: an int ``schema_version``, a 12-hex ``config_hash``, the
+    ``config`` and the planned ``shard_files`` of our names)."""
+    if not isinstance(manifest, dict):
+        return False
+    if manifest.get("format") == DATASET_FORMAT:
+        return True
+    files = manifest.get("shard_files")
+    return (isinstance(manifest.get("schema_version"), int) and isinstance(manifest.get("config"), dict)
+            and isinstance(manifest.get("config_hash"), str) and bool(_HASH.fullmatch(manifest["config_hash"]))
+            and isinstance(files, list) and all(isinstance(f, str) and OWN_NAME.fullmatch(f) and f != "manifest.json"
+                                                for f in files))
+
+
+def is_mtp_shard(path: Path) -> bool:
+    """A regular file named as our shards are, that starts with our magic bytes."""
+    path = Path(path)
+    if not (OWN_NAME.fullmatch(path.name) and path.name != "manifest.json") or path.is_symlink() or not path.is_file():
+        return False
+    try:
+        with open(path, "rb") as f:
+            return f.read(len(MAGIC)) == MAGIC
+    except OSError:
+        return False
+
+
+def foreign_entries(folder: Path) -> list[str]:
+    """The entries of ``folder`` that are not mtp's dataset files (shards with our header, our temp
+    files; ``manifest.json`` is judged by its content, elsewhere), sorted, folders with a ``/``."""
+    out = []
+    for p in sorted(Path(folder).iterdir()):
+        if p.name == "manifest.json" or is_mtp_shard(p) or (OWN_TEMP.fullmatch(p.name) and p.is_file()
+                                                             and not p.is_symlink()):
+            continue
+        out.append(p.name + ("/" if p.is_dir() else ""))
+    return out
+
+
+def listing(names: list[str], limit: int = 4) -> str:
+    """``a, b, c, d and 3 more``."""
+    head = ", ".join(names[:limit])
+    return head + (f" and {len(names) - limit} more" if len(names) > limit else "")
+
+
 def read_manifest(shard_dir: Path) -> dict | None:
-    path = Path(shard_dir) / "manifest.json"
+    """The manifest of the mtp dataset in ``shard_dir``, None where there is none. A ``manifest.json``
+    that is not one of ours (not JSON, not our schema) is a :class:`ForeignFolder` in one line that
+    lists what the folder holds and suggests nothing destructive; only where every other entry is an
+    mtp shard does it name ``verify=true`` (which then rebuilds the manifest from them)."""
+    folder = Path(shard_dir)
+    path = folder / "manifest.json"
     if not path.exists():
         return None
     try:
-        return json.loads(path.read_text())
-    except json.JSONDecodeError as e:
-        raise ShardError(f"{path}: corrupt manifest ({e}); repair the dataset with `python src/precompute.py "
-                         f"verify=true` and the data/raster settings that made it (it rebuilds the manifest from "
-                         f"the shards and re-renders only what is bad)") from e
+        manifest = json.loads(path.read_text())
+        reason = None if is_mtp_manifest(manifest) else "not an mtp dataset manifest"
+    except (json.JSONDecodeError, UnicodeDecodeError, RecursionError) as e:
+        manifest, reason = None, f"corrupt manifest ({str(e).splitlines()[0][:80]})"
+    except OSError as e:
+        raise ShardError(f"{path}: cannot read the manifest ({e.strerror or e})") from None
+    if reason is None:
+        return manifest
+    others = foreign_entries(folder)
+    shards = [p.name for p in folder.iterdir() if is_mtp_shard(p)]
+    if reason.startswith("corrupt") and shards and not others:
+        raise ShardError(f"{path}: {reason}; the folder's other files are {len(shards)} mtp shards: rebuild the "
+                         f"manifest from them with `python src/precompute.py verify=true` and the data/raster settings "
+                         f"that made it (it re-renders only what is bad)")
+    held = listing(["manifest.json", *sorted(shards)[:1], *others]) if (shards or others) else "manifest.json only"
+    raise ForeignFolder(f"{path}: {reason}, so {folder} is not a dataset mtp made (it holds {held}); mtp changes "
+                        f"nothing there: choose another data.store.dir")

@@ -19,7 +19,7 @@ import torch
 from omegaconf import DictConfig
 
 from mtp.data.samples import STATE_NAMES
-from mtp.data.store import atomic_write_text
+from mtp.data.store import atomic_write_text, refuse_to_replace
 from mtp.models.module import HISTORY_INPUTS, ExportedPredictor, TrajectoryPredictor
 from mtp.run.builders import dataset_spec, load_model, plain
 
@@ -92,8 +92,7 @@ def run_exported(path: Path, fmt: str, raster: torch.Tensor, state: torch.Tensor
 def export(cfg: DictConfig) -> dict:
     """``src/export.py``: ``ckpt_path`` as ``format`` into ``out`` (+ ``<out>.json``)."""
     out = Path(cfg.out)
-    if out.exists() and not cfg.overwrite:
-        raise FileExistsError(f"out: {out} exists; choose another file or pass overwrite=true")
+    refuse_to_replace([out, out.with_name(out.name + ".json")], bool(cfg.overwrite), "out")
     out.parent.mkdir(parents=True, exist_ok=True)
     model, saved = load_model(cfg.ckpt_path, cfg.get("trusted_targets") or ())
     if not isinstance(model, TrajectoryPredictor):

@@ -24,7 +24,7 @@ from mtp.data.lanes import LaneConfig
 from mtp.data.precompute import SPLITS, assign_splits
 from mtp.data.scene import OBJECT_TYPES
 from mtp.data.requests import PredictionRequests, collate_requests, render_requests, request_fields, requests
-from mtp.data.store import atomic_write_bytes, atomic_write_json
+from mtp.data.store import atomic_write_bytes, atomic_write_json, refuse_to_replace
 from mtp.evaluation.loop import device_for, forward_batches
 from mtp.run.builders import (build_lane_following, build_source, checkpoint_run, dataset_spec, load_checkpoint,
                               model_from_checkpoint)
@@ -194,8 +194,10 @@ def predict(cfg: DictConfig) -> dict:
         raise ValueError(f"format must be parquet or av2, got '{cfg.format}'")
     out = Path(cfg.out)
     target = out / "predictions.parquet"
-    if target.exists() and not cfg.overwrite:
-        raise FileExistsError(f"out: {target} exists; choose another folder or pass overwrite=true")
+    if out.exists() and not out.is_dir():
+        raise FileExistsError(f"out: {out} is a file; predict writes a folder there: choose another out")
+    refuse_to_replace([target, out / "predict.json"] + ([out / "submission_av2.parquet"] if cfg.format == "av2" else []),
+                      bool(cfg.overwrite), "out")
     trusted = cfg.get("trusted_targets") or ()
     _, saved = load_checkpoint(cfg.ckpt_path, trusted)
     run = checkpoint_run(saved, cfg, cfg.get("data"))
