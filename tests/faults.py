@@ -183,5 +183,57 @@ def scenarionet_with_nan(src_file: Path, dst: Path, field: str = "heading") -> t
     return dst.stem, tid
 
 
+def av2_with_duplicates(src_root: Path, dst_root: Path) -> tuple[str, str]:
+    """A copy of the first AV2 scenario with 3 rows of its most-moving vehicle repeated, each moved 30 m
+    (the duplicates once replaced the real rows without a word); returns (scene id, track id)."""
+    import shutil
+
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    from mtp.data.sources.av2 import AV2Source
+
+    src = AV2Source(src_root)
+    sid = src.scene_ids()[0]
+    scene = src.load(sid)
+    row, _ = _moving_vehicle(scene.tracks, 0, 49)
+    tid = scene.tracks.ids[row]
+    folder = dst_root / sid
+    shutil.copytree(Path(src._dirs[sid][0]), folder)
+    path = folder / f"scenario_{sid}.parquet"
+    table = pq.read_table(path)
+    ids = table.column("track_id").to_numpy(zero_copy_only=False).astype(str)
+    extra = table.take(pa.array(np.flatnonzero(ids == tid)[10:13]))
+    x = extra.column("position_x").to_numpy() + 30.0
+    extra = extra.set_column(extra.schema.get_field_index("position_x"), "position_x", pa.array(x))
+    pq.write_table(pa.concat_tables([table, extra]), path)
+    return sid, tid
+
+
+def womd_with_duplicates(src_file: Path, dst: Path) -> tuple[str, str]:
+    """The WOMD file with its second track given the first track's id; returns (scene id, that id)."""
+    from mtp.data.sources.tfrecord import read_record, record_offsets
+    from mtp.data.sources.waymo import parse_scenario
+
+    offsets = record_offsets(src_file)
+    msg = parse_scenario(read_record(src_file, *offsets[0]), str(src_file))
+    msg.tracks[1].id = msg.tracks[0].id
+    records = [msg.SerializeToString()] + [read_record(src_file, *o, index=i) for i, o in enumerate(offsets) if i]
+    write_tfrecord(dst, records)
+    return f"{dst.name}@0", str(msg.tracks[0].id)
+
+
+def scenarionet_with_duplicates(src_file: Path, dst: Path) -> tuple[str, str]:
+    """The ScenarioNet pickle with a copy of one track under the same id as an int key (``7`` beside
+    ``"7"``); returns (scene id, that id)."""
+    from mtp.data.sources.safe_pickle import load_data_pickle
+
+    d = load_data_pickle(src_file)
+    key = next(k for k in d["tracks"] if str(k).isdigit())
+    d["tracks"][int(key)] = d["tracks"][key]
+    dst.write_bytes(pickle.dumps(d, protocol=4))
+    return dst.stem, str(key)
+
+
 def manifest(out: Path) -> dict:
     return json.loads((Path(out) / "manifest.json").read_text())

@@ -606,6 +606,38 @@ def test_a_nan_at_a_valid_step_is_never_silently_invalid(tmp_path, kind):
     assert sum(s["samples"] for s in dropped["splits"].values()) > 0
 
 
+@pytest.mark.parametrize("kind", ["av2", "waymo", "scenarionet"])
+def test_duplicated_track_rows_are_refused_or_counted(tmp_path, kind):
+    """Two rows of one (track, step): AV2 rows repeated (30 m off), a WOMD id given to two tracks, a
+    ScenarioNet track under "7" and 7. The scene is skipped naming the track and the source's field, or
+    with on_error=drop the tracks go, counted; never a silent replacement."""
+    from conftest import sample_data
+
+    root = tmp_path / kind
+    root.mkdir()
+    if kind == "av2":
+        sid, tid = faults.av2_with_duplicates(sample_data("av2-forecasting"), root)
+        data, field, tracks = ["data=av2"], "track_id/timestep", 1
+    elif kind == "waymo":
+        sid, tid = faults.womd_with_duplicates(sample_data("womd") / "motion_data_one_scenario.tfrecord",
+                                               root / "dup.tfrecord")
+        data, field, tracks = ["data=waymo"], "tracks[].id", 2
+    else:
+        src = sample_data("scenarionet-waymo") / "sd_waymo_v1.2_eb4b91b10ca94ff2.pkl"     # numeric track ids
+        sid, tid = faults.scenarionet_with_duplicates(src, root / src.name)
+        data, field, tracks = ["data=scenarionet"], "tracks.<id>", 2
+    common = data + [f"data.root={root}", "raster=debug", f"paths.data_dir={tmp_path}/data", "workers=1",
+                     "data.split.official=false", "data.max_failed_fraction=1.0"]
+    skipped = read_manifest(ensure_dataset(compose("precompute", common), progress=False))
+    assert list(skipped["skipped_scenes"]) == [sid]
+    assert f"track {tid}: rows ({field}) has" in skipped["skipped_scenes"][sid]
+    assert "duplicated rows" in skipped["skipped_scenes"][sid]
+    dropped = read_manifest(ensure_dataset(compose("precompute", common + ["data.validation.on_error=drop"]),
+                                           progress=False))
+    assert not dropped["skipped_scenes"]
+    assert dropped["dropped_elements"]["tracks"] == {f"{field}: duplicated": tracks}
+
+
 def test_a_rerun_checks_the_shards_before_it_vouches(tmp_path):
     """A complete dataset with a shard missing, cut short or of another size is not vouched for by a
     plain rerun: it says which and names verify=true, which repairs it."""

@@ -142,3 +142,63 @@ def test_precompute_on_scenarionet(tmp_path):
     import json
     m = json.loads((out / "manifest.json").read_text())
     assert m["scenes"]["used"] == 3 and sum(s["samples"] for s in m["splits"].values()) > 20
+
+
+WAYMO_SD = sample_data("scenarionet-waymo")
+
+
+def test_scenarionets_own_waymo_file_reads_in_its_right_handed_frame(tmp_path):
+    """ScenarioNet's Waymo converter writes metadata.coordinate 'waymo' (MetaDrive's COORDINATE_WAYMO):
+    WOMD's own right-handed frame. Read as it is: heading = atan2(v), and the opposite direction's lanes
+    lie to the left of moving vehicles (right-hand traffic, a US scene). Every map feature type is
+    either used or counted; a frame of another convention is refused in one line."""
+    src = ScenarioNetSource(WAYMO_SD)
+    s = src.load("sd_waymo_v1.2_eb4b91b10ca94ff2")
+    tr = s.tracks
+    assert (tr.num_tracks, tr.num_steps, s.current_step) == (45, 199, 0) and set(tr.object_type) == {"vehicle"}
+    assert s.meta["coordinate"] == "waymo" and s.meta["dataset"] == "waymo" and tr.ids[s.meta["ego_track"]] == "51"
+    # LANE_SURFACE_STREET 83 (5 of them a single point) + LANE_FREEWAY 24; ROAD_EDGE_BOUNDARY 30 +
+    # ROAD_EDGE_MEDIAN 3; ROAD_LINE_* 53
+    assert (len(s.map.lanes), len(s.map.road_edges), len(s.map.road_lines), len(s.map.crosswalks),
+            len(s.map.stop_signs)) == (78 + 24, 33, 53, 5, 1)
+    left_out = {"DRIVEWAY: not used": 9, "SPEED_BUMP: not used": 1, "LANE_SURFACE_STREET: fewer than 2 points": 5}
+    assert s.meta["reader_dropped"] == {"map_features": left_out}
+    assert s.meta["lane_connectivity"]
+    speed = np.linalg.norm(tr.velocity, axis=-1)
+    moving = tr.valid & (speed > 3.0)
+    diff = wrap_angle(np.arctan2(tr.velocity[..., 1], tr.velocity[..., 0]) - tr.heading)[moving]
+    assert np.abs(diff).mean() < 0.03
+    pts = np.concatenate([ln.centerline[:-1] for ln in s.map.lanes.values()])
+    dirs = np.concatenate([np.diff(ln.centerline, axis=0) for ln in s.map.lanes.values()])
+    dirs /= np.maximum(np.linalg.norm(dirs, axis=1, keepdims=True), 1e-9)
+    left = right = 0
+    for n, t in zip(*np.nonzero(moving[:, ::10])):
+        p, u = tr.position[n, t * 10], tr.velocity[n, t * 10] / speed[n, t * 10]
+        rel = pts - p
+        near = (np.linalg.norm(rel, axis=1) < 12) & (dirs @ u < -0.8)
+        cross = u[0] * rel[near, 1] - u[1] * rel[near, 0]
+        left, right = left + (cross > 0).sum(), right + (cross < 0).sum()
+    assert left > 1000 and right < left / 100
+    # precompute counts what the map left out, per type
+    cfg = compose("precompute", ["data=scenarionet", f"data.root={WAYMO_SD}", "raster=debug",
+                                 f"paths.data_dir={tmp_path}/data", "workers=1", "data.split.ratios=[1,0,0]"])
+    from mtp.data.store import read_manifest
+    from mtp.run.builders import ensure_dataset
+
+    m = read_manifest(ensure_dataset(cfg, progress=False))
+    assert m["dropped_elements"] == {"map_features": left_out}
+    assert m["splits"]["train"]["samples"] > 0 and not m["skipped_scenes"]
+    # an UNKNOWN feature and a one-point lane are counted; another frame convention is refused
+    d = load_data_pickle(WAYMO_SD / "sd_waymo_v1.2_eb4b91b10ca94ff2.pkl")
+    d["map_features"]["x1"] = {"type": "UNKNOWN", "polyline": np.zeros((3, 3))}
+    d["map_features"]["x2"] = {"type": "LANE_SURFACE_STREET", "polyline": np.zeros((1, 3))}
+    (tmp_path / "odd").mkdir()
+    (tmp_path / "odd" / "a.pkl").write_bytes(pickle.dumps(d, protocol=4))
+    odd = ScenarioNetSource(tmp_path / "odd").load("a")
+    assert odd.meta["reader_dropped"]["map_features"] == {**left_out, "UNKNOWN: not used": 1,
+                                                          "LANE_SURFACE_STREET: fewer than 2 points": 6}
+    d["metadata"]["coordinate"] = "metadrive"
+    (tmp_path / "odd" / "a.pkl").write_bytes(pickle.dumps(d, protocol=4))
+    with pytest.raises(ScenarioNetFormatError, match=r"a.pkl: metadata.coordinate 'metadrive', expected one of "
+                                                     r"right-handed, waymo"):
+        ScenarioNetSource(tmp_path / "odd").load("a")

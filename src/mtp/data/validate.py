@@ -6,7 +6,8 @@ element and every track of a :class:`~mtp.data.scene.Scene`:
 
 - lane centerlines and boundaries, drivable-area and crosswalk polygons: every point finite and
   within ``max_abs_coord_m`` of the origin;
-- tracks, at the steps the source calls valid: position finite and within ``max_abs_coord_m``,
+- tracks: no duplicated rows (two rows of one track at one step, as a reader found them:
+  ``scene.meta["duplicate_rows"]``, {track row: rows}); at the steps the source calls valid: position finite and within ``max_abs_coord_m``,
   heading finite and within ``max_abs_heading_rad``, velocity (where the source has one) finite and
   below ``max_speed_mps``, and the speed implied by consecutive valid positions below
   ``max_speed_mps``; box sizes finite and positive.
@@ -17,7 +18,8 @@ scene with a one-line reason naming the field (as the source names it, e.g. ``he
 (state.heading)``) and the lane / track id; ``drop`` removes the bad lane or polygon, or makes the
 bad track invalid at every step, and keeps the scene. Either way the issues are returned so
 precompute counts them in the manifest (``skipped_scenes`` with the reason, or ``dropped_elements``
-by kind, then ``"<source field>: <reason>"``).
+by kind, then ``"<source field>: <reason>"``). What a reader left out of the scene by design (map
+features it does not draw: ``scene.meta["reader_dropped"]``, same layout) is added to those counts.
 """
 from __future__ import annotations
 
@@ -100,6 +102,7 @@ def _track_issues(scene: Scene, cfg: ValidationConfig, names: dict) -> list[Issu
     def field(name):   # "heading" or, where the source names it otherwise, "heading (state.heading)"
         return name if names.get(name, name) == name else f"{name} ({names[name]})"
 
+    duplicates = scene.meta.get("duplicate_rows") or {}
     for n in range(tr.num_tracks):
         v = tr.valid[n]
         tid = tr.ids[n]
@@ -107,6 +110,10 @@ def _track_issues(scene: Scene, cfg: ValidationConfig, names: dict) -> list[Issu
         def issue(name, reason, text):
             out.append(Issue("tracks", n, names.get(name, name), reason, f"track {tid}: {field(name)} {text}"))
 
+        if duplicates.get(n):
+            issue("rows", "duplicated", f"has {duplicates[n]} duplicated rows (another row of the same track and step; "
+                                        f"which one is true cannot be told)")
+            continue
         why = _bad_points(tr.position[n][v], cfg.max_abs_coord_m)
         if why:
             issue("position", why[0], f"has {why[1]} at valid steps")
@@ -149,8 +156,9 @@ def validate_scene(scene: Scene, cfg: ValidationConfig = ValidationConfig(),
     first ones. ``track_fields``: the source's names of the track fields
     (:attr:`mtp.data.sources.SceneSource.track_fields`), used in the messages and the counts."""
     issues = _map_issues(scene.map, cfg) + _track_issues(scene, cfg, track_fields or {})
+    reader = {kind: dict(counts) for kind, counts in (scene.meta.get("reader_dropped") or {}).items()}
     if not issues:
-        return scene, {"issues": [], "dropped": {}}
+        return scene, {"issues": [], "dropped": reader}
     if cfg.on_error == "skip_scene":
         more = f" (and {len(issues) - 2} more)" if len(issues) > 2 else ""
         raise SceneError(f"scene {scene.id}: {'; '.join(i.text for i in issues[:2])}{more}")
@@ -166,7 +174,7 @@ def validate_scene(scene: Scene, cfg: ValidationConfig = ValidationConfig(),
         valid, position = tracks.valid.copy(), tracks.position.copy()
         valid[rows], position[rows] = False, np.nan   # never drawn, never a sample, never a speed bound
         tracks = dataclasses.replace(tracks, valid=valid, position=position)
-    dropped: dict[str, dict[str, int]] = {}
+    dropped: dict[str, dict[str, int]] = reader
     for i in issues:
         counts = dropped.setdefault(i.kind, {})
         counts[i.count_key] = counts.get(i.count_key, 0) + 1

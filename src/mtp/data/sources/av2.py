@@ -105,8 +105,10 @@ def load_map(path: Path) -> VectorMap:
     return VectorMap(lanes, drivable, crosswalks)
 
 
-def load_tracks(path: Path) -> tuple[Tracks, int | None, int]:
-    """Tracks of one scenario parquet, the focal track index and the number of steps present."""
+def load_tracks(path: Path) -> tuple[Tracks, int | None, int, dict[int, int]]:
+    """Tracks of one scenario parquet, the focal track index, the number of steps present and the
+    duplicated rows ({track row: rows beyond the first of a (track_id, timestep)}: validation refuses
+    the scene or drops those tracks, counted; which row is true cannot be told)."""
     import pyarrow.parquet as pq
 
     try:
@@ -119,6 +121,10 @@ def load_tracks(path: Path) -> tuple[Tracks, int | None, int]:
     if step.min(initial=0) < 0 or step.max(initial=0) >= NUM_STEPS:
         raise AV2FormatError(f"{path}: timestep outside [0, {NUM_STEPS})")
     n = len(ids)
+    cell, counts = np.unique(inverse * NUM_STEPS + step, return_counts=True)
+    duplicates = {}                     # track row -> rows beyond the first at one of its steps
+    for c, k in zip(cell[counts > 1], counts[counts > 1]):
+        duplicates[int(c // NUM_STEPS)] = duplicates.get(int(c // NUM_STEPS), 0) + int(k) - 1
     pos = np.full((n, NUM_STEPS, 2), np.nan)
     vel = np.full((n, NUM_STEPS, 2), np.nan)
     head = np.full((n, NUM_STEPS), np.nan)
@@ -138,7 +144,7 @@ def load_tracks(path: Path) -> tuple[Tracks, int | None, int]:
     steps_present = int(step.max(initial=-1)) + 1
     tracks = Tracks(ids=[str(i) for i in ids], object_type=types, position=pos, heading=head, valid=valid,
                     size=size, category=category, velocity=vel)
-    return tracks, focal, steps_present
+    return tracks, focal, steps_present, duplicates
 
 
 class AV2Source(SceneSource):
@@ -151,7 +157,8 @@ class AV2Source(SceneSource):
 
     name = "av2"
     dt = 0.1
-    track_fields = {"position": "position_x/position_y", "heading": "heading", "velocity": "velocity_x/velocity_y"}
+    track_fields = {"position": "position_x/position_y", "heading": "heading", "velocity": "velocity_x/velocity_y",
+                    "rows": "track_id/timestep"}
 
     def __init__(self, root: str, splits=("train", "val", "test")):
         self.root = Path(root).expanduser()
@@ -185,8 +192,9 @@ class AV2Source(SceneSource):
 
     def load(self, scene_id: str) -> Scene:
         d, split = self._dirs[scene_id]
-        tracks, focal, steps_present = load_tracks(d / f"scenario_{scene_id}.parquet")
+        tracks, focal, steps_present, duplicates = load_tracks(d / f"scenario_{scene_id}.parquet")
         vmap = load_map(d / f"log_map_archive_{scene_id}.json")
         return Scene(id=scene_id, source=self.name, dt=self.dt, map=vmap, tracks=tracks, focal_track=focal,
                      current_step=OBSERVED_STEPS - 1,
-                     meta={"official_split": split, "has_future": steps_present > OBSERVED_STEPS})
+                     meta={"official_split": split, "has_future": steps_present > OBSERVED_STEPS,
+                           "duplicate_rows": duplicates})

@@ -37,3 +37,12 @@ class SceneSource(ABC):
         """``train`` / ``val`` / ``test`` where the dataset's own layout assigns the scene a split
         (kept with ``data.split.official=true``); None to let precompute split it 3:1:1."""
         return None
+
+
+def duplicate_rows(ids: list[str], rows_per_track: int) -> dict[int, int]:
+    """{track row: duplicated rows} for track ids that occur more than once (each occurrence counts
+    its ``rows_per_track`` states: none of them can be told apart from the other track's)."""
+    seen: dict[str, list[int]] = {}
+    for i, tid in enumerate(ids):
+        seen.setdefault(str(tid), []).append(i)
+    return {i: rows_per_track for rows in seen.values() if len(rows) > 1 for i in rows}

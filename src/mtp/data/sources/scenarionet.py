@@ -22,6 +22,19 @@ To the :class:`~mtp.data.scene.Scene` contract:
   is traced by the rasterizer); ``ROAD_LINE_*`` / ``ROAD_EDGE_*`` polylines, ``CROSSWALK`` polygons
   and ``STOP_SIGN`` positions where present. Frame: the dataset's global map frame (right-handed;
   Singapore's left-hand traffic stays on the left).
+- ``metadata.coordinate``: ScenarioNet's nuScenes and nuPlan converters write ``"right-handed"``,
+  its Waymo and Argoverse 2 converters MetaDrive's ``COORDINATE_WAYMO`` (``"waymo"``): the source's
+  own right-handed frame, as WOMD writes it, unflipped (MetaDrive's loader flipped y only for its
+  old left-handed ``"metadrive"`` frame, and since raises "all coordinates is right-handed now").
+  Measured on ScenarioNet's own Waymo test file: heading = atan2(v_y, v_x) within 0.011 rad, and
+  the lanes of the opposite direction lie to the left of moving vehicles in 5,247 of 5,247 cases —
+  right-hand traffic in a right-handed frame, as in the US. Both are read as they are; any other
+  value (``"metadrive"``, whose handedness changed between MetaDrive versions) is refused.
+- Map features of types we do not draw (``DRIVEWAY``, ``SPEED_BUMP``, ``UNKNOWN`` and any other)
+  and lanes or lines of fewer than two points are left out and counted per scene under
+  ``dropped_elements["map_features"]`` (``"<TYPE>: not used"``, ``"<TYPE>: fewer than 2 points"``).
+- Two tracks whose keys name the same id (``1`` and ``"1"``) are duplicates: the scene is refused,
+  or with ``data.validation.on_error=drop`` both tracks are, counted (:mod:`mtp.data.validate`).
 """
 from __future__ import annotations
 
@@ -32,13 +45,14 @@ import numpy as np
 
 from mtp.data.scene import (CYCLIST, LIGHT_CAUTION, LIGHT_GO, LIGHT_STOP, OTHER, PEDESTRIAN, VEHICLE, LaneSegment,
                             Scene, TrafficLights, Tracks, VectorMap)
-from mtp.data.sources.base import SceneSource
+from mtp.data.sources.base import SceneSource, duplicate_rows
 from mtp.data.sources.safe_pickle import load_data_pickle
 from mtp.geometry import lane_sides
 
 log = logging.getLogger(__name__)
 
 TYPE_MAP = {"VEHICLE": VEHICLE, "PEDESTRIAN": PEDESTRIAN, "CYCLIST": CYCLIST}
+COORDINATES = ("right-handed", "waymo")     # both the source's own right-handed frame (module docstring)
 LANE_HALF_WIDTH_M = 1.8
 NOT_SCENARIOS = {"dataset_summary.pkl", "dataset_mapping.pkl"}
 _WARNED: set[str] = set()
@@ -101,13 +115,18 @@ def scenario_tracks(d: dict, where: str) -> tuple[Tracks, int | None]:
 
 def scenario_map(d: dict, where: str) -> VectorMap:
     lanes, areas, crosswalks, edges, lines, stops = {}, [], [], [], [], []
-    numeric = {}
+    numeric, left_out = {}, {}
+
+    def leave_out(kind: str, why: str):
+        left_out[f"{kind}: {why}"] = left_out.get(f"{kind}: {why}", 0) + 1
+
     for key, f in (d.get("map_features") or {}).items():
         kind = str(f.get("type", ""))
         w = f"{where}: map_features[{key}]"
         if kind.startswith("LANE"):
             c = _arr(f.get("polyline", []), w + ".polyline")
             if c.ndim != 2 or len(c) < 2:
+                leave_out(kind, "fewer than 2 points")
                 continue
             c = c[:, :2].astype(np.float64)
             lid = numeric.setdefault(str(key), len(numeric))
@@ -119,22 +138,26 @@ def scenario_map(d: dict, where: str) -> VectorMap:
                 left, right = lane_sides(c, LANE_HALF_WIDTH_M)
                 areas.append(np.concatenate([left, right[::-1]]))
         elif kind == "CROSSWALK" and f.get("polygon") is not None:
-            crosswalks.append(_arr(f["polygon"], w + ".polygon", 2)[:, :2].astype(np.float64))
-        elif kind.startswith("ROAD_LINE") and f.get("polyline") is not None:
-            lines.append(_arr(f["polyline"], w + ".polyline", 2)[:, :2].astype(np.float64))
-        elif kind.startswith("ROAD_EDGE") and f.get("polyline") is not None:
-            edges.append(_arr(f["polyline"], w + ".polyline", 2)[:, :2].astype(np.float64))
+            poly = _arr(f["polygon"], w + ".polygon", 2)[:, :2].astype(np.float64)
+            crosswalks.append(poly) if len(poly) >= 3 else leave_out(kind, "fewer than 3 points")
+        elif kind.startswith(("ROAD_LINE", "ROAD_EDGE")) and f.get("polyline") is not None:
+            line = _arr(f["polyline"], w + ".polyline", 2)[:, :2].astype(np.float64)
+            if len(line) < 2:
+                leave_out(kind, "fewer than 2 points")
+            else:
+                (lines if kind.startswith("ROAD_LINE") else edges).append(line)
         elif kind == "STOP_SIGN" and f.get("position") is not None:
             stops.append(_arr(f["position"], w + ".position").reshape(-1)[:2])
+        else:       # DRIVEWAY, SPEED_BUMP, UNKNOWN, a feature without its geometry, ...
+            leave_out(kind or "no type", "not used")
     segs = {}
     for key, lid in numeric.items():
         c, f = lanes[lid]
         succ = tuple(numeric[str(s)] for s in (f.get("exit_lanes") or ()) if str(s) in numeric)
         pred = tuple(numeric[str(s)] for s in (f.get("entry_lanes") or ()) if str(s) in numeric)
         segs[lid] = LaneSegment(lid, c, *lane_sides(c, LANE_HALF_WIDTH_M), succ, pred)
-    return VectorMap(segs, [a for a in areas if len(a) >= 3], [c for c in crosswalks if len(c) >= 3],
-                     road_edges=edges, road_lines=lines,
-                     stop_signs=np.array(stops, np.float64).reshape(-1, 2)), numeric
+    return VectorMap(segs, [a for a in areas if len(a) >= 3], crosswalks, road_edges=edges, road_lines=lines,
+                     stop_signs=np.array(stops, np.float64).reshape(-1, 2)), numeric, left_out
 
 
 def scenario_lights(d: dict, numeric: dict, T: int) -> TrafficLights | None:
@@ -162,15 +185,16 @@ def to_scene(d: dict, scene_id: str, where: str) -> Scene:
     rate = float(meta.get("sample_rate", 0.1))
     if abs(rate - 0.1) > 1e-3:
         raise ScenarioNetFormatError(f"{where}: metadata.sample_rate {rate} s, expected 0.1 s (10 Hz)")
-    if str(meta.get("coordinate", "right-handed")) != "right-handed":
-        raise ScenarioNetFormatError(f"{where}: metadata.coordinate {meta.get('coordinate')!r}, expected right-handed")
+    if str(meta.get("coordinate", "right-handed")) not in COORDINATES:
+        raise ScenarioNetFormatError(f"{where}: metadata.coordinate {meta.get('coordinate')!r}, expected one of "
+                                     f"{', '.join(COORDINATES)} (ScenarioNet's converters' right-handed frames)")
     dataset = str(meta.get("dataset", "unknown"))
     if dataset == "nuscenes" and dataset not in _WARNED:
         _WARNED.add(dataset)
         log.warning("scenarionet: nuScenes annotations are 2 Hz; ScenarioNet's 10 Hz tracks interpolate them "
                     "linearly, so accelerations and heading rates are piecewise constant")
     tracks, ego = scenario_tracks(d, where)
-    vmap, numeric = scenario_map(d, where)
+    vmap, numeric, left_out = scenario_map(d, where)
     if not vmap.lanes:
         raise ScenarioNetFormatError(f"{where}: the scenario's map has no lanes")
     now = meta.get("current_time_index")
@@ -179,7 +203,10 @@ def to_scene(d: dict, scene_id: str, where: str) -> Scene:
                                                                                                 tracks.num_steps),
                  meta={"dataset": dataset, "scenario_id": str(meta.get("scenario_id", scene_id)),
                        "map": str(meta.get("map", "")), "ego_track": ego, "has_future": True,
-                       "lane_connectivity": any(ln.successors for ln in vmap.lanes.values())})
+                       "lane_connectivity": any(ln.successors for ln in vmap.lanes.values()),
+                       "coordinate": str(meta.get("coordinate", "right-handed")),
+                       "duplicate_rows": duplicate_rows(tracks.ids, tracks.num_steps),
+                       "reader_dropped": {"map_features": left_out} if left_out else {}})
 
 
 class ScenarioNetSource(SceneSource):
@@ -188,7 +215,7 @@ class ScenarioNetSource(SceneSource):
     name = "scenarionet"
     dt = 0.1
     track_fields = {"position": "state.position", "heading": "state.heading", "velocity": "state.velocity",
-                    "size": "state.length/width"}
+                    "size": "state.length/width", "rows": "tracks.<id>"}
 
     def __init__(self, root: str):
         self.root = Path(root).expanduser()

@@ -34,7 +34,7 @@ import numpy as np
 from mtp.data.scene import (CYCLIST, LIGHT_CAUTION, LIGHT_GO, LIGHT_STOP, OTHER, PEDESTRIAN, VEHICLE, LaneSegment,
                             Scene, TrafficLights, Tracks, VectorMap)
 from mtp.data.sources import womd_schema as W
-from mtp.data.sources.base import SceneSource
+from mtp.data.sources.base import SceneSource, duplicate_rows
 from mtp.data.sources.tfrecord import TFRecordError, read_record, record_offsets
 from mtp.geometry import lane_sides
 
@@ -161,7 +161,8 @@ def scenario_to_scene(msg, scene_id: str, where: str, split: str | None = None) 
                  traffic_lights=scenario_lights(msg, T),
                  meta={"scenario_id": msg.scenario_id, "official_split": split, "has_future": has_future,
                        "ego_track": sdc, "scored_tracks": [tracks.ids[i] for i in scored],
-                       "objects_of_interest": [str(i) for i in msg.objects_of_interest]})
+                       "objects_of_interest": [str(i) for i in msg.objects_of_interest],
+                       "duplicate_rows": duplicate_rows(tracks.ids, T)})
 
 
 class WaymoSource(SceneSource):
@@ -175,7 +176,7 @@ class WaymoSource(SceneSource):
     name = "waymo"
     dt = 0.1
     track_fields = {"position": "states.center_x/center_y", "heading": "states.heading",
-                    "velocity": "states.velocity_x/velocity_y", "size": "states.length/width"}
+                    "velocity": "states.velocity_x/velocity_y", "size": "states.length/width", "rows": "tracks[].id"}
 
     def __init__(self, root: str, splits=("training", "validation", "testing")):
         self.root = Path(root).expanduser()
