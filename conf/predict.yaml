@@ -19,4 +19,5 @@ format: parquet       # parquet (predictions.parquet) | av2 (also submission_av2
 out: ${paths.run_dir} # a folder; one that already holds predictions is refused unless overwrite=true
 overwrite: false
 workers: 2
+checkpoint_data_max_scenes: 5000   # without data=: the most scenes the checkpoint's own data config may ask for
 trusted_targets: []   # modules besides mtp whose classes a checkpoint may build at its extension points, e.g. [my_pkg.] (docs/RELIABILITY.md)

@@ -771,3 +771,94 @@ def test_too_few_scenes_say_the_split_is_the_cause(tmp_path):
     result = train(train_cfg(tmp_path / "six", data, "data.source.num_scenes=6", "data.split.seed=0",
                              "trainer.max_steps=1", "trainer.limit_val_batches=1", "logger=none"))
     assert result["complete"]
+
+
+# --- a checkpoint decides the model, not the work ---------------------------------------------------
+
+def _saved(tiny_ckpt) -> dict:
+    return torch.load(tiny_ckpt, weights_only=True)
+
+
+def test_weights_that_do_not_fit_are_one_line_naming_the_tensor(tmp_path, shared_data_dir, tiny_ckpt):
+    """A wrong shape, an extra tensor, an int key, no state_dict: one line naming the tensor (or the
+    missing weights) for eval, resume and init_from alike, before any work."""
+    ckpt = _saved(tiny_ckpt)
+    state = ckpt["state_dict"]
+    name = next(k for k in state if k.startswith("head.") and state[k].ndim == 2)
+    cases = {"shape": ({**state, name: state[name][:1]}, rf"{name} is \(1, \d+\) in the checkpoint, \(\d+, \d+\) in "
+                                                         r"the model"),
+             "extra": ({**state, "head.rogue": torch.zeros(2)}, r"unexpected head\.rogue"),
+             "int_key": ({**state, 7: torch.zeros(1)}, r"state_dict key 7 is not a tensor name"),
+             "none": (None, r"no state_dict \(the model's weights\)")}
+    tiny = ["trainer.limit_val_batches=1", "logger=none", "loss=mtp_disp", "modes=2"]
+    for case, (weights, match) in cases.items():
+        bad = _ckpt_with(tiny_ckpt, tmp_path, f"{case}.ckpt", state_dict=weights)
+        if weights is None:
+            bad = tmp_path / "none.ckpt"
+            torch.save({k: v for k, v in ckpt.items() if k != "state_dict"}, bad)
+        with user_error(rf"{bad}: .*{match}" if case != "none" else rf"{bad}: {match}"):
+            evaluate(eval_cfg(tmp_path / "e", shared_data_dir, f"ckpt_path={bad}"))
+        with user_error(match):                                   # resume
+            train(train_cfg(tmp_path / f"r-{case}", shared_data_dir, "trainer.max_steps=4", *tiny, f"ckpt_path={bad}"))
+        assert not (tmp_path / f"r-{case}" / "checkpoints").exists()
+        if case in ("int_key", "none"):                           # init_from takes what fits; these cannot be read
+            with user_error(rf"init_from: {bad}: {match}"):
+                train(train_cfg(tmp_path / f"i-{case}", shared_data_dir, "trainer.max_steps=4", *tiny,
+                                f"init_from={bad}"))
+
+
+def test_absurd_sizes_and_deep_nesting_in_a_saved_config_are_refused_naming_the_key(tmp_path, shared_data_dir,
+                                                                                    tiny_ckpt):
+    config = _saved(tiny_ckpt)["mtp_config"]
+    deep = node = {}
+    for _ in range(200):
+        node["x"] = {}
+        node = node["x"]
+    cases = {"raster.size=1000000": {**config, "raster": {**config["raster"], "size": 10 ** 6}},
+             r"model.head.hidden=\[10000000\]": {**config, "model": {**config["model"], "head": {
+                 **config["model"]["head"], "hidden": [10 ** 7]}}},
+             r"bins=10000000000": {**config, "model": {**config["model"], "metrics": {"calib": {"bins": 10 ** 10}}}},
+             "deep": {**config, "notes": deep}}
+    for key, saved in cases.items():
+        bad = _ckpt_with(tiny_ckpt, tmp_path, f"{len(key)}.ckpt", mtp_config=saved)
+        match = rf"{bad}: the saved config nests deeper than 64 levels" if key == "deep" else \
+            rf"{bad}: the saved config's .*{key} is beyond"
+        with user_error(match):
+            evaluate(eval_cfg(tmp_path / "e", shared_data_dir, f"ckpt_path={bad}"))
+    r = cli("eval.py", f"ckpt_path={bad}", f"paths.output_dir={tmp_path}")      # the deep one, as a script
+    assert r.returncode == 2 and "Traceback" not in r.stderr and "nests deeper" in r.stderr.strip().splitlines()[-1]
+
+
+def test_a_checkpoints_data_config_decides_no_work(tmp_path, tiny_ckpt):
+    """Without data=: a million scenes, a reader root the command did not name (/), or a store.dir of
+    someone else's are not the checkpoint's to decide: refused in one line before any work, or the
+    shards go under this command's paths.data_dir."""
+    from mtp.run.predict import predict
+
+    config = _saved(tiny_ckpt)["mtp_config"]
+    data = tmp_path / "data"
+    many = _ckpt_with(tiny_ckpt, tmp_path, "many.ckpt", mtp_config={**config, "data": {
+        **config["data"], "max_scenes": None, "source": {**config["data"]["source"], "num_scenes": 10 ** 6}}})
+    with user_error(r"asks for 1,000,000 synthetic scenes .*more than checkpoint_data_max_scenes=5,000; name the data"):
+        evaluate(eval_cfg(tmp_path / "e", data, f"ckpt_path={many}"))
+    with user_error(r"asks for 1,000,000 synthetic scenes"):
+        predict(compose("predict", [f"ckpt_path={many}", f"paths.run_dir={tmp_path / 'p'}", f"out={tmp_path / 'p'}",
+                                    f"paths.data_dir={data}"]))
+    root = _ckpt_with(tiny_ckpt, tmp_path, "root.ckpt", mtp_config={**config, "data": {
+        **config["data"], "name": "scenarionet", "root": "/",
+        "source": {"_target_": "mtp.data.sources.scenarionet.ScenarioNetSource", "root": "/"}}})
+    with deadline(30), user_error(r"the checkpoint's data reads / \(scenarionet, its data.source.root\), a folder this "
+                                  r"command did not name; name it to read it"):
+        evaluate(eval_cfg(tmp_path / "e", data, f"ckpt_path={root}"))
+    with deadline(30), user_error(r"reads / \(scenarionet"):
+        predict(compose("predict", [f"ckpt_path={root}", f"paths.run_dir={tmp_path / 'p'}", f"out={tmp_path / 'p'}",
+                                    f"paths.data_dir={data}"]))
+    assert not data.exists()
+    mine = tmp_path / "mine"
+    mine.mkdir()
+    (mine / "keep.txt").write_text("mine")
+    elsewhere = _ckpt_with(tiny_ckpt, tmp_path, "store.ckpt", mtp_config={**config, "data": {
+        **config["data"], "store": {**config["data"]["store"], "dir": str(mine)}}})
+    out = evaluate(eval_cfg(tmp_path / "e", data, f"ckpt_path={elsewhere}"))
+    assert out["metrics"] and sorted(p.name for p in mine.iterdir()) == ["keep.txt"]
+    assert any((data / "shards").iterdir())                        # made under this command's data folder

@@ -32,7 +32,8 @@ from mtp.data.validate import ValidatedSource, ValidationConfig
 from mtp.hardware import trainer_precision
 from mtp.models.baselines import BASELINES, create_baseline
 from mtp.models.lane_following import LaneFollowingModel
-from mtp.run.checkpoints import CheckpointMismatch, check_targets, config_differences, load_checkpoint, read_checkpoint
+from mtp.run.checkpoints import (CheckpointMismatch, check_targets, check_weights, config_differences, load_checkpoint,
+                                 read_checkpoint)
 from mtp.run.trackers import resume_kwargs
 
 log = logging.getLogger(__name__)
@@ -80,17 +81,19 @@ def load_model(path, trusted=()) -> tuple[torch.nn.Module, DictConfig]:
     ``trusted``: modules besides mtp's whose classes the checkpoint's config may build
     (:func:`mtp.run.checkpoints.check_targets`)."""
     ckpt, saved = load_checkpoint(path, trusted)
-    return model_from_checkpoint(ckpt, saved), saved
+    return model_from_checkpoint(ckpt, saved, str(path)), saved
 
 
-def model_from_checkpoint(ckpt: dict, saved: DictConfig) -> torch.nn.Module:
+def model_from_checkpoint(ckpt: dict, saved: DictConfig, source: str = "ckpt_path") -> torch.nn.Module:
     """The model of a loaded checkpoint (:func:`load_checkpoint`), in eval mode. Its backbone is
-    built without pretrained weights (the checkpoint's replace them: nothing is downloaded or read)."""
+    built without pretrained weights (the checkpoint's replace them: nothing is downloaded or read).
+    Weights that do not fit are one line naming the tensor and ``source`` (the file)."""
     build = saved.copy()
     with open_dict(build):
         if build.model.get("backbone") is not None and "pretrained" in build.model.backbone:
             build.model.backbone.pretrained = False
     model = build_model(build, plain(saved))
+    check_weights(ckpt.get("state_dict"), model.state_dict(), source)
     model.load_state_dict(ckpt["state_dict"])
     return model.eval()
 
@@ -109,6 +112,8 @@ def init_weights(model: torch.nn.Module, path, cfg: DictConfig) -> dict:
     (e.g. another ``modes``, or a loss with covariances), and the returned record says so."""
     path = Path(path)
     ckpt = read_checkpoint(path)
+    check_weights(ckpt.get("state_dict"), ckpt.get("state_dict") if isinstance(ckpt.get("state_dict"), dict) else {},
+                  f"init_from: {path}")     # names and tensors; the shapes are compared below, part by part
     diff = config_differences(ckpt["mtp_config"], run_config(cfg), keys=INIT_KEYS, ignore=INIT_IGNORE)
     if diff:
         raise CheckpointMismatch(f"init_from: {path} was trained with another raster, backbone, inputs or horizon: "
@@ -182,9 +187,16 @@ def build_metrics(metrics: DictConfig, run: DictConfig) -> MetricCollection:
     return instantiate(ctx.metrics)
 
 
-def checkpoint_run(saved: DictConfig, cfg: DictConfig, data: DictConfig | None = None, shards=None) -> DictConfig:
+def checkpoint_run(saved: DictConfig, cfg: DictConfig, data: DictConfig | None = None, shards=None,
+                   reads_scenes: bool = False) -> DictConfig:
     """A checkpoint's saved run config with this run's paths, ``workers`` and ``overwrite`` and, if
-    given, another data config (interpolated against the checkpoint's horizon) or shard folder."""
+    given, another data config (interpolated against the checkpoint's horizon) or shard folder.
+
+    Without either the checkpoint's own data config is used, within bounds (:func:`bound_checkpoint_data`):
+    its shards go under this run's ``paths.data_dir``, never into a folder the checkpoint names, and
+    it may not ask for more than ``checkpoint_data_max_scenes`` scenes nor read a dataset folder this
+    command did not name (``reads_scenes``: predict / visualize read scenes themselves; eval reads
+    none where the checkpoint's dataset is already precomputed under ``paths.data_dir``)."""
     run = saved.copy()
     with open_dict(run):
         run.paths = OmegaConf.to_container(cfg.paths, resolve=True)
@@ -197,7 +209,50 @@ def checkpoint_run(saved: DictConfig, cfg: DictConfig, data: DictConfig | None =
                 named = [r for r in runs.values() if shard_dir(r).name == Path(shards).name]
                 run.data = OmegaConf.to_container((named or list(runs.values()))[0].data, resolve=False)
             run.data.store.dir = str(shards)
+        elif data is None:
+            bound_checkpoint_data(run, int(cfg.get("checkpoint_data_max_scenes") or DEFAULT_CHECKPOINT_SCENES),
+                                  reads_scenes)
     return run
+
+
+DEFAULT_CHECKPOINT_SCENES = 5000     # the most scenes a checkpoint's own data config may ask eval / predict for
+
+
+def bound_checkpoint_data(run: DictConfig, max_scenes: int, reads_scenes: bool) -> None:
+    """Keep the work a checkpoint's saved data config asks for within what the user can see: the
+    shards under this run's ``paths.data_dir`` (any ``store.dir`` the checkpoint names is dropped), at
+    most ``max_scenes`` generated scenes, and no dataset folder read that the command did not name.
+    Each refusal is one line saying what the checkpoint asked for and how to name the data instead."""
+    mix = is_mix(run.data)
+    for node in [run.data.sources[n] for n in run.data.sources] if mix else [run.data]:
+        if node.get("store") is not None and node.store.get("dir"):
+            node.store.dir = None
+    for name, r in source_runs(run).items():
+        src, where = r.data.source, f"data.sources.{name}" if mix else "data"
+        caps = [x for x in (src.get("num_scenes"), r.data.get("max_scenes")) if x is not None]
+        if src.get("num_scenes") is not None and min(caps) > max_scenes:
+            raise ValueError(f"ckpt_path: the checkpoint's data config asks for {min(caps):,} {r.data.name} scenes "
+                             f"({where}.source.num_scenes={src.num_scenes}, max_scenes={r.data.get('max_scenes')}), "
+                             f"more than checkpoint_data_max_scenes={max_scenes:,}; name the data on the command line "
+                             f"(data={r.data.name} data.source.num_scenes=...) or raise checkpoint_data_max_scenes")
+        root = src.get("root")
+        log.info("%s: the checkpoint's own data config: %s, %s; shards under %s", where, r.data.name,
+                 f"{min(caps):,} scenes" if caps else f"the scenes under {root}", r.paths.data_dir)
+        if root is not None and (reads_scenes or not _precomputed(r)):
+            raise ValueError(f"ckpt_path: the checkpoint's data reads {root} ({r.data.name}, its {where}.source.root), "
+                             f"a folder this command did not name; name it to read it (data={r.data.name} "
+                             f"data.root={root}), or evaluate on precomputed shards (shard_dir=<folder>)")
+
+
+def _precomputed(run: DictConfig) -> bool:
+    """Whether ``run``'s dataset is complete under its shard folder (evaluating it reads no scene)."""
+    from mtp.data.store import ShardError, read_manifest
+
+    try:
+        manifest = read_manifest(shard_dir(run))
+    except ShardError:
+        return False
+    return bool(manifest and manifest.get("complete") and manifest.get("config_hash") == dataset_spec(run).hash())
 
 
 # --- data ---------------------------------------------------------------------------------------

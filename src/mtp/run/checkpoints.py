@@ -24,6 +24,12 @@
   trust: ``trusted_targets`` comes from the command line.
 
 Every refusal is one line naming the file, and nothing of the checkpoint has run by then.
+
+A checkpoint decides the model, not the work: :func:`check_sizes` refuses a saved config whose sizes
+would allocate absurdly (a raster of 10^6 px, a head 10^7 wide, 10^10 calibration bins) naming the key
+and the file, before anything is built; :func:`check_weights` names the first tensor that does not fit
+the model its config builds (a wrong shape, a missing or extra key, a key that is no name); a saved
+config nested deeper than :data:`MAX_DEPTH` is refused as it is read.
 """
 from __future__ import annotations
 
@@ -261,6 +267,78 @@ def _first_line(e: BaseException) -> str:
     return (text[0][:160] if text else type(e).__name__).rstrip(".")
 
 
+MAX_DEPTH = 64          # our configs nest 6 deep; a saved config 5,000 deep once ended in a RecursionError
+
+
+def _depth_ok(node, limit: int = MAX_DEPTH) -> bool:
+    """Whether ``node`` (plain containers) nests at most ``limit`` deep; iterative, never recursing."""
+    stack = [(node, 0)]
+    while stack:
+        item, depth = stack.pop()
+        if isinstance(item, dict):
+            children = item.values()
+        elif isinstance(item, (list, tuple)):
+            children = item
+        else:
+            continue
+        if depth >= limit:
+            return False
+        stack.extend((c, depth + 1) for c in children)
+    return True
+
+
+# The largest value a saved config may give each size (by key name, anywhere): beyond them a
+# checkpoint's config would allocate absurdly before any weight is read.
+SIZE_LIMITS = {"size": 4096, "raster_size": 4096, "channels": 64, "hidden": 16384, "bins": 100_000, "modes": 256,
+               "horizon": 10_000, "history_steps": 10_000, "state_window": 10_000, "max_candidates": 256,
+               "batch_size": 65_536, "grid": 64, "duration_s": 3600.0, "num_workers": 256}
+
+
+def check_sizes(config, source: str) -> None:
+    """Refuse a saved config whose sizes (:data:`SIZE_LIMITS`, a number or each of a list) are beyond
+    any model or data this project makes, in one line naming the key and ``source`` (the file)."""
+    stack = [(config, "")]
+    while stack:
+        node, path = stack.pop()
+        if isinstance(node, dict):
+            for k, v in node.items():
+                key = f"{path}.{k}" if path else str(k)
+                limit = SIZE_LIMITS.get(str(k))
+                values = v if isinstance(v, (list, tuple)) else [v]
+                if limit is not None:
+                    for x in values:
+                        if isinstance(x, (int, float)) and not isinstance(x, bool) and not -limit <= x <= limit:
+                            raise ValueError(f"{source}: the saved config's {key}={v} is beyond {limit:g}, far larger "
+                                             f"than any model or data mtp makes; nothing was built")
+                stack.append((v, key))
+        elif isinstance(node, (list, tuple)):
+            stack.extend((v, f"{path}[{i}]") for i, v in enumerate(node))
+
+
+def check_weights(state, own: dict, source: str) -> None:
+    """One line naming the first tensor of a checkpoint's ``state_dict`` that does not fit ``own``
+    (the model's ``state_dict()``): not a dict, a key that is no name, a value that is no tensor, a
+    missing or an extra tensor, another shape."""
+    if not isinstance(state, dict):
+        raise ValueError(f"{source}: no state_dict (the model's weights) in the checkpoint")
+    for k, v in state.items():
+        if not isinstance(k, str):
+            raise ValueError(f"{source}: state_dict key {k!r} is not a tensor name")
+        if not isinstance(v, torch.Tensor):
+            raise ValueError(f"{source}: state_dict['{k}'] is a {type(v).__name__}, not a tensor")
+    missing, extra = sorted(set(own) - set(state)), sorted(set(state) - set(own))
+    shapes = [k for k in own if k in state and tuple(state[k].shape) != tuple(own[k].shape)]
+    if shapes:
+        k = shapes[0]
+        raise ValueError(f"{source}: the weights do not fit the model its config builds: {k} is "
+                         f"{tuple(state[k].shape)} in the checkpoint, {tuple(own[k].shape)} in the model"
+                         f"{f' (and {len(shapes) - 1} more)' if len(shapes) > 1 else ''}")
+    if missing or extra:
+        what = "; ".join(x for x in (f"missing {', '.join(missing[:3])}" if missing else "",
+                                     f"unexpected {', '.join(extra[:3])}" if extra else "") if x)
+        raise ValueError(f"{source}: the weights do not fit the model its config builds: {what}")
+
+
 def read_checkpoint(path) -> dict:
     """The checkpoint dict, loaded as data only (``weights_only=True``); one-line errors."""
     path = Path(path)
@@ -277,6 +355,9 @@ def read_checkpoint(path) -> dict:
                          f"{type(e).__name__}: {_first_line(e)})") from None
     if not isinstance(ckpt, dict) or not isinstance(ckpt.get("mtp_config"), dict) or not ckpt["mtp_config"]:
         raise ValueError(f"{path}: not an mtp checkpoint (no saved run config)")
+    if not _depth_ok(ckpt["mtp_config"]):
+        raise ValueError(f"{path}: the saved config nests deeper than {MAX_DEPTH} levels (ours nest 6); not an "
+                         f"mtp run config")
     return ckpt
 
 
@@ -284,6 +365,7 @@ def load_checkpoint(path, trusted=()) -> tuple[dict, DictConfig]:
     """(checkpoint dict, its saved run config), read as data and checked before anything is built."""
     ckpt = read_checkpoint(path)
     check_targets(ckpt["mtp_config"], str(path), trusted)
+    check_sizes(ckpt["mtp_config"], str(path))
     return ckpt, OmegaConf.create(ckpt["mtp_config"])
 
 

@@ -48,7 +48,7 @@ def evaluate_checkpoint(ckpt_path, cfg: DictConfig, out_dir: Path, data: DictCon
     precomputed folder whose raster config must match) swap the data. ``cfg`` gives
     ``evaluation``, ``metrics``, ``paths``, ``workers`` and ``overwrite``."""
     ckpt, saved = load_checkpoint(ckpt_path, cfg.get("trusted_targets") or ())
-    model = model_from_checkpoint(ckpt, saved)
+    model = model_from_checkpoint(ckpt, saved, str(ckpt_path))
     run = checkpoint_run(saved, cfg, data, shards)
     info = {"kind": "checkpoint", "target": saved.model._target_, "modes": int(saved.modes),
             "loss": saved.loss._target_, "label": str(saved.get("label") or "model"),

@@ -60,7 +60,7 @@ class Predictor:
         ``lane_fallback`` (lane-following checkpoints): cv | ukf | an MTP checkpoint. ``run``: the
         checkpoint's config with another data config (:func:`mtp.run.builders.checkpoint_run`)."""
         ckpt, saved = load_checkpoint(path, trusted)
-        model = model_from_checkpoint(ckpt, saved)
+        model = model_from_checkpoint(ckpt, saved, str(path))
         run = run if run is not None else saved
         lanes = None
         if saved.raster.get("followed_lane", "none") != "none":
@@ -200,7 +200,7 @@ def predict(cfg: DictConfig) -> dict:
                       bool(cfg.overwrite), "out")
     trusted = cfg.get("trusted_targets") or ()
     _, saved = load_checkpoint(cfg.ckpt_path, trusted)
-    run = checkpoint_run(saved, cfg, cfg.get("data"))
+    run = checkpoint_run(saved, cfg, cfg.get("data"), reads_scenes=True)
     actors = cfg.get("actors")
     if cfg.format == "av2" and actors is None:
         actors = "focal"                 # the challenge scores the focal track, whatever its type

@@ -15,7 +15,7 @@ from mtp.data.store import atomic_write_json, atomic_write_text, read_manifest
 from mtp.hardware import accelerator_type, hardware_record, trainer_precision
 from mtp.run.builders import (build_baseline, build_datamodule, build_metrics, build_model, build_trainer, dataset_spec,
                               ensure_dataset, init_weights, instantiate, mix_weights, run_config, source_runs)
-from mtp.run.checkpoints import CheckpointMismatch, config_differences, read_checkpoint
+from mtp.run.checkpoints import CheckpointMismatch, check_weights, config_differences, read_checkpoint
 from mtp.run.distributed import ProcessGroupScope, check_trainer, is_launch_leader
 from mtp.run.evaluate import evaluate_baseline, evaluate_checkpoint
 from mtp.run.trackers import TrackerRecord, finish_trackers, prepare_trackers
@@ -127,6 +127,8 @@ def train(cfg: DictConfig) -> dict:
     # The model before the data: a config error surfaces before minutes of precompute. Precompute
     # draws nothing from the seeded generators, so the weights are the same either way.
     model = build_model(cfg, run_config(cfg)) if cfg.get("baseline") is None else None
+    if resume is not None and model is not None:      # weights that do not fit: one line, before any precompute
+        check_weights(read_checkpoint(resume[0]).get("state_dict"), model.state_dict(), resume[0])
     init = None
     if cfg.get("init_from") and model is not None:
         if resume is None:
@@ -146,7 +148,7 @@ def train(cfg: DictConfig) -> dict:
             return result
         if cfg.get("test_after_fit"):
             ckpt = result["best_checkpoint"] or result["last_checkpoint"]
-            result["test"] = evaluate_checkpoint(ckpt, cfg, run_dir)["metrics"]
+            result["test"] = evaluate_checkpoint(ckpt, cfg, run_dir, data=cfg.data)["metrics"]   # this run's data
     if init is not None:
         result["init_from"] = init
     result.update(config=run_config(cfg), complete=True)

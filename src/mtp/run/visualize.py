@@ -37,7 +37,7 @@ def visualize(cfg: DictConfig) -> dict:
     out = Path(cfg.out)
     trusted = cfg.get("trusted_targets") or ()
     _, saved = load_checkpoint(cfg.ckpt_path, trusted)
-    run = checkpoint_run(saved, cfg, cfg.get("data"))
+    run = checkpoint_run(saved, cfg, cfg.get("data"), reads_scenes=True)
     source = build_source(run.data, trusted)
     ids = source.scene_ids()
     sid = None if cfg.get("scene") is None else str(cfg.scene)
