@@ -862,3 +862,21 @@ def test_a_checkpoints_data_config_decides_no_work(tmp_path, tiny_ckpt):
     out = evaluate(eval_cfg(tmp_path / "e", data, f"ckpt_path={elsewhere}"))
     assert out["metrics"] and sorted(p.name for p in mine.iterdir()) == ["keep.txt"]
     assert any((data / "shards").iterdir())                        # made under this command's data folder
+
+
+def test_a_second_training_into_a_run_folder_in_use_is_refused(tmp_path, shared_data_dir):
+    """While one training holds its folder (the lock a running train.py takes), a second one into the
+    same hydra.run.dir is one line, and leaves the folder as it was; once the first is gone it runs."""
+    import fcntl
+
+    from mtp.run.train import RUN_LOCK
+
+    run = tmp_path / "run"
+    run.mkdir()
+    with open(run / RUN_LOCK, "a") as held:
+        fcntl.flock(held, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        with user_error(rf"hydra.run.dir={run}: another training is running in this folder"):
+            train(train_cfg(run, shared_data_dir, "trainer.max_steps=2", "trainer.limit_val_batches=1", "logger=none"))
+        assert sorted(p.name for p in run.iterdir()) == [RUN_LOCK]
+    result = train(train_cfg(run, shared_data_dir, "trainer.max_steps=2", "trainer.limit_val_batches=1", "logger=none"))
+    assert result["global_step"] == 2

@@ -13,11 +13,11 @@ from conftest import ROOT
 from mtp.reporting.search import trials
 
 
-def _search(tmp_path):
+def _search(tmp_path, *extra):
     return subprocess.run(
         [sys.executable, "src/train.py", "hparams_search=mtp_optuna", "debug=tiny", "hydra.sweeper.n_trials=3",
          "trainer.max_steps=2", "trainer.val_check_interval=2", "trainer.limit_val_batches=2", "logger=none",
-         f"paths.data_dir={tmp_path}/data", f"hydra.sweep.dir={tmp_path}/search"],
+         f"paths.data_dir={tmp_path}/data", f"hydra.sweep.dir={tmp_path}/search", *extra],
         cwd=ROOT, capture_output=True, text=True, timeout=900)
 
 
@@ -48,6 +48,21 @@ def test_an_optuna_search_finishes_and_a_relaunch_continues_it(tmp_path):
     assert rep.returncode == 0, rep.stderr[-2000:]
     assert (tmp_path / "search" / "search.png").stat().st_size > 10_000
     assert (tmp_path / "search" / "search.md").read_text().count("| trial-") == 6
+
+
+def test_a_storage_that_is_no_database_is_one_line_and_stays_as_it_was(tmp_path):
+    """The sweep folder's optuna.db, or a storage named on the command line, that is some other file:
+    one line (it was 248 lines and three tracebacks), status 2, the file unchanged."""
+    (tmp_path / "search").mkdir()
+    notes = tmp_path / "search" / "optuna.db"
+    notes.write_text("my notes, not a database\n" * 50)
+    for extra in ([], [f"hydra.sweeper.storage=sqlite:///{tmp_path}/search/optuna.db"]):
+        r = _search(tmp_path, *extra)
+        lines = r.stderr.strip().splitlines()
+        assert r.returncode == 2 and "Traceback" not in r.stderr, r.stderr[-2000:]
+        assert lines[-1] == (f"error: hydra.sweeper.storage: {notes} exists and is not an SQLite database (mtp will "
+                             f"not overwrite it); name another file (hydra.sweeper.storage=sqlite:///...)")
+        assert notes.read_text().startswith("my notes")
 
 
 def test_a_missing_objective_is_one_clear_line():

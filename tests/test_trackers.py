@@ -60,12 +60,26 @@ def test_a_resumed_run_continues_its_mlflow_run(tmp_path):
     ("foo://bar", "'foo://bar' is no MLflow tracking URI"),
     ("sqlite:////proc/no/such/mlflow.db", "cannot create /proc/no/such"),
     ("http://127.0.0.1:9", "no MLflow server answers at 'http://127.0.0.1:9'"),
+    ("sqlite:///{tmp}/notes.txt", "{tmp}/notes.txt exists and is not an SQLite database"),
+    ("sqlite:///{tmp}", "{tmp} is a folder, not an SQLite database file"),
+    ("file:{tmp}/notes.txt", "names {tmp}/notes.txt, a file"),
+    ("file:{tmp}/mlruns", r"MLflow cannot use 'file:{tmp}/mlruns' .*use sqlite:///<file> instead"),
 ])
 def test_a_bad_tracking_uri_is_one_line_before_any_work(tmp_path, uri, message):
+    import mlflow
+
+    if uri == "file:{tmp}/mlruns" and int(mlflow.__version__.split(".")[0]) < 3:
+        message = None             # MLflow 2 still opens folder stores: it must pass then
+    (tmp_path / "notes.txt").write_text("mine\n" * 200)
+    uri = uri.format(tmp=tmp_path)
     cfg = train_cfg(tmp_path / "run", tmp_path / "data", "logger=[csv,mlflow]", f"logger.mlflow.tracking_uri={uri}")
-    with pytest.raises(ValueError, match=message):
+    if message is None:
+        from mtp.run.trackers import check_tracking_uri
+        check_tracking_uri(uri)
+        return
+    with pytest.raises(ValueError, match=message.format(tmp=tmp_path)):
         train(cfg)
-    assert not (tmp_path / "data").exists()
+    assert not (tmp_path / "data").exists() and (tmp_path / "notes.txt").read_text().startswith("mine")
 
 
 def test_wandb_offline_writes_its_run_folder_with_the_same_content(tmp_path, monkeypatch):

@@ -14,7 +14,7 @@ from hydra.errors import InstantiationException
 from omegaconf import OmegaConf
 from omegaconf.errors import MissingMandatoryValue
 
-from mtp.data.store import ShardError
+from mtp.data.store import ShardError, sqlite_problem
 
 REPO_ROOT = Path(__file__).resolve().parents[2]  # src/mtp/cli.py -> repository root
 
@@ -25,10 +25,21 @@ def _short_hash(text) -> str:
     return hashlib.sha256(str(text).encode()).hexdigest()[:10]
 
 
+def _resolver_error(message: str):
+    """A resolver's user error: Hydra's sweeper resolves before any entry point runs (so no
+    :func:`clear_errors`), and would print three tracebacks; this is the same one line and status 2."""
+    print(f"error: {message}", file=sys.stderr)
+    sys.exit(2)
+
+
 def _sqlite_url(path) -> str:
     """``${mtp_sqlite:<file>}``: the SQLAlchemy URL of an SQLite file, its folder created (an Optuna
-    study in a sweep folder that does not exist yet: the sweeper opens it before any job runs)."""
+    study in a sweep folder that does not exist yet: the sweeper opens it before any job runs). A
+    file there that is no SQLite database is refused, never overwritten."""
     path = Path(str(path)).expanduser().resolve()
+    problem = sqlite_problem(path)
+    if problem:
+        _resolver_error(f"hydra.sweeper.storage: {problem}; name another file (hydra.sweeper.storage=sqlite:///...)")
     path.parent.mkdir(parents=True, exist_ok=True)
     return f"sqlite:///{path}"
 
@@ -39,10 +50,17 @@ def _study_seed(storage, study_name, seed) -> int:
     the first launch's, and the same sequence of launches draws the same points."""
     import optuna
 
+    if str(storage).startswith("sqlite:///"):
+        problem = sqlite_problem(Path(str(storage)[len("sqlite:///"):]))
+        if problem:
+            _resolver_error(f"hydra.sweeper.storage: {problem}; name another file (hydra.sweeper.storage=sqlite:///...)")
     try:
         n = len(optuna.load_study(study_name=str(study_name), storage=str(storage)).trials)
     except KeyError:          # no such study yet
         n = 0
+    except Exception as e:    # noqa: BLE001 - a storage that cannot be opened: one line, whatever the driver raised
+        _resolver_error(f"hydra.sweeper.storage: cannot open the Optuna study '{study_name}' in {storage} "
+                        f"({type(e).__name__}: {str(e).splitlines()[0][:160]})")
     return int(seed) + n
 
 

@@ -93,6 +93,23 @@ def refuse_to_replace(paths, overwrite: bool, key: str) -> None:
                               f"or pass overwrite=true to replace {'it' if len(there) == 1 else 'them'}")
 
 
+SQLITE_MAGIC = b"SQLite format 3\x00"
+
+
+def sqlite_problem(path: Path) -> str | None:
+    """Why ``path`` cannot be used as an SQLite database file (None: it can): a folder or link in
+    its place, or a file that is not empty and not an SQLite database (SQLite would overwrite a
+    small one or refuse a large one, after the work)."""
+    path = Path(path)
+    if path.is_symlink() or path.exists() and not path.is_file():
+        return f"{path} is {'a link' if path.is_symlink() else 'a folder'}, not an SQLite database file"
+    if path.is_file() and path.stat().st_size:
+        with open(path, "rb") as f:
+            if f.read(len(SQLITE_MAGIC)) != SQLITE_MAGIC:
+                return f"{path} exists and is not an SQLite database (mtp will not overwrite it)"
+    return None
+
+
 def atomic_write_json(path: Path, obj) -> None:
     atomic_write_bytes(path, [json.dumps(obj, indent=1, sort_keys=True).encode()])
 

@@ -19,7 +19,7 @@ from pathlib import Path
 import lightning as L
 from omegaconf import DictConfig
 
-from mtp.data.store import atomic_write_json
+from mtp.data.store import atomic_write_json, sqlite_problem
 
 log = logging.getLogger(__name__)
 MLFLOW = "lightning.pytorch.loggers.MLFlowLogger"
@@ -55,6 +55,9 @@ def check_tracking_uri(uri: str, where: str = "logger.mlflow.tracking_uri") -> N
         path = Path(uri[len("sqlite:///"):]) if uri.startswith("sqlite:///") else None
         if path is None:
             raise ValueError(f"{where}: '{uri}' is no SQLite URL (sqlite:///<file>)")
+        problem = sqlite_problem(path)
+        if problem:
+            raise ValueError(f"{where}: {problem}; name another file")
         try:
             path.parent.mkdir(parents=True, exist_ok=True)
         except OSError as e:
@@ -68,10 +71,32 @@ def check_tracking_uri(uri: str, where: str = "logger.mlflow.tracking_uri") -> N
         except Exception as e:  # noqa: BLE001 - any failure to reach the server is the same one line
             raise ValueError(f"{where}: no MLflow server answers at '{uri}' ({type(e).__name__}: {e})") from None
         return
-    if scheme in ("databricks", "postgresql", "mysql", "mssql", "file") or uri.startswith("/"):
+    if scheme == "file" or uri.startswith("/") or scheme == "":
+        _check_file_store(uri, where)
+        return
+    if scheme in ("databricks", "postgresql", "mysql", "mssql"):
         return
     raise ValueError(f"{where}: '{uri}' is no MLflow tracking URI (sqlite:///<file>, http(s)://<server>, "
                      f"databricks, postgresql://..., a folder)")
+
+
+def _check_file_store(uri: str, where: str) -> None:
+    """A folder store (``file:…``, a path): a file in its place is refused, and so is the store where
+    the installed MLflow no longer opens folder stores (3.x: "in maintenance mode"), asked of MLflow
+    itself before any work (a version that still opens them makes the store's folder, as the run would)."""
+    from urllib.parse import unquote, urlparse
+
+    path = Path(unquote(urlparse(uri).path) if uri.startswith("file:") else uri)
+    if path.exists() and not path.is_dir():
+        raise ValueError(f"{where}: '{uri}' names {path}, a file; MLflow's folder store needs a folder")
+    from mlflow.exceptions import MlflowException
+    from mlflow.tracking import MlflowClient
+
+    try:
+        MlflowClient(tracking_uri=uri).search_experiments(max_results=1)
+    except MlflowException as e:
+        raise ValueError(f"{where}: MLflow cannot use '{uri}' ({str(e).splitlines()[0][:160]}); use "
+                         f"sqlite:///<file> instead") from None
 
 
 def prepare_trackers(cfg: DictConfig) -> None:

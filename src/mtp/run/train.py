@@ -1,7 +1,9 @@
 """Training orchestration: check the config, precompute if needed, fit, test the checkpoint."""
 from __future__ import annotations
 
+import contextlib
 import csv
+import fcntl
 import io
 import json
 import logging
@@ -118,6 +120,37 @@ def train(cfg: DictConfig) -> dict:
     check_config(cfg)
     prepare_trackers(cfg)                  # a tracking URI that cannot work: one line, before any work
     run_dir = Path(cfg.paths.run_dir)
+    with run_folder_lock(run_dir):
+        return _train(cfg, run_dir)
+
+
+RUN_LOCK = ".mtp-train.lock"
+
+
+@contextlib.contextmanager
+def run_folder_lock(run_dir: Path):
+    """Hold ``<run_dir>/.mtp-train.lock`` (an exclusive ``flock``, released when the process ends,
+    however it ends) while a training runs there: a second training into the same folder is refused
+    in one line instead of both writing one ``last.ckpt``. DDP ranks Lightning starts run in the
+    leader's folder under its lock and take none."""
+    if not is_launch_leader():
+        yield
+        return
+    run_dir.mkdir(parents=True, exist_ok=True)
+    with open(run_dir / RUN_LOCK, "a") as f:          # "a": never truncates
+        try:
+            fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            raise FileExistsError(f"hydra.run.dir={run_dir}: another training is running in this folder; wait for "
+                                  f"it to end (then the same command resumes or skips it), or choose another "
+                                  f"hydra.run.dir") from None
+        try:
+            yield
+        finally:
+            fcntl.flock(f, fcntl.LOCK_UN)
+
+
+def _train(cfg: DictConfig, run_dir: Path) -> dict:
     done = finished_run(run_dir, cfg)
     if done is not None:
         log.info("%s already holds this finished run; skipping it", run_dir)
