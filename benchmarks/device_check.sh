@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# The prepared GPU check (issues 12, 14, 15), for a session the `device` tool lends a GPU to.
+# The prepared GPU check (issues 12, 14, 15), for a machine the `device` tool lends a GPU to.
 # Here, first: bash ../shared/tools/device-wheels.sh   (fetches hydra-core / omegaconf into .whl/)
 # Then one device run, carry [".whl"], timeout_s 540:   bash benchmarks/device_check.sh
 # It writes its log to $OUT/device_check.log (about 8 minutes on one H100 with 16 cores):

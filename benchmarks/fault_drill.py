@@ -23,7 +23,15 @@ scene per shard) in a temporary folder:
    each must end with exit code 2 and one line naming the key, and no marker file may appear;
 6. ``--readers``: a real scene of each reader (AV2, WOMD, ScenarioNet, from ``../shared/data``) with a
    NaN heading at a valid step, precomputed with ``on_error=skip_scene`` and ``drop``: the scene must
-   be skipped with its reason, or the track counted in ``dropped_elements``.
+   be skipped with its reason, or the track counted in ``dropped_elements``; the same for duplicated
+   (track, step) rows; ScenarioNet's own Waymo file must read;
+7. ``--misuse``: a careless user and an attacker (docs/RELIABILITY.md): precompute / verify /
+   overwrite into folders mtp did not make, files of the user's where predict and export write, a
+   checkpoint whose data config asks for a million scenes or a root of ``/``, absurd sizes, weights
+   that do not fit, a config 200 deep, a manifest that is a list, an Optuna storage and tracking
+   URIs that cannot work, two trainings into one folder: each must end with status 2 and one line
+   saying what is wrong (none recommending an option that deletes anything), within 60 s, and leave
+   every file of the user's byte for byte as it was.
 
 "detected" counts faults the rerun noticed (an incomplete manifest, a bad checksum, a resume, a
 refused checkpoint, a skipped or counted scene), "repaired" the runs whose result equals the reference
@@ -242,6 +250,181 @@ def reader_nans(tmp: Path) -> list[dict]:
     return rows
 
 
+def reader_duplicates(tmp: Path) -> list[dict]:
+    import faults
+
+    data = ROOT.parent / "shared" / "data"
+    rows = []
+    cases = {"av2": lambda root: (faults.av2_with_duplicates(data / "av2-forecasting", root), ["data=av2"],
+                                  "track_id/timestep", 1),
+             "waymo": lambda root: (faults.womd_with_duplicates(data / "womd" / "motion_data_one_scenario.tfrecord",
+                                                                root / "dup.tfrecord"), ["data=waymo"], "tracks[].id", 2),
+             "scenarionet": lambda root: (faults.scenarionet_with_duplicates(
+                 data / "scenarionet-waymo" / "sd_waymo_v1.2_eb4b91b10ca94ff2.pkl",
+                 root / "sd_waymo_v1.2_eb4b91b10ca94ff2.pkl"), ["data=scenarionet"], "tracks.<id>", 2)}
+    for kind, make in cases.items():
+        root = tmp / f"dup-{kind}"
+        root.mkdir()
+        (sid, _), data_cfg, field, tracks = make(root)
+        detected = handled = 0
+        for mode in ("skip_scene", "drop"):
+            out = tmp / f"dup-{kind}-{mode}"
+            r = run([PY, str(ROOT / "src" / "precompute.py"), *data_cfg, f"data.root={root}", "raster=debug",
+                     f"data.validation.on_error={mode}", "data.max_failed_fraction=1.0", "data.split.official=false",
+                     f"data.store.dir={out}", f"paths.data_dir={tmp}", "workers=1", f"hydra.run.dir={out}-h"])
+            m = json.loads((out / "manifest.json").read_text()) if r.returncode == 0 else {}
+            counted = ("duplicated rows" in m.get("skipped_scenes", {}).get(sid, "")) if mode == "skip_scene" else \
+                (m.get("dropped_elements") or {}).get("tracks") == {f"{field}: duplicated": tracks}
+            detected += counted
+            handled += counted
+        rows.append({"fault": f"duplicated (track, step) rows ({kind}: skip, drop)", "injected": 2,
+                     "detected": detected, "repaired": handled, "samples lost": 0})
+    out = tmp / "sd-waymo"
+    r = run([PY, str(ROOT / "src" / "precompute.py"), "data=scenarionet", f"data.root={data / 'scenarionet-waymo'}",
+             "raster=debug", "data.split.ratios=[1,0,0]", f"data.store.dir={out}", f"paths.data_dir={tmp}", "workers=1",
+             f"hydra.run.dir={out}-h"])
+    m = json.loads((out / "manifest.json").read_text()) if r.returncode == 0 else {}
+    ok = bool(m) and not m["skipped_scenes"] and m["splits"]["train"]["samples"] > 0
+    rows.append({"fault": "ScenarioNet's own Waymo file (coordinate 'waymo')", "injected": 1, "detected": int(ok),
+                 "repaired": int(ok), "samples lost": 0})
+    return rows
+
+
+def _snapshot(paths) -> dict:
+    out = {}
+    for root in paths:
+        root = Path(root)
+        for p in [root, *sorted(root.rglob("*"))] if root.is_dir() else [root]:
+            out[str(p)] = p.read_bytes() if p.is_file() else (None if p.is_dir() else "absent")
+    return out
+
+
+def _user_folder(folder: Path) -> Path:
+    (folder / "sub").mkdir(parents=True)
+    (folder / "sub" / "thesis.tex").write_text("years of work")
+    (folder / "photo.png").write_bytes(b"\x89PNG....")
+    return folder
+
+
+def misuse_cases(tmp: Path, ckpt: Path) -> list[tuple[str, list[str], list[Path], str]]:
+    """(name, command, the user's paths that must stay as they were, what the one line must say)."""
+    import torch
+
+    import faults
+
+    pre = [PY, str(ROOT / "src" / "precompute.py"), "data=debug", "raster=debug", f"paths.data_dir={tmp}/pd",
+           "workers=1"]
+    cases = []
+    mine = _user_folder(tmp / "mine")
+    for flag in ("overwrite=true", "verify=true"):
+        cases.append((f"precompute {flag} into a folder of mine", pre + [f"data.store.dir={mine}", flag,
+                      f"hydra.run.dir={tmp}/h-{flag}"], [mine], "not a dataset mtp made"))
+    for name, text in (("someone else's manifest.json", '{"config_hash": null}'), ("a manifest that is no JSON", "{x"),
+                       ("a manifest that is a list", "[1, 2]")):
+        folder = _user_folder(tmp / f"m{len(cases)}")
+        (folder / "manifest.json").write_text(text)
+        for flag in ("overwrite=true", "verify=true"):
+            cases.append((f"precompute {flag}, {name}", pre + [f"data.store.dir={folder}", flag,
+                          f"hydra.run.dir={tmp}/h{len(cases)}"], [folder], "not a dataset mtp made"))
+    ds = tmp / "ds"
+    assert run(pre + [f"data.store.dir={ds}", f"hydra.run.dir={tmp}/h-ds"]).returncode == 0
+    m = json.loads((ds / "manifest.json").read_text())
+    (ds / "manifest.json").write_text(json.dumps({**m, "complete": False}))
+    (ds / m["shard_files"][0]).write_text("a file of mine named like a shard")
+    (ds / ".x.tmp-1").write_text("mine, named like a temp file")
+    cases.append(("a file of mine named like a shard, rerun", pre + [f"data.store.dir={ds}", f"hydra.run.dir={tmp}/h-s"],
+                  [ds / m["shard_files"][0], ds / ".x.tmp-1"], "not a shard mtp wrote"))
+    pred = _user_folder(tmp / "pred")
+    (pred / "predict.json").write_text("my json")
+    cases.append(("predict into a folder with my predict.json", [PY, str(ROOT / "src" / "predict.py"),
+                  f"ckpt_path={ckpt}", f"out={pred}", f"hydra.run.dir={tmp}/h-p", "evaluation.num_workers=0"], [pred],
+                  "predict.json exists; choose another out"))
+    (tmp / "m.pt.json").write_text("my notes")
+    cases.append(("export beside my m.pt.json", [PY, str(ROOT / "src" / "export.py"), f"ckpt_path={ckpt}",
+                  "format=torchscript", f"out={tmp}/m.pt", f"hydra.run.dir={tmp}/h-e"], [tmp / "m.pt.json", tmp / "m.pt"],
+                  "m.pt.json exists"))
+    saved = torch.load(ckpt, weights_only=True)
+    config, state = saved["mtp_config"], saved["state_dict"]
+    data = config["data"]
+    head = next(k for k in state if k.startswith("head.") and state[k].ndim == 2)
+    deep = node = {}
+    for _ in range(200):
+        node["x"] = {}
+        node = node["x"]
+    bad_ckpts = {
+        "a million scenes in the checkpoint's data": ({**config, "data": {**data, "max_scenes": None, "source": {
+            **data["source"], "num_scenes": 10 ** 6}}}, None, "asks for 1,000,000"),
+        "a checkpoint's root of /": ({**config, "data": {**data, "name": "scenarionet", "root": "/", "source": {
+            "_target_": "mtp.data.sources.scenarionet.ScenarioNetSource", "root": "/"}}}, None, "did not name"),
+        "raster.size=10**6": ({**config, "raster": {**config["raster"], "size": 10 ** 6}}, None, "raster.size"),
+        "model.head.hidden=[10**7]": ({**config, "model": {**config["model"], "head": {**config["model"]["head"],
+                                                                                         "hidden": [10 ** 7]}}},
+                                      None, "model.head.hidden"),
+        "a config 200 deep": ({**config, "notes": deep}, None, "nests deeper"),
+        "weights of a wrong shape": (config, {**state, head: state[head][:1]}, head),
+        "an extra tensor": (config, {**state, "head.rogue": torch.zeros(1)}, "head.rogue"),
+        "an int key": (config, {**state, 7: torch.zeros(1)}, "key 7"),
+    }
+    for i, (name, (cfg, weights, says)) in enumerate(bad_ckpts.items()):
+        path = faults.checkpoint_with_config(ckpt, tmp / f"bad{i}.ckpt", cfg)
+        if weights is not None:
+            c = torch.load(path, weights_only=True)
+            c["state_dict"] = weights
+            torch.save(c, path)
+        for script in ("eval.py", "predict.py") if i < 2 else ("eval.py",):
+            cases.append((f"{script}: {name}", [PY, str(ROOT / "src" / script), f"ckpt_path={path}",
+                          f"paths.data_dir={tmp}/cd", f"hydra.run.dir={tmp}/h-c{i}-{script}",
+                          "evaluation.num_workers=0"], [tmp / "cd"], says))
+    (tmp / "notes.txt").write_text("my notes\n" * 100)
+    train = [PY, str(ROOT / "src" / "train.py"), "debug=tiny", f"paths.data_dir={tmp}/td"]
+    for uri in (f"sqlite:///{tmp}/notes.txt", f"file:{tmp}/notes.txt", f"file:{tmp}/mlruns"):
+        cases.append((f"tracking URI {uri.replace(str(tmp), '<tmp>')}", train + ["logger=[csv,mlflow]",
+                      f"logger.mlflow.tracking_uri={uri}", f"hydra.run.dir={tmp}/h-u{len(cases)}"],
+                      [tmp / "notes.txt", tmp / "td"], "tracking_uri"))
+    cases.append(("an Optuna storage that is my text file", train + ["hparams_search=mtp_optuna",
+                  f"hydra.sweeper.storage=sqlite:///{tmp}/notes.txt", f"hydra.sweep.dir={tmp}/search"],
+                  [tmp / "notes.txt", tmp / "td"], "not an SQLite database"))
+    return cases
+
+
+def misuse(tmp: Path, ckpt: Path) -> list[dict]:
+    rows = []
+    for name, cmd, watched, says in misuse_cases(tmp, ckpt):
+        before = _snapshot(watched)
+        t0 = time.perf_counter()
+        try:
+            r = run(cmd, timeout=60)
+            code, err = r.returncode, r.stderr
+        except subprocess.TimeoutExpired:
+            code, err = None, "timed out"
+        seconds = time.perf_counter() - t0
+        last = (err.strip().splitlines() or [""])[-1]
+        kept = _snapshot(watched) == before
+        one_line = code == 2 and last.startswith("error: ") and "Traceback" not in err and says in last
+        # overwrite=true only where the line names exactly what it replaces; never "delete", never verify=true
+        safe = "delete" not in last and "verify=true" not in last and ("overwrite=true" not in last or
+                                                                       "to replace" in last)
+        rows.append({"fault": f"misuse: {name}", "injected": 1, "detected": int(code not in (0, None)),
+                     "repaired": int(one_line and kept and safe), "samples lost": 0,
+                     "note": f"{seconds:.0f} s" + ("" if one_line else f"; got: {last[:120]}") +
+                             ("" if kept else "; the user's files changed")})
+    # two trainings into one run folder at once: the second is refused while the first holds it
+    run_dir, data = tmp / "twice", tmp / "twice-data"
+    first = subprocess.Popen(train_cmd(run_dir, data), stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    lock = run_dir / ".mtp-train.lock"
+    while not lock.exists() and first.poll() is None:
+        time.sleep(0.2)
+    time.sleep(3)
+    second = run(train_cmd(run_dir, data), timeout=120)
+    first.kill()
+    first.wait()
+    last = (second.stderr.strip().splitlines() or [""])[-1]
+    ok = second.returncode == 2 and "another training is running in this folder" in last
+    rows.append({"fault": "misuse: a second training into a run folder in use", "injected": 1,
+                 "detected": int(second.returncode != 0), "repaired": int(ok), "samples lost": 0, "note": ""})
+    return rows
+
+
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--kills", type=int, default=5)
@@ -249,6 +432,7 @@ def main() -> None:
     p.add_argument("--train-kills", type=int, default=3)
     p.add_argument("--gadgets", type=int, default=1, help="1: run the checkpoint gadgets (needs --train-kills)")
     p.add_argument("--readers", type=int, default=1, help="1: run the reader NaN cases (needs ../shared/data)")
+    p.add_argument("--misuse", type=int, default=1, help="1: run the misuse cases (a careless user, an attacker)")
     p.add_argument("--seed", type=int, default=0)
     a = p.parse_args()
     rng = random.Random(a.seed)
@@ -265,10 +449,16 @@ def main() -> None:
         rows += [training_kills(tmp, a.train_kills, rng)] if a.train_kills else []
         if a.gadgets and a.train_kills:
             rows.append(checkpoint_gadgets(tmp, tmp / "train-ref" / "checkpoints" / "last.ckpt", rng))
-        rows += reader_nans(tmp) if a.readers else []
-    print("| fault | injected | detected | repaired | samples lost |\n|---|---:|---:|---:|---:|")
+        rows += reader_nans(tmp) + reader_duplicates(tmp) if a.readers else []
+        if a.misuse:
+            ckpt = tmp / "train-ref" / "checkpoints" / "last.ckpt"
+            if not ckpt.exists():
+                assert run(train_cmd(tmp / "train-ref", tmp / "train-data")).returncode == 0
+            rows += misuse(tmp, ckpt)
+    print("| fault | injected | detected | repaired | samples lost | note |\n|---|---:|---:|---:|---:|---|")
     for r in rows:
-        print(f"| {r['fault']} | {r['injected']} | {r['detected']} | {r['repaired']} | {r['samples lost']} |")
+        print(f"| {r['fault']} | {r['injected']} | {r['detected']} | {r['repaired']} | {r['samples lost']} | "
+              f"{r.get('note', '')} |")
     print(f"\n{SCENES}-scene debug world, seed {a.seed}, {time.perf_counter() - start:.0f} s "
           f"(clean precompute {clean_s:.1f} s)")
 

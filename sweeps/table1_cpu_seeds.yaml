@@ -2,7 +2,7 @@
 # rest on (STP, ME-3, MDN-3, MTP-disp and MTP-angle at M = 2, 3, 4; the UKF, which has no seed, once
 # per seed too so the table is complete), each for seeds 0, 1 and 2, in <row>-seed<k>/ folders;
 # src/report.py shows each cell as mean ± std over the seeds. About 1.5 h per seed on a 2-core CPU;
-# a re-launch skips finished runs and resumes an interrupted one, so it may span several sessions.
+# a re-launch skips finished runs and resumes an interrupted one, so it may span several launches.
 #   python src/train.py -cd sweeps -cn table1_cpu_seeds
 #   python src/report.py outputs/sweeps/table1_cpu_seeds
 defaults:

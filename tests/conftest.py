@@ -44,12 +44,12 @@ def sample_data(name: str) -> Path:
     return path
 
 
-@pytest.fixture(scope="session")
+@pytest.fixture(scope="package")
 def av2_dir() -> Path:
     return sample_data("av2-forecasting")
 
 
-@pytest.fixture(scope="session")
+@pytest.fixture(scope="package")
 def synthetic_scene():
     from mtp.data.sources.synthetic import SyntheticSource
 
@@ -76,7 +76,7 @@ def debug_overrides(tmp_path: Path, workers: bool = True, **extra) -> list[str]:
         f"{k}={v}" for k, v in extra.items()]
 
 
-@pytest.fixture(scope="session")
+@pytest.fixture(scope="package")
 def shared_data_dir(tmp_path_factory) -> Path:
     """One tiny precomputed world for every training test."""
     return tmp_path_factory.mktemp("shared-data")
@@ -96,7 +96,7 @@ def eval_cfg(run_dir: Path, data_dir: Path, *overrides: str):
                             "evaluation.progress=false", "workers=1", *overrides])
 
 
-@pytest.fixture(scope="session")
+@pytest.fixture(scope="package")
 def tiny_ckpt(tmp_path_factory, shared_data_dir) -> Path:
     """An MTP-disp M=2 checkpoint after 2 steps on the tiny world."""
     from mtp.run.train import train

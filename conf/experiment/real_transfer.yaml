@@ -20,7 +20,7 @@
 #   (3 seeds, measured on the 2-core AMD EPYC, avx2);
 # - 10 epochs instead of cpu_small's 3, scored at the best by the built-in world's val/ade (benchmarks/real_transfer.py):
 #   the first second sharpens (nuScenes @1s 0.46 -> 0.44 over 3 seeds, AMD EPYC).
-# Where it stands, and each lever off over 3 seeds (what each is worth): docs/RESULTS.md, "Fifth session".
+# Where it stands, and each lever off over 3 seeds (what each is worth): docs/RESULTS.md, section 3.
 defaults:
   - cpu_small
   - _self_

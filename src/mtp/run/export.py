@@ -83,9 +83,9 @@ def run_exported(path: Path, fmt: str, raster: torch.Tensor, state: torch.Tensor
         return traj.numpy(), probs.numpy()
     import onnxruntime as ort
 
-    session = ort.InferenceSession(str(path), providers=["CPUExecutionProvider"])
+    runner = ort.InferenceSession(str(path), providers=["CPUExecutionProvider"])
     names = ("raster", "state", *HISTORY_INPUTS)[:2 + len(extra)]
-    traj, probs = session.run(None, {n: x.numpy() for n, x in zip(names, (raster, state, *extra))})
+    traj, probs = runner.run(None, {n: x.numpy() for n, x in zip(names, (raster, state, *extra))})
     return traj, probs
 
 
