@@ -10,8 +10,12 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 
 
+STUDIES = ("one_second", "domain_gap", "keyframe_noise", "transfer_diagnosis", "real_transfer", "cross_dataset")
+
+
 def _script(name):
-    spec = importlib.util.spec_from_file_location(name, ROOT / "benchmarks" / f"{name}.py")
+    where = ROOT / "benchmarks" / ("studies" if name in STUDIES else "") / f"{name}.py"
+    spec = importlib.util.spec_from_file_location(name, where)
     mod = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(mod)
     return mod

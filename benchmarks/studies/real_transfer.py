@@ -1,7 +1,7 @@
 """The transfer table of issue 25: checkpoints trained without a real source, evaluated on every real
 source's sample scenes (``split=all``: none of them was trained on), beside UKF and CV.
 
-    python benchmarks/real_transfer.py --group "ours=outputs/real_transfer/full-seed*" \
+    python benchmarks/studies/real_transfer.py --group "ours=outputs/real_transfer/full-seed*" \
         --group "ours, no CV prior=outputs/real_transfer/no_prior-seed*" [--data ../shared/data] \
         [--out docs/results/real_transfer] [--reference ours]
 
@@ -28,7 +28,7 @@ import statistics
 import sys
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 os.environ.setdefault("MTP_ROOT", str(ROOT))
 
 from mtp.data.store import atomic_write_text  # noqa: E402

@@ -13,7 +13,7 @@ and |heading rate| (the mean over the checkpoints: where a 1-s deficit comes fro
 The selected mode is the one ``eval.py`` scores (the paper's rule, ``metrics.metrics.trajectory.min_prob``:
 the lowest-ADE mode among those at least that probable, else the most probable).
 
-    python benchmarks/transfer_diagnosis.py outputs/real_transfer/preset-seed0/checkpoints/<best>.ckpt [<more>.ckpt …] \
+    python benchmarks/studies/transfer_diagnosis.py outputs/real_transfer/preset-seed0/checkpoints/<best>.ckpt [<more>.ckpt …] \
         [--sources av2,waymo,scenarionet] [--data ../shared/data] [--worst 8] [--first-second] [--out results.json]
 
 (The slope table and the worst samples are the first checkpoint's.)
@@ -27,7 +27,7 @@ import os
 import sys
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 os.environ.setdefault("MTP_ROOT", str(ROOT))
 
 import numpy as np  # noqa: E402

@@ -1,6 +1,6 @@
 """A checkpoint and the UKF / CV baselines on the real sample scenes of every source, one table.
 
-    python benchmarks/cross_dataset.py --ckpt outputs/train/<run>/checkpoints/last.ckpt [--data ../shared/data]
+    python benchmarks/studies/cross_dataset.py --ckpt outputs/train/<run>/checkpoints/last.ckpt [--data ../shared/data]
 
 For each source (Argoverse 2, Waymo Open Motion, nuScenes through ScenarioNet) runs
 ``src/eval.py ... split=all`` three times: the checkpoint (its raster config, the source's samples),
@@ -15,7 +15,7 @@ import subprocess
 import sys
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 SOURCES = {  # name: (data config, root under the sample data folder)
     "Argoverse 2": ("av2", "av2-forecasting"),
     "Waymo Open Motion": ("waymo", "womd/motion_data_one_scenario.tfrecord"),
