@@ -242,3 +242,31 @@ def test_no_import_cycle_and_layers_point_down():
     upward = sorted(f"{a} -> {b}" for a, deps in graph.items() for b in deps if layer(b) > layer(a))
     assert not upward, upward
     assert {m.split(".")[1] for m in graph if m.count(".")} <= set(LAYERS)    # every subpackage has a layer
+
+
+@pytest.mark.parametrize("args,says", [
+    (["src/train.py", "trainer.precision=bogus"], "error: trainer.precision must be one of"),
+    (["src/train.py", "data.store.codec=bogus"], "error: data.store.codec must be one of"),
+    (["src/train.py", "model.optimizer.lr=-1"], "error: model.optimizer: lr must be >= 0, got -1"),
+    (["src/precompute.py", "raster.actor_position=[2,0]"], "error: raster.actor_position"),
+    (["src/eval.py", "evaluation.precision=x"], "error: evaluation.precision must be auto, 32 or bf16"),
+    (["src/train.py", "no_such_key=1"], "Could not override 'no_such_key'"),
+    (["src/train.py", "--help"], "Config groups (group=option):"),
+])
+def test_mistakes_and_help_answer_before_torch_is_imported(args, says, tmp_path):
+    """A mistyped value, an unknown key and --help answer from the composed config alone: no torch and
+    no Lightning imported (7-11 s of imports on the project's CPUs; the answer takes about 1 s, docs/
+    BENCHMARKS.md). -X importtime lists every module imported; the last line is the answer."""
+    import subprocess
+    import sys
+
+    r = subprocess.run([sys.executable, "-X", "importtime", *args, f"hydra.run.dir={tmp_path}/h"], cwd=ROOT,
+                       capture_output=True, text=True, timeout=120)
+    out = r.stdout + r.stderr
+    imported = {line.rsplit("|", 1)[-1].strip() for line in r.stderr.splitlines() if line.startswith("import time:")}
+    assert says in out, out[-1500:]
+    assert not {"torch", "lightning", "torchmetrics"} & imported, sorted({"torch", "lightning"} & imported)
+    if args[-1] == "--help":
+        assert r.returncode == 0 and len(r.stdout.splitlines()) < 40 and "loss/distance: angle, displacement" in r.stdout
+    else:
+        assert r.returncode in (1, 2) and "Traceback" not in r.stderr

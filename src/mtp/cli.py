@@ -105,6 +105,32 @@ def clear_errors(fn):
     return wrapper
 
 
+HELP_FLAGS = ("--help", "-h")
+
+
+def config_groups(conf: Path = REPO_ROOT / "conf") -> dict[str, list[str]]:
+    """{group: its options} of the config folder (``loss/distance`` for nested groups), read from the
+    folder alone (Hydra's own ``--help`` composes every option to list them: 2.5 s)."""
+    out = {}
+    for folder in sorted(p for p in conf.rglob("*") if p.is_dir() and p.name != "__pycache__"):
+        options = sorted(f.stem for f in folder.glob("*.yaml") if not f.stem.startswith("_"))
+        if options:
+            out[folder.relative_to(conf).as_posix()] = options
+    return out
+
+
+def help_text(script: str) -> str:
+    """``--help``: what to type, the config groups and their options, where to read more."""
+    groups = "\n".join(f"  {g}: {', '.join(opts)}" for g, opts in config_groups().items())
+    return (f"mtp {script}: multimodal trajectory prediction (Cui et al., ICRA 2019)\n\n"
+            f"Usage: python src/{script}.py [group=option ...] [key.path=value ...]\n"
+            f"e.g.   python src/train.py experiment=cpu_small loss=mtp_angle modes=3 test_after_fit=true\n\n"
+            f"Config groups (group=option):\n{groups}\n\n"
+            f"The whole composed config: python src/{script}.py [overrides] --cfg job (--package <key> for one part);\n"
+            f"Hydra's own flags: --hydra-help. Docs: README.md and docs/ (DATA, TRAINING, EVALUATION, PREDICTION,\n"
+            f"RELIABILITY, RESULTS).")
+
+
 def entry(config_name: str):
     """``@entry("train")`` makes a Hydra main from ``conf/<config_name>.yaml`` with clear errors;
     the decorated function gets the composed config with ``paths.run_dir`` set to Hydra's run
@@ -118,10 +144,16 @@ def entry(config_name: str):
     from omegaconf import open_dict
 
     os.environ.setdefault("MTP_ROOT", str(REPO_ROOT))
+    if any(a in HELP_FLAGS for a in sys.argv[1:]):
+        print(help_text(Path(sys.argv[0]).stem if sys.argv[0].endswith(".py") else config_name))
+        sys.exit(0)
 
     def decorate(fn):
         @functools.wraps(fn)
         def main(cfg):
+            from mtp.run.precheck import precheck
+
+            precheck(cfg)                     # a bad value: one line before torch and Lightning are imported
             hydra_cfg = HydraConfig.get()
             with open_dict(cfg):
                 cfg.paths.run_dir = hydra_cfg.runtime.output_dir

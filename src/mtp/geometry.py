@@ -6,12 +6,16 @@
   :func:`last_valid_index`, :func:`endpoint_angle`.
 
 Shapes: ``traj`` (B, M, H, 2), ``future`` (B, H, 2), ``mask`` (B, H) True where the ground truth is
-valid; positions in the actor frame at t, metres.
+valid; positions in the actor frame at t, metres. torch is imported by the functions that use it, so
+the numpy half (what the readers, samples and rasters need) imports no torch: a config check stays fast.
 """
 from __future__ import annotations
 
 import numpy as np
-import torch
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:          # annotations only: the functions import torch themselves
+    import torch
 
 
 def wrap_angle(a):
@@ -77,11 +81,15 @@ def box_corners(center: np.ndarray, heading: np.ndarray, length: np.ndarray, wid
 
 def valid_mask(future: torch.Tensor, mask: torch.Tensor | None) -> torch.Tensor:
     """(B, H) bool: ``mask``, or all True when there is none."""
+    import torch
+
     return torch.ones(future.shape[:2], dtype=torch.bool, device=future.device) if mask is None else mask.bool()
 
 
 def ade_per_mode(traj: torch.Tensor, future: torch.Tensor, mask: torch.Tensor | None = None) -> torch.Tensor:
     """(B, M) mean over valid steps of ||tau_h - tau~_mh||; 0 for a sample with no valid step."""
+    import torch
+
     m = valid_mask(future, mask).to(traj.dtype)                       # (B, H)
     err = torch.linalg.vector_norm(traj - future[:, None], dim=-1)  # (B, M, H)
     return (err * m[:, None]).sum(-1) / m.sum(-1, keepdim=True).clamp(min=1.0)
@@ -89,6 +97,8 @@ def ade_per_mode(traj: torch.Tensor, future: torch.Tensor, mask: torch.Tensor | 
 
 def last_valid_index(mask: torch.Tensor) -> torch.Tensor:
     """(B,) index of the last True per row (0 when none)."""
+    import torch
+
     H = mask.shape[1]
     idx = torch.arange(H, device=mask.device).expand_as(mask)
     return torch.where(mask.bool(), idx, torch.zeros_like(idx)).amax(dim=1)
@@ -98,6 +108,8 @@ def endpoint_angle(traj: torch.Tensor, future: torch.Tensor, mask: torch.Tensor 
     """(B, M) unsigned angle (radians, [0, pi]) between the last valid ground-truth point and
     each mode's point at the same step, both seen from the actor (the origin). 0 when either
     point is at the origin (as nuscenes-devkit)."""
+    import torch
+
     last = last_valid_index(valid_mask(future, mask))
     b = torch.arange(future.shape[0], device=future.device)
     gt = future[b, last]                                          # (B, 2)
@@ -111,5 +123,7 @@ def endpoint_angle(traj: torch.Tensor, future: torch.Tensor, mask: torch.Tensor 
 def constant_velocity(speed: torch.Tensor, times: torch.Tensor) -> torch.Tensor:
     """The constant-velocity rollout (B, H, 2) of speeds ``speed`` (B,) m/s held along +x of each
     actor's frame at ``times`` (H,) seconds after t (``baseline=cv``'s trajectory)."""
+    import torch
+
     along = speed.float()[:, None] * times[None, :]
     return torch.stack([along, torch.zeros_like(along)], -1)

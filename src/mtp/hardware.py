@@ -19,8 +19,11 @@ import functools
 import logging
 import os
 import platform
+from typing import TYPE_CHECKING
 
-import torch
+if TYPE_CHECKING:          # annotations only: the functions import torch themselves
+    import torch
+
 
 log = logging.getLogger(__name__)
 
@@ -55,6 +58,8 @@ def cpu_info() -> dict:
 
 
 def _cpu_bf16(flags: set) -> bool:
+    import torch
+
     probes = [getattr(torch.cpu, name, None) for name in ("_is_avx512_bf16_supported", "_is_amx_tile_supported")]
     if all(callable(p) for p in probes):
         try:
@@ -73,6 +78,8 @@ def cpu_bf16_native() -> bool:
 
 def bf16_native(device_type: str) -> bool:
     """Whether ``device_type`` (``cpu`` / ``cuda``) computes bf16 natively."""
+    import torch
+
     if device_type == "cuda":
         if not torch.cuda.is_available():
             return False
@@ -107,6 +114,8 @@ def _warn_emulated(setting: str, value: str) -> None:
 
 def accelerator_type(accelerator: str) -> str:
     """``cuda`` or ``cpu`` for a Lightning ``trainer.accelerator`` (``auto``: CUDA when there is one)."""
+    import torch
+
     accelerator = str(accelerator)
     if accelerator in ("gpu", "cuda"):
         return "cuda"
@@ -134,6 +143,8 @@ def eval_precision(precision, device: torch.device | str) -> str:
     """``32`` or ``bf16`` for ``evaluation.precision`` on ``device``: ``auto`` is bf16 where it is
     native (the backbone under autocast, the head in fp32), else 32; an explicit bf16 on a CPU
     without native bf16 is kept, with a warning."""
+    import torch
+
     precision = str(precision)
     if precision not in EVAL_PRECISIONS:
         raise ValueError(f"evaluation.precision must be auto, 32 or bf16, got '{precision}'")
@@ -147,6 +158,8 @@ def eval_precision(precision, device: torch.device | str) -> str:
 
 def hardware_record(device_type: str, precision: str) -> dict:
     """What a run records of the machine beside its numbers (``metrics.json``, ``train_metrics.json``)."""
+    import torch
+
     out = {"device": device_type, "precision": precision, "cpu": cpu_info()["model"], "cpu_flags": cpu_info()["flags"],
            "cpu_bf16_native": cpu_bf16_native(), "torch": torch.__version__}
     if device_type == "cuda" and torch.cuda.is_available():

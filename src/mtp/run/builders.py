@@ -27,7 +27,7 @@ from torchmetrics import MetricCollection
 
 from mtp.data.datamodule import MixDataModule, MTPDataModule
 from mtp.data.lanes import LaneConfig
-from mtp.data.precompute import DatasetSpec, ensure, parse_slice
+from mtp.data.precompute import ensure, parse_slice
 from mtp.data.validate import ValidatedSource, ValidationConfig
 from mtp.hardware import trainer_precision
 from mtp.models.baselines import BASELINES, create_baseline
@@ -35,6 +35,8 @@ from mtp.models.lane_following import LaneFollowingModel
 from mtp.run.checkpoints import (CheckpointMismatch, check_targets, check_weights, config_differences, load_checkpoint,
                                  read_checkpoint)
 from mtp.run.trackers import resume_kwargs
+
+from mtp.run.configs import MIX_SAMPLES, dataset_spec, is_mix, mix_weights, plain, source_runs  # noqa: F401
 
 log = logging.getLogger(__name__)
 
@@ -51,11 +53,6 @@ def instantiate(node, **kwargs):
         if isinstance(cause, (ValueError, FileNotFoundError, ImportError)):
             raise cause from None
         raise
-
-
-def plain(node) -> dict:
-    """A config node as plain Python containers, interpolations resolved."""
-    return OmegaConf.to_container(node, resolve=True)
 
 
 def run_config(cfg: DictConfig) -> dict:
@@ -256,79 +253,6 @@ def _precomputed(run: DictConfig) -> bool:
 
 
 # --- data ---------------------------------------------------------------------------------------
-
-def is_mix(data) -> bool:
-    """Whether a data config is a mix of sources (``data=mix``: a ``sources`` mapping)."""
-    return data is not None and data.get("sources") is not None
-
-
-# The sample settings every source of a mix must share (the tensors' shapes and the labels' meaning).
-MIX_SAMPLES = ("history_steps", "horizon", "state_window", "turn_threshold_deg", "require_full_future")
-
-
-def source_runs(cfg: DictConfig) -> dict[str, DictConfig]:
-    """``cfg`` once per data source: a single-source config as itself (under its ``data.name``), a
-    mix (``data.sources``) as one copy per source whose ``data`` is that source's config with the
-    mix's loader, ``max_scenes`` the smaller of the two, and no ``weight``. Refuses sources whose
-    horizons, history, labels or lane settings cannot agree, naming which."""
-    if not is_mix(cfg.data):
-        return {str(cfg.data.name): cfg}
-    if not cfg.data.sources:
-        raise ValueError("data.sources: a mix needs at least one source")
-    out = {}
-    for name in cfg.data.sources:
-        node = cfg.data.sources[name]
-        if not isinstance(node, DictConfig) or node.get("source") is None:
-            raise ValueError(f"data.sources.{name}: expected a data config (e.g. +data@data.sources.{name}=av2), "
-                             f"got {OmegaConf.to_container(node) if isinstance(node, DictConfig) else node!r}")
-        run = cfg.copy()
-        with open_dict(run):
-            sub = OmegaConf.to_container(node, resolve=False)
-            sub.pop("weight", None)
-            sub["loader"] = OmegaConf.to_container(cfg.data.loader, resolve=False)
-            caps = [m for m in (sub.get("max_scenes"), cfg.data.get("max_scenes")) if m is not None]
-            sub["max_scenes"] = min(caps) if caps else None
-            run.data = sub
-        out[str(name)] = run
-    ref = plain(cfg.data.samples)    # the mix's own: what the metrics' labels are read with
-    for name, run in out.items():
-        have = plain(run.data.samples)
-        for key in MIX_SAMPLES:
-            if have.get(key) != ref.get(key):
-                raise ValueError(f"data.sources.{name} cannot be mixed: its samples.{key} is {have.get(key)}, the mix's "
-                                 f"(data.samples.{key}) {ref.get(key)}")
-        if plain(run.data).get("lanes") != plain(cfg.data).get("lanes"):
-            raise ValueError(f"data.sources.{name} cannot be mixed: its lane settings (lanes) differ from the mix's "
-                             f"(data.lanes)")
-    return out
-
-
-def mix_weights(data) -> dict[str, float | None] | None:
-    """A mix's per-source training weights (``data.sources.<name>.weight``; ``data.train_on`` gives
-    the others weight 0), or None for a single source."""
-    if not is_mix(data):
-        return None
-    train_on = data.get("train_on")
-    if train_on is not None:
-        unknown = sorted(set(train_on) - set(data.sources))
-        if unknown:
-            raise ValueError(f"data.train_on: {unknown} are not sources of the mix ({', '.join(data.sources)})")
-    out = {}
-    for name in data.sources:
-        w = data.sources[name].get("weight")
-        if train_on is not None:
-            w = (1.0 if w is None else w) if name in train_on else 0.0
-        out[str(name)] = w
-    return out
-
-
-def dataset_spec(cfg: DictConfig) -> DatasetSpec:
-    """The content-defining part of ``cfg.data`` and ``cfg.raster`` (of a mix: its first source's;
-    the raster and sample settings are the same for all, :func:`source_runs`)."""
-    if is_mix(cfg.data):
-        cfg = next(iter(source_runs(cfg).values()))
-    return DatasetSpec.from_config(plain(cfg.data), plain(cfg.raster))
-
 
 def build_source(data, trusted=(), where: str = "data.source") -> ValidatedSource:
     """The scene source of a data config (a ``DictConfig`` or a plain dict read from a run's saved
