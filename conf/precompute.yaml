@@ -9,7 +9,7 @@ defaults:
 
 horizon: 60     # H: future steps at 10 Hz (the paper: 6 s)
 workers: 2      # rendering processes
-overwrite: false  # delete the dataset folder and rebuild it
+overwrite: false  # remove the dataset's own files (never anything else) and rebuild it
 verify: false     # check every shard's bytes against its CRCs (and the manifest against the shards);
                   # re-render exactly the bad or missing shards
 slice: null       # 'i/n' (from 0): this task's shards only, no manifest (docs/DATA.md, precompute on a cluster)

@@ -41,8 +41,9 @@ class LaneSegment:
 class VectorMap:
     """Lane graph plus area polygons, all (P, 2) world-frame arrays.
 
-    road_edges, road_lines: (P, 2) polylines where the source has them (WOMD, ScenarioNet); stop_signs:
-    (K, 2) positions. Kept for users of the Scene; the paper's raster draws none of them.
+    road_edges, road_lines: (P, 2) polylines where the source has them (WOMD, ScenarioNet, INTERACTION);
+    stop_signs: (K, 2) positions; keepout_areas: (P, 2) polygons where no vehicle may drive (INTERACTION's
+    lanelet2 ``keepout`` areas). Kept for users of the Scene; the paper's raster draws none of them.
     """
 
     lanes: dict[int, LaneSegment]
@@ -51,6 +52,7 @@ class VectorMap:
     road_edges: list[np.ndarray] = field(default_factory=list)
     road_lines: list[np.ndarray] = field(default_factory=list)
     stop_signs: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
+    keepout_areas: list[np.ndarray] = field(default_factory=list)
 
 
 # Traffic-light states, per controlled lane and step (TrafficLights.state).

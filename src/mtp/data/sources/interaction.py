@@ -1,0 +1,409 @@
+"""INTERACTION drone recordings (Zhan et al., 2019) in the official "DR" release layout:
+
+    <root>/maps/<LOCATION>.osm                                    lanelet2 HD map
+    <root>/recorded_trackfiles/<LOCATION>/vehicle_tracks_NNN.csv    track_id,frame_id,timestamp_ms,agent_type,
+                                                                    x,y,vx,vy,psi_rad,length,width
+    <root>/recorded_trackfiles/<LOCATION>/pedestrian_tracks_NNN.csv track_id,frame_id,timestamp_ms,agent_type,x,y,vx,vy
+
+One file is one continuous recording at 10 Hz (``frame_id`` from 1, ``timestamp_ms`` = 100 × frame);
+track ids are unique within a file only. To the :class:`~mtp.data.scene.Scene` contract:
+
+- **Scenes** are windows of one recording: scene ``k`` holds frames ``[1 + k·C, 1 + k·C + C + P + H)``
+  (``C = scene_steps``, ``P = history_steps``, ``H = horizon``), so the samples cut at steps
+  ``[P, P + C)`` of consecutive scenes tile the recording: every vehicle step with a full history and
+  future window is a sample of exactly one scene (at ``data.samples.stride``; ``C`` a multiple of it
+  keeps one grid over the recording). Id: ``<LOCATION>_<NNN>@<k>`` (``DR_USA_Roundabout_FT_007@0012``).
+- **Splits by recording** within each location (time: a recording is one continuous stretch), by the
+  stable hash of ``<LOCATION>/<NNN>`` that splits scenes elsewhere (:func:`mtp.data.splits.assign_splits`,
+  with its small-set rule: a location of 3 or more recordings has a val and a test one), taken with
+  ``data.split.official=true``. Windows of one recording never straddle splits.
+- **Tracks**: vehicles (``agent_type`` car, truck, bus) with heading ``psi_rad``, velocity and one
+  rigid box (the median length and width of the track's rows), category 2 (scored); pedestrians and
+  bicycles (``pedestrian/bicycle``, one label for both) as ``other`` actors: heading from their velocity
+  (held while they stand), a 0.8 m box, category 0.
+- **Map** (lanelet2, projected as INTERACTION's own tools do: ``UtmProjector(Origin(0, 0))``, the
+  tracks' frame): lanes are the lanelets' centre lines with their bounds and successors /
+  predecessors from lanelet2's routing graph (German vehicle rules, as lanelet2 ships them: they
+  decide connectivity only); the drivable area is the lanelets' polygons; ``line_thin`` / ``line_thick``
+  ways and ``stop_line`` ways are road lines, ``curbstone`` and ``road_border`` road edges;
+  ``pedestrian_marking`` ways are crosswalk edges (two roughly parallel edges within 8 m make one
+  crossing polygon, a lone edge a 3 m strip); ``keepout`` multipolygons are kept as
+  ``VectorMap.keepout_areas``; stop-sign ways (``usR1-1``, ``de206``) give ``stop_signs``. ``virtual``
+  ways (lanelet borders without paint) and other signs are not drawn, counted per type.
+- **Validation** as for every reader (:mod:`mtp.data.validate`): non-finite or absurd values reach
+  it as they are; duplicated ``(track_id, frame_id)`` rows refuse the scene (or drop the track),
+  counted; frames missing inside a track stay invalid and are counted
+  (``dropped_elements.tracks["frame_id: frames missing inside a track"]``), as are rows whose
+  ``timestamp_ms`` is not ``100 × frame_id``. A location whose map is missing or unreadable, or a
+  track file that cannot be read, is listed in :meth:`skipped` with the reason.
+
+License: INTERACTION's terms (non-commercial research; no redistribution): read it from a folder of
+your own, never commit it.
+"""
+from __future__ import annotations
+
+import functools
+import re
+from pathlib import Path
+
+import numpy as np
+
+from mtp.data.scene import OTHER, VEHICLE, LaneSegment, Scene, Tracks, VectorMap
+from mtp.data.sources.base import SceneSource
+from mtp.data.splits import assign_splits
+from mtp.geometry import lane_sides
+
+TRAINING_LOCATIONS = ("DR_USA_Intersection_GL", "DR_USA_Roundabout_FT", "DR_USA_Intersection_MA",
+                      "DR_USA_Intersection_EP0", "DR_USA_Intersection_EP1", "DR_USA_Roundabout_EP",
+                      "DR_DEU_Roundabout_OF")
+# The project's cross-location test: never trained, tuned or selected on (docs/DATA.md).
+HELD_OUT_LOCATIONS = ("DR_USA_Roundabout_SR", "DR_DEU_Merging_MT", "DR_CHN_Roundabout_LN")
+VEHICLE_TYPES = {"car": VEHICLE, "truck": VEHICLE, "bus": VEHICLE}
+VEHICLE_COLUMNS = ("track_id", "frame_id", "timestamp_ms", "agent_type", "x", "y", "vx", "vy", "psi_rad", "length",
+                   "width")
+PEDESTRIAN_COLUMNS = ("track_id", "frame_id", "timestamp_ms", "agent_type", "x", "y", "vx", "vy")
+PEDESTRIAN_BOX_M = 0.8
+STOP_SIGNS = ("usR1-1", "de206")
+FILE = re.compile(r"vehicle_tracks_(\d+)\.csv")
+
+
+class InteractionFormatError(ValueError):
+    pass
+
+
+def _lanelet2():
+    try:
+        import lanelet2  # noqa: F401
+        from lanelet2.io import Origin
+        from lanelet2.projection import UtmProjector
+    except ImportError:
+        raise ValueError("data=interaction reads lanelet2 maps with the lanelet2 package: "
+                         "pip install -e '.[interaction]'") from None
+    return lanelet2, Origin, UtmProjector
+
+
+def _xy(linestring) -> np.ndarray:
+    return np.array([[p.x, p.y] for p in linestring], np.float64).reshape(-1, 2)
+
+
+def _crossings(edges: list[np.ndarray]) -> list[np.ndarray]:
+    """Crosswalk polygons from ``pedestrian_marking`` edges: each edge with its nearest roughly
+    parallel (|cos| > 0.9) unpaired edge whose midpoint lies within 8 m becomes one polygon (the
+    edge, then the other reversed, as AV2 draws a crossing); a lone edge a 3 m strip."""
+    mids = [e.mean(0) for e in edges]
+    dirs = [(e[-1] - e[0]) / max(np.linalg.norm(e[-1] - e[0]), 1e-9) for e in edges]
+    used, out = set(), []
+    for i, e in enumerate(edges):
+        if i in used:
+            continue
+        best = None
+        for j in range(i + 1, len(edges)):
+            if j in used or abs(float(dirs[i] @ dirs[j])) < 0.9:
+                continue
+            d = float(np.linalg.norm(mids[i] - mids[j]))
+            if d < 8.0 and (best is None or d < best[0]):
+                best = (d, j)
+        if best is None:
+            left, right = lane_sides(e, 1.5)
+            out.append(np.concatenate([left, right[::-1]]))
+        else:
+            j = best[1]
+            used.add(j)
+            other = edges[j] if float(dirs[i] @ dirs[j]) > 0 else edges[j][::-1]
+            out.append(np.concatenate([e, other[::-1]]))
+        used.add(i)
+    return out
+
+
+@functools.lru_cache(maxsize=16)
+def load_map(path: str) -> tuple[VectorMap, dict]:
+    """(the map of one ``.osm`` file, what it left out by type). Cached per process."""
+    lanelet2, Origin, UtmProjector = _lanelet2()
+    if not Path(path).is_file():
+        raise InteractionFormatError(f"{path}: no such map file")
+    try:
+        lmap, errors = lanelet2.io.loadRobust(path, UtmProjector(Origin(0, 0)))
+    except Exception as e:  # noqa: BLE001 - lanelet2 raises its own error types for unreadable files
+        raise InteractionFormatError(f"{path}: cannot read the lanelet2 map ({type(e).__name__}: {e})") from None
+    if not len(lmap.laneletLayer):
+        raise InteractionFormatError(f"{path}: the lanelet2 map has no lanelets"
+                                     + (f" ({len(errors)} errors: {errors[0]})" if errors else ""))
+    rules = lanelet2.traffic_rules.create(lanelet2.traffic_rules.Locations.Germany,
+                                          lanelet2.traffic_rules.Participants.Vehicle)
+    graph = lanelet2.routing.RoutingGraph(lmap, rules)
+    left_out: dict[str, int] = {}
+    if errors:
+        left_out["osm: lanelet2 load errors"] = len(errors)
+    lanes, areas = {}, []
+    for ll in lmap.laneletLayer:
+        centre, left, right = _xy(ll.centerline), _xy(ll.leftBound), _xy(ll.rightBound)
+        if len(centre) < 2:
+            left_out["lanelet: fewer than 2 points"] = left_out.get("lanelet: fewer than 2 points", 0) + 1
+            continue
+        succ = tuple(int(s.id) for s in graph.following(ll) if not s.inverted())
+        pred = tuple(int(s.id) for s in graph.previous(ll) if not s.inverted())
+        lanes[int(ll.id)] = LaneSegment(int(ll.id), centre, left, right, succ, pred)
+        areas.append(np.concatenate([left, right[::-1]]))
+    lines, edges, markings, stops = [], [], [], []
+    for ls in lmap.lineStringLayer:
+        kind = ls.attributes["type"] if "type" in ls.attributes else "untyped"
+        pts = _xy(ls)
+        if kind in ("line_thin", "line_thick", "stop_line"):
+            lines.append(pts)
+        elif kind in ("curbstone", "road_border"):
+            edges.append(pts)
+        elif kind == "pedestrian_marking":
+            markings.append(pts)
+        elif kind == "traffic_sign" and "subtype" in ls.attributes and ls.attributes["subtype"] in STOP_SIGNS:
+            stops.append(pts.mean(0))
+        else:
+            key = f"{kind}: not drawn" if kind != "traffic_sign" else "traffic_sign: not a stop sign"
+            left_out[key] = left_out.get(key, 0) + 1
+    keepout = [_xy(a.outerBound[0]) if len(a.outerBound) == 1 else
+               np.concatenate([_xy(b) for b in a.outerBound]) for a in lmap.areaLayer
+               if "subtype" in a.attributes and a.attributes["subtype"] == "keepout"]
+    vmap = VectorMap(lanes, [a for a in areas if len(a) >= 3], _crossings([m for m in markings if len(m) >= 2]),
+                     road_edges=edges, road_lines=lines, stop_signs=np.array(stops, np.float64).reshape(-1, 2),
+                     keepout_areas=[k for k in keepout if len(k) >= 3])
+    return vmap, left_out
+
+
+def _read_csv(path: Path, columns: tuple[str, ...]) -> dict[str, np.ndarray]:
+    import pyarrow as pa
+    import pyarrow.csv as pacsv
+
+    try:
+        table = pacsv.read_csv(path, convert_options=pacsv.ConvertOptions(
+            column_types={"track_id": pa.string(), "agent_type": pa.string()}))
+    except (pa.ArrowInvalid, OSError) as e:
+        raise InteractionFormatError(f"{path}: cannot read the track file ({str(e).splitlines()[0]})") from None
+    missing = [c for c in columns if c not in table.column_names]
+    if missing:
+        raise InteractionFormatError(f"{path}: no column {', '.join(missing)} (expected {','.join(columns)})")
+    out = {}
+    for c in columns:
+        col = table.column(c)
+        if c in ("track_id", "agent_type"):
+            out[c] = np.asarray(col.to_pylist(), dtype=object).astype(str)
+        else:
+            try:
+                out[c] = col.to_numpy(zero_copy_only=False).astype(np.float64)
+            except (pa.ArrowInvalid, ValueError, TypeError) as e:
+                raise InteractionFormatError(f"{path}: column {c} is not numeric ({e})") from None
+    return out
+
+
+class Recording:
+    """One recording's tracks as (N, F) arrays over its frames 1..F (vehicles first, then the
+    pedestrians / bicycles), with what reading them found (duplicates, gaps, timestamps)."""
+
+    def __init__(self, vehicle_csv: Path, pedestrian_csv: Path | None):
+        rows = [_read_csv(vehicle_csv, VEHICLE_COLUMNS)]
+        kinds = [np.zeros(len(rows[0]["frame_id"]), bool)]
+        if pedestrian_csv is not None and pedestrian_csv.is_file():
+            p = _read_csv(pedestrian_csv, PEDESTRIAN_COLUMNS)
+            rows.append(p)
+            kinds.append(np.ones(len(p["frame_id"]), bool))
+        col = {c: np.concatenate([r.get(c, np.full(len(r["frame_id"]), np.nan)) for r in rows])
+               for c in VEHICLE_COLUMNS if c not in ("track_id", "agent_type")}
+        is_ped = np.concatenate(kinds)
+        tid = np.concatenate([r["track_id"] for r in rows])
+        atype = np.concatenate([r["agent_type"] for r in rows])
+        frame = col["frame_id"]
+        if len(frame) and (not np.isfinite(frame).all() or frame.min() < 1 or (frame != np.round(frame)).any()):
+            raise InteractionFormatError(f"{vehicle_csv}: frame_id must be whole numbers from 1")
+        frame = frame.astype(np.int64)
+        key = np.char.add(np.where(is_ped, "p:", "v:"), tid)
+        ids, inverse = np.unique(key, return_inverse=True)
+        order = np.argsort([k.startswith("p:") for k in ids], kind="stable")   # vehicles first
+        rank = np.empty_like(order)
+        rank[order] = np.arange(len(order))
+        inverse = rank[inverse]
+        self.ids = [ids[i][2:] for i in order]
+        self.is_pedestrian = np.array([ids[i].startswith("p:") for i in order], bool)
+        n, F = len(self.ids), int(frame.max(initial=0))
+        self.num_frames = F
+        cell, counts = np.unique(inverse * (F + 1) + frame, return_counts=True)
+        self.duplicates = {}
+        for c, k in zip(cell[counts > 1], counts[counts > 1]):
+            self.duplicates[int(c // (F + 1))] = self.duplicates.get(int(c // (F + 1)), 0) + int(k) - 1
+        first = np.full(len(frame), True)
+        _, first_idx = np.unique(inverse * (F + 1) + frame, return_index=True)
+        first[:] = False
+        first[first_idx] = True                       # of duplicated rows the first is kept (the scene is refused)
+        r, f = inverse[first], frame[first] - 1
+        self.pos = np.full((n, F, 2), np.nan)
+        self.vel = np.full((n, F, 2), np.nan)
+        self.head = np.full((n, F), np.nan)
+        self.valid = np.zeros((n, F), bool)
+        self.pos[r, f] = np.stack([col["x"][first], col["y"][first]], 1)
+        self.vel[r, f] = np.stack([col["vx"][first], col["vy"][first]], 1)
+        self.head[r, f] = col["psi_rad"][first]
+        self.valid[r, f] = True                       # a row present is a valid step: its numbers go to validation
+        self.bad_time = np.zeros(F, np.int64)         # rows per frame whose timestamp_ms is not 100 * frame_id
+        np.add.at(self.bad_time, frame[first] - 1, (np.abs(col["timestamp_ms"][first] - 100.0 * frame[first]) > 1.0))
+        self.types = [OTHER if ped else VEHICLE for ped in self.is_pedestrian]
+        self.unknown_types = {}                       # agent_type -> rows per frame, for the types read as vehicles
+        for t in set(np.unique(atype[first & ~is_ped]).tolist()) - set(VEHICLE_TYPES):
+            self.unknown_types[str(t)] = np.bincount(frame[first & ~is_ped & (atype == t)] - 1, minlength=F)
+        self.size = np.full((n, 2), PEDESTRIAN_BOX_M)
+        veh = np.flatnonzero(~self.is_pedestrian)
+        length, width = np.full((n, F), np.nan), np.full((n, F), np.nan)
+        length[r, f], width[r, f] = col["length"][first], col["width"][first]
+        for k in veh:
+            v = self.valid[k]
+            if v.any():
+                self.size[k] = np.nanmedian(length[k, v]), np.nanmedian(width[k, v])
+        for k in np.flatnonzero(self.is_pedestrian):          # heading from the velocity, held while standing
+            v = self.valid[k]
+            sp = np.linalg.norm(np.nan_to_num(self.vel[k]), axis=-1)
+            h = np.arctan2(self.vel[k, :, 1], self.vel[k, :, 0])
+            last = 0.0
+            for t in np.flatnonzero(v):
+                if sp[t] > 0.2 and np.isfinite(h[t]):
+                    last = float(h[t])
+                self.head[k, t] = last
+
+    def window(self, f0: int, f1: int) -> tuple[Tracks, dict]:
+        """Tracks of frames ``[f0, f1)`` (0-based) with a valid step there, and their meta counts."""
+        v = self.valid[:, f0:f1]
+        rows = np.flatnonzero(v.any(1))
+        valid = v[rows]
+        gaps = 0
+        for row in valid:
+            steps = np.flatnonzero(row)
+            gaps += int(steps[-1] - steps[0] + 1 - len(steps)) if len(steps) else 0
+        tracks = Tracks(ids=[self.ids[i] for i in rows], object_type=[self.types[i] for i in rows],
+                        position=self.pos[rows, f0:f1], heading=self.head[rows, f0:f1], valid=valid,
+                        size=self.size[rows], category=np.where(self.is_pedestrian[rows], 0, 2),
+                        velocity=self.vel[rows, f0:f1])
+        dup = {k: self.duplicates[int(i)] for k, i in enumerate(rows) if int(i) in self.duplicates}
+        counts = {}
+        if gaps:
+            counts["frame_id: frames missing inside a track"] = gaps
+        bad_time = int(self.bad_time[f0:f1].sum())
+        if bad_time:
+            counts["timestamp_ms: not 100 x frame_id"] = bad_time
+        for t, per_frame in self.unknown_types.items():
+            if per_frame[f0:f1].sum():
+                counts[f"agent_type: '{t}' read as a vehicle"] = int(per_frame[f0:f1].sum())
+        return tracks, {"duplicate_rows": dup, "reader_dropped": {"tracks": counts} if counts else {}}
+
+
+class InteractionSource(SceneSource):
+    """The INTERACTION recordings of ``locations`` under ``root`` (see the module docstring).
+
+    Args:
+        root: the release folder (``maps/`` and ``recorded_trackfiles/``).
+        locations: which locations; None (default): every location under ``root`` except the three
+            held out (:data:`HELD_OUT_LOCATIONS`), which are read only when named.
+        scene_steps: C, the steps whose samples a scene holds (its length is C + P + H).
+        history_steps, horizon: P and H of the samples (``data.samples``), for the scene windows.
+        split_ratios, split_seed: the split of each location's recordings (``data.split``).
+    """
+
+    name = "interaction"
+    dt = 0.1
+    track_fields = {"position": "x/y", "heading": "psi_rad", "velocity": "vx/vy", "size": "length/width",
+                    "rows": "track_id/frame_id"}
+
+    def __init__(self, root: str, locations=None, scene_steps: int = 100, history_steps: int = 10,
+                 horizon: int = 60, split_ratios=(3, 1, 1), split_seed: int = 0):
+        import pyarrow.csv as pacsv
+
+        self.root = Path(root).expanduser()
+        if not (self.root / "recorded_trackfiles").is_dir():
+            raise FileNotFoundError(f"data.source.root: no INTERACTION release under '{self.root}' (expected "
+                                    f"maps/<LOCATION>.osm and recorded_trackfiles/<LOCATION>/vehicle_tracks_NNN.csv)")
+        if int(scene_steps) < 1 or int(history_steps) < 0 or int(horizon) < 1:
+            raise ValueError("data.source: scene_steps and horizon must be >= 1, history_steps >= 0")
+        self.scene_steps, self.history_steps, self.horizon = int(scene_steps), int(history_steps), int(horizon)
+        found = sorted(p.name for p in (self.root / "recorded_trackfiles").iterdir() if p.is_dir())
+        if locations is None:
+            self.locations = tuple(x for x in found if x not in HELD_OUT_LOCATIONS)
+        else:
+            self.locations = tuple(str(x) for x in locations)
+            missing = [x for x in self.locations if x not in found]
+            if missing:
+                raise FileNotFoundError(f"data.source.locations: {', '.join(missing)} not under "
+                                        f"{self.root / 'recorded_trackfiles'} (there: {', '.join(found) or 'none'})")
+        if not self.locations:
+            raise ValueError(f"data.source.locations: no location to read under {self.root} (found: "
+                             f"{', '.join(found) or 'none'}; the held-out ones are read only when named)")
+        self._skipped: dict[str, str] = {}
+        self._scenes: dict[str, tuple[str, str, int, int]] = {}     # id -> (location, NNN, first frame, end)
+        self._rec_split: dict[tuple[str, str], str] = {}
+        span = self.scene_steps + self.history_steps + self.horizon
+        for loc in self.locations:
+            folder = self.root / "recorded_trackfiles" / loc
+            files = sorted(p for p in folder.glob("vehicle_tracks_*.csv") if FILE.fullmatch(p.name)) \
+                if folder.is_dir() else []
+            if not files:
+                self._skipped[loc] = f"{folder}: no vehicle_tracks_NNN.csv (location {loc} not found)"
+                continue
+            map_problem = self._map_problem(loc)
+            recs = []
+            for path in files:
+                rec = FILE.fullmatch(path.name).group(1)
+                rid = f"{loc}_{rec}"
+                try:
+                    frames = pacsv.read_csv(path, convert_options=pacsv.ConvertOptions(
+                        include_columns=["frame_id"])).column("frame_id").to_numpy(zero_copy_only=False)
+                    last = int(np.nanmax(frames)) if len(frames) else 0
+                except Exception as e:  # noqa: BLE001 - pyarrow raises several types for unreadable files
+                    self._skipped[rid] = f"{path}: cannot read frame_id ({str(e).splitlines()[0]})"
+                    continue
+                k = 0
+                while k * self.scene_steps + self.history_steps + self.horizon < last:
+                    f0 = k * self.scene_steps
+                    if map_problem:          # every scene of the recording, counted with the reason
+                        self._skipped[f"{rid}@{k:04d}"] = map_problem
+                    else:
+                        self._scenes[f"{rid}@{k:04d}"] = (loc, rec, f0, min(f0 + span, last))
+                    k += 1
+                if not map_problem:
+                    recs.append(rec)
+            ids = [f"{loc}/{r}" for r in recs]
+            for key, split in assign_splits(ids, tuple(split_ratios), int(split_seed)).items():
+                self._rec_split[tuple(key.split("/"))] = split
+        if not self._scenes:
+            raise FileNotFoundError(f"data.source.root: no INTERACTION recordings of {', '.join(self.locations)} "
+                                    f"under '{self.root}'" + (f" ({next(iter(self._skipped.values()))})"
+                                                              if self._skipped else ""))
+
+    def _map_problem(self, loc: str) -> str | None:
+        try:
+            load_map(str(self.root / "maps" / f"{loc}.osm"))
+        except InteractionFormatError as e:
+            return str(e)
+        return None
+
+    def scene_ids(self) -> list[str]:
+        return sorted(self._scenes)
+
+    def skipped(self) -> dict[str, str]:
+        return dict(self._skipped)
+
+    def official_split(self, scene_id: str) -> str | None:
+        loc, rec, _, _ = self._scenes[scene_id]
+        return self._rec_split.get((loc, rec))
+
+    @functools.lru_cache(maxsize=2)  # noqa: B019 - per process; consecutive scenes share a recording
+    def _recording(self, loc: str, rec: str) -> Recording:
+        folder = self.root / "recorded_trackfiles" / loc
+        return Recording(folder / f"vehicle_tracks_{rec}.csv", folder / f"pedestrian_tracks_{rec}.csv")
+
+    def load(self, scene_id: str) -> Scene:
+        loc, rec, f0, f1 = self._scenes[scene_id]
+        recording = self._recording(loc, rec)
+        tracks, meta = recording.window(f0, min(f1, recording.num_frames))
+        vmap, left_out = load_map(str(self.root / "maps" / f"{loc}.osm"))
+        dropped = dict(meta["reader_dropped"])
+        if left_out:
+            dropped["map_features"] = dict(left_out)
+        return Scene(id=scene_id, source=self.name, dt=self.dt, map=vmap, tracks=tracks, focal_track=None,
+                     current_step=None,
+                     meta={"location": loc, "recording": rec, "frames": [f0 + 1, f0 + tracks.num_steps],
+                           "official_split": self._rec_split.get((loc, rec)), "has_future": True,
+                           "held_out_location": loc in HELD_OUT_LOCATIONS,
+                           "duplicate_rows": meta["duplicate_rows"], "reader_dropped": dropped})
