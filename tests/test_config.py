@@ -55,8 +55,8 @@ def test_every_option_of_every_group_composes_and_builds(group, option, tmp_path
     if group not in ("backbone", "experiment", "debug", "raster"):
         over.append("debug=tiny")
     roots = {"av2": sample_data("av2-forecasting"), "waymo": sample_data("womd") / "motion_data_one_scenario.tfrecord",
-             "scenarionet": sample_data("nuscenes-scenarionet")}
-    if group == "data" and option in roots:
+             "scenarionet": sample_data("nuscenes-scenarionet"), "interaction": sample_data("interaction")}
+    if group in ("data", "experiment") and option in roots:      # experiment=interaction: data=interaction
         over.append(f"data.root={roots[option]}")
     if group == "data" and option.startswith("mix") or group == "train_on":   # the real sources' sample files
         over += [f"paths.sample_data={sample_data('av2-forecasting').parent}"] + (
