@@ -23,8 +23,8 @@ SOURCES = {  # name: (data config, root under the sample data folder)
 }
 
 
-def evaluate(out: Path, *args: str) -> dict:
-    cmd = [sys.executable, str(ROOT / "src" / "eval.py"), *args, "split=all", f"hydra.run.dir={out}",
+def evaluate(out: Path, *args: str, split: str = "all") -> dict:
+    cmd = [sys.executable, str(ROOT / "src" / "eval.py"), *args, f"split={split}", f"hydra.run.dir={out}",
            "evaluation.progress=false"]
     r = subprocess.run(cmd, capture_output=True, text=True)
     if r.returncode != 0:

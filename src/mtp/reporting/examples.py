@@ -69,6 +69,19 @@ def example_grid(cfg: DictConfig) -> np.ndarray:
                 images.append(_example(scene, fields, int(row), spec.raster))
                 labels.append(f"{name} {MANEUVER_NAMES[int(fields['maneuver'][row])]} {len(images)}")
                 wanted -= 1
+    root, wanted = Path(str(cfg.get("interaction_root", ""))), int(cfg.get("interaction_examples", 0))
+    if wanted and (root / "recorded_trackfiles").is_dir():
+        from mtp.data.sources.interaction import InteractionSource
+
+        source = InteractionSource(root)
+        for loc in source.locations[:wanted]:      # one per location: its sharpest turn (roundabouts, junctions)
+            sid = [s for s in source.scene_ids() if s.startswith(loc + "_")][1]
+            scene = source.load(sid)
+            fields = cut_samples(scene, spec.samples)
+            if len(fields["t"]):
+                row = int(np.argmax(np.abs(fields["heading_change"])))
+                images.append(_example(scene, fields, row, spec.raster))
+                labels.append(f"INTERACTION {loc[3:].replace('_', ' ')} {MANEUVER_NAMES[int(fields['maneuver'][row])]}")
     order = sorted(range(len(images)), key=lambda k: labels[k])
     cols = int(cfg.get("cols", 3))
     return grid([images[k] for k in order], [labels[k] for k in order], cols=cols,
