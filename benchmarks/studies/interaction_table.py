@@ -117,8 +117,8 @@ def main() -> None:
             results[scope].setdefault(b.upper(), []).append(
                 evaluate(out, [f"baseline={b}", "raster=cpu", *common, *extra]))
     cpu = describe_cpu()
-    lines = [f"# Table I and II on real traffic: INTERACTION test recordings\n",
-             f"Made by `python benchmarks/studies/interaction_table.py --root <dir> "
+    lines = ["# Table I and II on real traffic: INTERACTION test recordings\n",
+             "Made by `python benchmarks/studies/interaction_table.py --root <dir> "
              + " ".join(f'--group "{g}"' for g in a.group) + (" --per-location" if a.per_location else "")
              + f"` on {cpu}. Errors in metres of the paper's selected mode (p >= 0.2, the most probable else); "
                "mean ± std over the seeds of a row.\n"]
