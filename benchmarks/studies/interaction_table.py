@@ -37,7 +37,6 @@ from cross_dataset import evaluate as run_eval  # noqa: E402
 from real_transfer import chosen_checkpoint, finished  # noqa: E402
 
 DATA = ["data=interaction", "data.samples.stride=10"]
-LEADERBOARD = ("min_ade_3", "min_fde_3", "miss_rate_3")
 
 
 def evaluate(out: Path, args: list[str], ckpt: Path | None = None) -> dict:
@@ -55,20 +54,24 @@ def evaluate(out: Path, args: list[str], ckpt: Path | None = None) -> dict:
     return metrics
 
 
+def _pick(runs, prefix: str) -> list:
+    """Each run's metric ``<prefix><M>`` (its own mode count: min_ade_3, miss_rate_1, ...)."""
+    out = []
+    for r in runs:
+        keys = [k for k in r["metrics"] if k.startswith(prefix) and k[len(prefix):].isdigit()]
+        out.append(r["metrics"][keys[0]] if keys else None)
+    return out
+
+
 def leaderboard(rows) -> str:
+    """minADE / minFDE / miss rate over each row's own M modes (2 m, the Argoverse rule), mode ECE."""
     head = ["Method", "minADE (M)", "minFDE (M)", "miss rate (M, 2 m)", "mode ECE", "samples"]
     cells = []
     for label, runs in rows:
-        def pick(key, runs=runs):
-            out = []
-            for r in runs:
-                m = r["metrics"]
-                k = next((x for x in m if x.startswith(key.rsplit("_", 1)[0] + "_") and x[-1].isdigit()), None)
-                out.append(m.get(k) if k else None)
-            return out
-        ece = [r["metrics"].get("calibration/mode_ece", r["metrics"].get("mode_ece")) for r in runs]
-        cells.append([label, _fmt(pick("min_ade_3")), _fmt(pick("min_fde_3")), _fmt(pick("miss_rate_3")), _fmt(ece),
-                      f"{runs[0]['samples']:,}"])
+        ece = [r["metrics"].get("mode_ece") for r in runs]
+        single = all("min_ade_1" in r["metrics"] for r in runs)
+        cells.append([label, _fmt(_pick(runs, "min_ade_")), _fmt(_pick(runs, "min_fde_")), _fmt(_pick(runs, "miss_rate_")),
+                      "— (one mode)" if single else _fmt(ece), f"{runs[0]['samples']:,}"])
     return markdown(head, cells)
 
 
