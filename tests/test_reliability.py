@@ -194,13 +194,14 @@ def test_our_own_configs_pass_the_check_and_build(tmp_path):
     from mtp.run.builders import build_model, run_config
     from mtp.run.checkpoints import check_targets
 
-    roots = {"av2": "../shared/data/av2-forecasting", "waymo": "x", "scenarionet": "x"}
+    roots = {"av2": "../shared/data/av2-forecasting", "waymo": "x", "scenarionet": "x", "interaction": "x"}
     runs = [[f"{group}={name}"] + ([f"data.root={roots[name]}"] if group == "data" and name in roots else [])
             for group in ("loss", "backbone", "data", "experiment", "method", "baseline", "trainer", "logger",
                           "ablation") for name in options(group)]
     runs += [["experiment=lane_following", "raster.followed_lane=channel", "raster.channels=4"], ["debug=tiny"]]
     for over in runs:
-        over = [("+" + o) if o.startswith("ablation=") else o for o in over]
+        over = [("+" + o) if o.startswith("ablation=") else o for o in over] + (
+            ["data.root=x"] if over == ["experiment=interaction"] else [])
         check_targets(run_config(compose("train", [f"paths.run_dir={tmp_path}", *over])), " ".join(over))
     for loss, backbone in [(loss, "tiny_cnn") for loss in options("loss")] + [("mtp_angle", "mobilenetv2_050")]:
         saved = OmegaConf.create(run_config(compose("train", ["debug=tiny", f"paths.run_dir={tmp_path}",
@@ -748,7 +749,7 @@ def test_data_pickles_of_every_protocol_load_and_gadgets_stay_refused(tmp_path, 
 def test_small_worlds_fill_every_split():
     """The first 7 synthetic scenes all hash to train; from 3 scenes on, every split gets one (the
     scenes nearest the empty splits' intervals move), and a large set is exactly the plain hash."""
-    from mtp.data.precompute import SPLITS, _unit_hash, assign_splits
+    from mtp.data.splits import SPLITS, _unit_hash, assign_splits
 
     ids = [f"synth-{i:06d}" for i in range(60)]
     plain = {s: SPLITS[min(int(np.searchsorted([0.6, 0.8, 1.0], _unit_hash(0, s), side="right")), 2)] for s in ids}
