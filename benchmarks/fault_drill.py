@@ -318,7 +318,7 @@ def misuse_cases(tmp: Path, ckpt: Path) -> list[tuple[str, list[str], list[Path]
     mine = _user_folder(tmp / "mine")
     for flag in ("overwrite=true", "verify=true"):
         cases.append((f"precompute {flag} into a folder of mine", pre + [f"data.store.dir={mine}", flag,
-                      f"hydra.run.dir={tmp}/h-{flag}"], [mine], "not a dataset mtp made"))
+                      f"hydra.run.dir={tmp}/h-{flag.split('=')[0]}"], [mine], "not a dataset mtp made"))
     for name, text in (("someone else's manifest.json", '{"config_hash": null}'), ("a manifest that is no JSON", "{x"),
                        ("a manifest that is a list", "[1, 2]")):
         folder = _user_folder(tmp / f"m{len(cases)}")

@@ -98,7 +98,7 @@ def main() -> None:
     scopes = {"all": []} | ({loc: [f"data.source.locations=[{loc}]"] for loc in locations} if a.per_location else {})
     groups = []
     for spec in a.group:
-        label, pattern = spec.split("=", 1) if "=" in spec else (spec, spec)
+        label, pattern = spec.rsplit("=", 1) if "=" in spec else (spec, spec)   # labels hold "M=3"
         runs = sorted(Path(r) for r in glob.glob(pattern))
         if not runs:
             raise SystemExit(f"error: --group {label}: no run folder matches {pattern}")
