@@ -219,6 +219,18 @@ def checkpoint_gadgets(tmp: Path, ckpt: Path, rng: random.Random) -> dict:
             "detected": detected, "repaired": handled, "samples lost": 0}
 
 
+def reader_modes(tmp: Path, name: str, root: Path, data_cfg: list[str]) -> dict[str, dict]:
+    """The manifests of ``data_cfg`` on ``root`` precomputed with on_error=skip_scene and drop ({} where it failed)."""
+    out = {}
+    for mode in ("skip_scene", "drop"):
+        folder = tmp / f"{name}-{mode}"
+        r = run([PY, str(ROOT / "src" / "precompute.py"), *data_cfg, f"data.root={root}", "raster=debug",
+                 f"data.validation.on_error={mode}", "data.max_failed_fraction=1.0", "data.split.official=false",
+                 f"data.store.dir={folder}", f"paths.data_dir={tmp}", "workers=1", f"hydra.run.dir={folder}-h"])
+        out[mode] = json.loads((folder / "manifest.json").read_text()) if r.returncode == 0 else {}
+    return out
+
+
 def reader_nans(tmp: Path) -> list[dict]:
     import faults
 
@@ -234,17 +246,9 @@ def reader_nans(tmp: Path) -> list[dict]:
         root = tmp / f"nan-{kind}"
         root.mkdir()
         (sid, _), data_cfg, field = make(root)
-        detected = handled = 0
-        for mode in ("skip_scene", "drop"):
-            out = tmp / f"nan-{kind}-{mode}"
-            r = run([PY, str(ROOT / "src" / "precompute.py"), *data_cfg, f"data.root={root}", "raster=debug",
-                     f"data.validation.on_error={mode}", "data.max_failed_fraction=1.0", "data.split.official=false",
-                     f"data.store.dir={out}", f"paths.data_dir={tmp}", "workers=1", f"hydra.run.dir={out}-h"])
-            m = json.loads((out / "manifest.json").read_text()) if r.returncode == 0 else {}
-            counted = (sid in m.get("skipped_scenes", {})) if mode == "skip_scene" else \
-                m.get("dropped_elements") == {"tracks": {f"{field}: non-finite": 1}}
-            detected += counted
-            handled += counted
+        m = reader_modes(tmp, f"nan-{kind}", root, data_cfg)
+        detected = handled = int(sid in m["skip_scene"].get("skipped_scenes", {})) + int(
+            m["drop"].get("dropped_elements") == {"tracks": {f"{field}: non-finite": 1}})
         rows.append({"fault": f"NaN heading at a valid step ({kind}: skip, drop)", "injected": 2,
                      "detected": detected, "repaired": handled, "samples lost": 0})
     return rows
@@ -266,17 +270,9 @@ def reader_duplicates(tmp: Path) -> list[dict]:
         root = tmp / f"dup-{kind}"
         root.mkdir()
         (sid, _), data_cfg, field, tracks = make(root)
-        detected = handled = 0
-        for mode in ("skip_scene", "drop"):
-            out = tmp / f"dup-{kind}-{mode}"
-            r = run([PY, str(ROOT / "src" / "precompute.py"), *data_cfg, f"data.root={root}", "raster=debug",
-                     f"data.validation.on_error={mode}", "data.max_failed_fraction=1.0", "data.split.official=false",
-                     f"data.store.dir={out}", f"paths.data_dir={tmp}", "workers=1", f"hydra.run.dir={out}-h"])
-            m = json.loads((out / "manifest.json").read_text()) if r.returncode == 0 else {}
-            counted = ("duplicated rows" in m.get("skipped_scenes", {}).get(sid, "")) if mode == "skip_scene" else \
-                (m.get("dropped_elements") or {}).get("tracks") == {f"{field}: duplicated": tracks}
-            detected += counted
-            handled += counted
+        m = reader_modes(tmp, f"dup-{kind}", root, data_cfg)
+        detected = handled = int("duplicated rows" in m["skip_scene"].get("skipped_scenes", {}).get(sid, "")) + int(
+            (m["drop"].get("dropped_elements") or {}).get("tracks") == {f"{field}: duplicated": tracks})
         rows.append({"fault": f"duplicated (track, step) rows ({kind}: skip, drop)", "injected": 2,
                      "detected": detected, "repaired": handled, "samples lost": 0})
     out = tmp / "sd-waymo"

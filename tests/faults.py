@@ -112,12 +112,11 @@ def _moving_vehicle(tracks, first: int, last: int) -> tuple[int, int]:
     return row, int(v[(v >= first) & (v <= last)][0])
 
 
-def av2_with_nan(src_root: Path, dst_root: Path, field: str = "heading") -> tuple[str, str]:
-    """A copy of the first AV2 scenario of ``src_root`` in ``dst_root`` with ``field`` (a parquet
-    column) NaN at one valid step of its most-moving vehicle; returns (scene id, track id)."""
+def _av2_copy(src_root: Path, dst_root: Path):
+    """(scene id, its most-moving vehicle's track id, the step it moves at, the copied parquet's path, its
+    table) of the first AV2 scenario of ``src_root``, copied into ``dst_root``."""
     import shutil
 
-    import pyarrow as pa
     import pyarrow.parquet as pq
 
     from mtp.data.sources.av2 import AV2Source
@@ -126,11 +125,19 @@ def av2_with_nan(src_root: Path, dst_root: Path, field: str = "heading") -> tupl
     sid = src.scene_ids()[0]
     scene = src.load(sid)
     row, step = _moving_vehicle(scene.tracks, 0, 49)
-    tid = scene.tracks.ids[row]
     folder = dst_root / sid
     shutil.copytree(Path(src._dirs[sid][0]), folder)
     path = folder / f"scenario_{sid}.parquet"
-    table = pq.read_table(path)
+    return sid, scene.tracks.ids[row], step, path, pq.read_table(path)
+
+
+def av2_with_nan(src_root: Path, dst_root: Path, field: str = "heading") -> tuple[str, str]:
+    """A copy of the first AV2 scenario of ``src_root`` in ``dst_root`` with ``field`` (a parquet
+    column) NaN at one valid step of its most-moving vehicle; returns (scene id, track id)."""
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    sid, tid, step, path, table = _av2_copy(src_root, dst_root)
     ids, steps = table.column("track_id").to_numpy(zero_copy_only=False).astype(str), table.column("timestep").to_numpy()
     col = table.column(field).to_numpy().astype(np.float64).copy()
     col[(ids == tid) & (steps == step)] = np.nan
@@ -186,22 +193,10 @@ def scenarionet_with_nan(src_file: Path, dst: Path, field: str = "heading") -> t
 def av2_with_duplicates(src_root: Path, dst_root: Path) -> tuple[str, str]:
     """A copy of the first AV2 scenario with 3 rows of its most-moving vehicle repeated, each moved 30 m
     (the duplicates once replaced the real rows without a word); returns (scene id, track id)."""
-    import shutil
-
     import pyarrow as pa
     import pyarrow.parquet as pq
 
-    from mtp.data.sources.av2 import AV2Source
-
-    src = AV2Source(src_root)
-    sid = src.scene_ids()[0]
-    scene = src.load(sid)
-    row, _ = _moving_vehicle(scene.tracks, 0, 49)
-    tid = scene.tracks.ids[row]
-    folder = dst_root / sid
-    shutil.copytree(Path(src._dirs[sid][0]), folder)
-    path = folder / f"scenario_{sid}.parquet"
-    table = pq.read_table(path)
+    sid, tid, _, path, table = _av2_copy(src_root, dst_root)
     ids = table.column("track_id").to_numpy(zero_copy_only=False).astype(str)
     extra = table.take(pa.array(np.flatnonzero(ids == tid)[10:13]))
     x = extra.column("position_x").to_numpy() + 30.0

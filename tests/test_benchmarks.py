@@ -90,7 +90,7 @@ def test_real_transfer_refuses_unfinished_runs_and_reevaluates_a_new_checkpoint(
     assert s.finished(run)
     calls = []
 
-    def fake_eval(out, *args):
+    def fake_eval(out, *args, split="all"):
         calls.append(args)
         out.mkdir(parents=True, exist_ok=True)
         (out / "metrics.json").write_text(json.dumps({"metrics": {"n": len(calls)}}))

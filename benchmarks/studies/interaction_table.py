@@ -33,25 +33,9 @@ from mtp.evaluation.tables import _fmt, markdown, table1_cells, table2_cells  # 
 from mtp.hardware import describe_cpu  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).parent))
-from cross_dataset import evaluate as run_eval  # noqa: E402
-from real_transfer import chosen_checkpoint, finished  # noqa: E402
+from real_transfer import chosen_checkpoint, evaluate, finished  # noqa: E402
 
 DATA = ["data=interaction", "data.samples.stride=10"]
-
-
-def evaluate(out: Path, args: list[str], ckpt: Path | None = None) -> dict:
-    """``src/eval.py <args> split=test`` into ``out``, reused when its metrics.json exists and (for a
-    checkpoint) was made from the same file."""
-    stamp = None if ckpt is None else {"path": str(ckpt.resolve()), "size": ckpt.stat().st_size,
-                                       "mtime_ns": ckpt.stat().st_mtime_ns}
-    seen = out / "checkpoint.json"
-    if (out / "metrics.json").is_file() and (stamp is None or (seen.is_file() and json.loads(seen.read_text()) == stamp)):
-        return json.loads((out / "metrics.json").read_text())
-    (out / "metrics.json").unlink(missing_ok=True)
-    metrics = run_eval(out, *args, split="test")
-    if stamp is not None:
-        atomic_write_text(seen, json.dumps(stamp))
-    return metrics
 
 
 def _pick(runs, prefix: str) -> list:
@@ -114,11 +98,11 @@ def main() -> None:
                 ckpt = chosen_checkpoint(run)
                 out = cache / f"{run.name}-{scope}"
                 results[scope].setdefault(label, []).append(
-                    evaluate(out, [f"ckpt_path={ckpt}", *common, *extra], ckpt=ckpt))
+                    evaluate(out, f"ckpt_path={ckpt}", *common, *extra, ckpt=ckpt, split="test"))
         for b in [x for x in a.baselines.split(",") if x]:
             out = cache / f"baseline-{b}-{scope}"
             results[scope].setdefault(b.upper(), []).append(
-                evaluate(out, [f"baseline={b}", "raster=cpu", *common, *extra]))
+                evaluate(out, f"baseline={b}", "raster=cpu", *common, *extra, split="test"))
     cpu = describe_cpu()
     lines = ["# Table I and II on real traffic: INTERACTION test recordings\n",
              "Made by `python benchmarks/studies/interaction_table.py --root <dir> "

@@ -44,8 +44,8 @@ SOURCES = {"av2": "Argoverse 2 (4 scenarios)", "waymo": "Waymo Open Motion (1 sc
 KEYS = ("at_1s", "at_6s", "ade", "fde")
 
 
-def evaluate(out: Path, *args: str, ckpt: Path | None = None) -> dict:
-    """One ``src/eval.py ... split=all`` into ``out``, reused when its metrics.json exists and (for a
+def evaluate(out: Path, *args: str, ckpt: Path | None = None, split: str = "all") -> dict:
+    """One ``src/eval.py ... split=<split>`` into ``out``, reused when its metrics.json exists and (for a
     checkpoint) was made from the same file (its size and modification time, kept in ``checkpoint.json``)."""
     stamp = None if ckpt is None else {"path": str(ckpt.resolve()), "size": ckpt.stat().st_size,
                                        "mtime_ns": ckpt.stat().st_mtime_ns}
@@ -53,7 +53,7 @@ def evaluate(out: Path, *args: str, ckpt: Path | None = None) -> dict:
     if (out / "metrics.json").is_file() and (stamp is None or (seen.is_file() and json.loads(seen.read_text()) == stamp)):
         return json.loads((out / "metrics.json").read_text())
     (out / "metrics.json").unlink(missing_ok=True)
-    metrics = run_eval(out, *args)
+    metrics = run_eval(out, *args, split=split)
     if stamp is not None:
         atomic_write_text(seen, json.dumps(stamp))
     return metrics
