@@ -27,7 +27,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[2]
 os.environ.setdefault("MTP_ROOT", str(ROOT))
 
-from mtp.data.sources.interaction import HELD_OUT_LOCATIONS  # noqa: E402
+from mtp.data.sources.interaction import HELD_OUT_LOCATIONS, TRAINING_LOCATIONS  # noqa: E402
 from mtp.data.store import atomic_write_text  # noqa: E402
 from mtp.evaluation.tables import _fmt, markdown, table1_cells, table2_cells  # noqa: E402
 from mtp.hardware import describe_cpu  # noqa: E402
@@ -65,10 +65,7 @@ def main() -> None:
     p.add_argument("--group", action="append", default=[], help="LABEL=GLOB of run folders (one per seed)")
     p.add_argument("--baselines", default="ukf,cv")
     p.add_argument("--per-location", action="store_true")
-    p.add_argument("--locations", default=",".join(("DR_DEU_Roundabout_OF", "DR_USA_Intersection_EP0",
-                                                    "DR_USA_Intersection_EP1", "DR_USA_Intersection_GL",
-                                                    "DR_USA_Intersection_MA", "DR_USA_Roundabout_EP",
-                                                    "DR_USA_Roundabout_FT")))
+    p.add_argument("--locations", default=",".join(sorted(TRAINING_LOCATIONS)))
     p.add_argument("--data-dir", default=str(ROOT / "data"), help="paths.data_dir (the precomputed shards)")
     p.add_argument("--cache", default=str(ROOT / "outputs" / "interaction_table"))
     p.add_argument("--out", default=str(ROOT / "outputs" / "interaction_table" / "report"))

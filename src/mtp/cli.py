@@ -32,14 +32,18 @@ def _resolver_error(message: str):
     sys.exit(2)
 
 
+def _check_storage(path: Path) -> None:
+    problem = sqlite_problem(path)
+    if problem:
+        _resolver_error(f"hydra.sweeper.storage: {problem}; name another file (hydra.sweeper.storage=sqlite:///...)")
+
+
 def _sqlite_url(path) -> str:
     """``${mtp_sqlite:<file>}``: the SQLAlchemy URL of an SQLite file, its folder created (an Optuna
     study in a sweep folder that does not exist yet: the sweeper opens it before any job runs). A
     file there that is no SQLite database is refused, never overwritten."""
     path = Path(str(path)).expanduser().resolve()
-    problem = sqlite_problem(path)
-    if problem:
-        _resolver_error(f"hydra.sweeper.storage: {problem}; name another file (hydra.sweeper.storage=sqlite:///...)")
+    _check_storage(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     return f"sqlite:///{path}"
 
@@ -51,9 +55,7 @@ def _study_seed(storage, study_name, seed) -> int:
     import optuna
 
     if str(storage).startswith("sqlite:///"):
-        problem = sqlite_problem(Path(str(storage)[len("sqlite:///"):]))
-        if problem:
-            _resolver_error(f"hydra.sweeper.storage: {problem}; name another file (hydra.sweeper.storage=sqlite:///...)")
+        _check_storage(Path(str(storage)[len("sqlite:///"):]))
     try:
         n = len(optuna.load_study(study_name=str(study_name), storage=str(storage)).trials)
     except KeyError:          # no such study yet
@@ -110,7 +112,7 @@ HELP_FLAGS = ("--help", "-h")
 
 def config_groups(conf: Path = REPO_ROOT / "conf") -> dict[str, list[str]]:
     """{group: its options} of the config folder (``loss/distance`` for nested groups), read from the
-    folder alone (Hydra's own ``--help`` composes every option to list them: 2.5 s)."""
+    folder alone (Hydra's own ``--help`` composes every option to list them; docs/BENCHMARKS.md times both)."""
     out = {}
     for folder in sorted(p for p in conf.rglob("*") if p.is_dir() and p.name != "__pycache__"):
         options = sorted(f.stem for f in folder.glob("*.yaml") if not f.stem.startswith("_"))

@@ -32,8 +32,8 @@ from mtp.data.validate import ValidatedSource, ValidationConfig
 from mtp.hardware import trainer_precision
 from mtp.models.baselines import BASELINES, create_baseline
 from mtp.models.lane_following import LaneFollowingModel
-from mtp.run.checkpoints import (CheckpointMismatch, check_targets, check_weights, config_differences, load_checkpoint,
-                                 read_checkpoint)
+from mtp.run.checkpoints import (CheckpointMismatch, check_targets, check_tensors, check_weights, config_differences,
+                                 load_checkpoint, read_checkpoint)
 from mtp.run.trackers import resume_kwargs
 
 from mtp.run.configs import MIX_SAMPLES, dataset_spec, is_mix, mix_weights, plain, source_runs  # noqa: F401
@@ -109,8 +109,7 @@ def init_weights(model: torch.nn.Module, path, cfg: DictConfig) -> dict:
     (e.g. another ``modes``, or a loss with covariances), and the returned record says so."""
     path = Path(path)
     ckpt = read_checkpoint(path)
-    check_weights(ckpt.get("state_dict"), ckpt.get("state_dict") if isinstance(ckpt.get("state_dict"), dict) else {},
-                  f"init_from: {path}")     # names and tensors; the shapes are compared below, part by part
+    check_tensors(ckpt.get("state_dict"), f"init_from: {path}")   # the shapes are compared below, part by part
     diff = config_differences(ckpt["mtp_config"], run_config(cfg), keys=INIT_KEYS, ignore=INIT_IGNORE)
     if diff:
         raise CheckpointMismatch(f"init_from: {path} was trained with another raster, backbone, inputs or horizon: "

@@ -315,10 +315,8 @@ def check_sizes(config, source: str) -> None:
             stack.extend((v, f"{path}[{i}]") for i, v in enumerate(node))
 
 
-def check_weights(state, own: dict, source: str) -> None:
-    """One line naming the first tensor of a checkpoint's ``state_dict`` that does not fit ``own``
-    (the model's ``state_dict()``): not a dict, a key that is no name, a value that is no tensor, a
-    missing or an extra tensor, another shape."""
+def check_tensors(state, source: str) -> None:
+    """One line unless ``state`` is a dict of tensor names to tensors (a checkpoint's ``state_dict``)."""
     if not isinstance(state, dict):
         raise ValueError(f"{source}: no state_dict (the model's weights) in the checkpoint")
     for k, v in state.items():
@@ -326,6 +324,13 @@ def check_weights(state, own: dict, source: str) -> None:
             raise ValueError(f"{source}: state_dict key {k!r} is not a tensor name")
         if not isinstance(v, torch.Tensor):
             raise ValueError(f"{source}: state_dict['{k}'] is a {type(v).__name__}, not a tensor")
+
+
+def check_weights(state, own: dict, source: str) -> None:
+    """One line naming the first tensor of a checkpoint's ``state_dict`` that does not fit ``own``
+    (the model's ``state_dict()``): not a dict, a key that is no name, a value that is no tensor, a
+    missing or an extra tensor, another shape."""
+    check_tensors(state, source)
     missing, extra = sorted(set(own) - set(state)), sorted(set(state) - set(own))
     shapes = [k for k in own if k in state and tuple(state[k].shape) != tuple(own[k].shape)]
     if shapes:

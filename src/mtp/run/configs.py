@@ -1,7 +1,7 @@
 """The config helpers every stage shares, light enough for a check before the heavy imports: plain
 containers of a node, a data config's sources (one, or each of a mix, checked to agree), a mix's
 weights, and the dataset spec. Imports omegaconf and :mod:`mtp.data` only — no torch, no Lightning
-(``tests/test_config.py`` checks it), so :mod:`mtp.run.precheck` answers a bad config in about a second.
+(``tests/test_config.py`` checks it), so :mod:`mtp.run.precheck` answers a bad config before the heavy imports (docs/BENCHMARKS.md).
 """
 from __future__ import annotations
 

@@ -1,5 +1,5 @@
 """The config checks that need neither torch nor Lightning, run by the entry points before their
-heavy imports, so a mistyped value answers in about a second instead of after 7–11 s of imports.
+heavy imports, so a mistyped value answers in 1.1–1.3 s instead of 7.5–8 s (docs/BENCHMARKS.md, its CPU).
 
 :func:`precheck` looks at what can be judged from the composed config alone: ``modes``, ``horizon``,
 the loader sizes, the row label, ``trainer.precision`` / ``evaluation.precision`` values, the dataset

@@ -20,24 +20,17 @@ from mtp.run.builders import (build_baseline, build_datamodule, build_metrics, b
 from mtp.run.checkpoints import CheckpointMismatch, check_weights, config_differences, read_checkpoint
 from mtp.run.distributed import ProcessGroupScope, check_trainer, is_launch_leader
 from mtp.run.evaluate import evaluate_baseline, evaluate_checkpoint
+from mtp.run.precheck import precheck
 from mtp.run.trackers import TrackerRecord, finish_trackers, prepare_trackers
 
 log = logging.getLogger(__name__)
 
 
 def check_config(cfg: DictConfig) -> None:
-    """Impossible settings fail here with the field's name, before anything heavy starts: the
-    values below, and everything the data, raster, loss and metric constructors check (they are
-    built once here, which costs milliseconds)."""
-    if not isinstance(cfg.modes, int) or cfg.modes < 1:
-        raise ValueError(f"modes must be an integer >= 1 (modes=1 is STP), got {cfg.modes}")
-    if not isinstance(cfg.horizon, int) or cfg.horizon < 1:
-        raise ValueError(f"horizon must be an integer >= 1, got {cfg.horizon}")
-    if cfg.data.samples.horizon != cfg.horizon:
-        raise ValueError(f"data.samples.horizon ({cfg.data.samples.horizon}) must equal horizon ({cfg.horizon})")
-    for key in ("batch_size", "num_workers"):
-        if cfg.data.loader[key] < (1 if key == "batch_size" else 0):
-            raise ValueError(f"data.loader.{key} is {cfg.data.loader[key]}")
+    """Impossible settings fail here with the field's name, before anything heavy starts: what
+    :func:`mtp.run.precheck.precheck` checks, the values below, and everything the data, raster,
+    loss and metric constructors check (they are built once here, which costs milliseconds)."""
+    precheck(cfg)                          # what the config alone shows (the entry points ran it already)
     if not cfg.get("label"):
         raise ValueError("label: every run needs a row label (set by loss/method configs, or label=<name>)")
     check_trainer(cfg.trainer)             # devices that exist, a launcher for num_nodes, gloo for CPU DDP
@@ -155,13 +148,11 @@ def _train(cfg: DictConfig, run_dir: Path) -> dict:
     if done is not None:
         log.info("%s already holds this finished run; skipping it", run_dir)
         return done
-    resume = resume_point(cfg, run_dir) if cfg.get("baseline") is None else None
     L.seed_everything(cfg.seed, workers=True)
     # The model before the data: a config error surfaces before minutes of precompute. Precompute
     # draws nothing from the seeded generators, so the weights are the same either way.
     model = build_model(cfg, run_config(cfg)) if cfg.get("baseline") is None else None
-    if resume is not None and model is not None:      # weights that do not fit: one line, before any precompute
-        check_weights(read_checkpoint(resume[0]).get("state_dict"), model.state_dict(), resume[0])
+    resume = resume_point(cfg, run_dir, model.state_dict()) if model is not None else None
     init = None
     if cfg.get("init_from") and model is not None:
         if resume is None:
@@ -225,10 +216,11 @@ def _check_splits(shards: Path) -> None:
                          f"dataset's future) and the manifest's skipped_scenes")
 
 
-def resume_point(cfg: DictConfig, run_dir: Path) -> tuple[str, int, bool] | None:
+def resume_point(cfg: DictConfig, run_dir: Path, own: dict | None = None) -> tuple[str, int, bool] | None:
     """(checkpoint, its step, whether it is this folder's own interrupted ``last.ckpt``) to resume
     from — ``ckpt_path``, else the run folder's ``checkpoints/last.ckpt`` — or None; read and checked
-    (:func:`check_resume`) before anything heavy starts."""
+    (:func:`check_resume`; ``own``: the built model's ``state_dict()``, which its weights must fit)
+    before anything heavy starts."""
     interrupted = run_dir / "checkpoints" / "last.ckpt"
     ckpt_path = cfg.get("ckpt_path")
     auto = ckpt_path is None and interrupted.is_file()
@@ -236,12 +228,13 @@ def resume_point(cfg: DictConfig, run_dir: Path) -> tuple[str, int, bool] | None
         ckpt_path = str(interrupted)
     if not ckpt_path:
         return None
-    return str(ckpt_path), check_resume(Path(ckpt_path), cfg, auto), auto
+    return str(ckpt_path), check_resume(Path(ckpt_path), cfg, auto, own), auto
 
 
-def check_resume(ckpt_path: Path, cfg: DictConfig, interrupted: bool) -> int:
-    """Refuse to resume from a checkpoint that cannot be read or was trained with another model or
-    data config; returns its global step."""
+def check_resume(ckpt_path: Path, cfg: DictConfig, interrupted: bool, own: dict | None = None) -> int:
+    """Refuse to resume from a checkpoint that cannot be read, was trained with another model or
+    data config, or (``own``: the model's ``state_dict()``) whose weights do not fit; returns its
+    global step."""
     try:
         ckpt = read_checkpoint(ckpt_path)
     except ValueError as e:
@@ -255,6 +248,8 @@ def check_resume(ckpt_path: Path, cfg: DictConfig, interrupted: bool) -> int:
     if diff:
         raise CheckpointMismatch(f"{ckpt_path}: cannot resume, it was trained with another config: {'; '.join(diff)} "
                                  f"(start in another run folder, or set these back)")
+    if own is not None:
+        check_weights(ckpt.get("state_dict"), own, str(ckpt_path))
     return int(ckpt.get("global_step", 0))
 
 

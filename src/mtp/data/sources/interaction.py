@@ -223,13 +223,11 @@ class Recording:
         self.is_pedestrian = np.array([ids[i].startswith("p:") for i in order], bool)
         n, F = len(self.ids), int(frame.max(initial=0))
         self.num_frames = F
-        cell, counts = np.unique(inverse * (F + 1) + frame, return_counts=True)
+        cell, first_idx, counts = np.unique(inverse * (F + 1) + frame, return_index=True, return_counts=True)
         self.duplicates = {}
         for c, k in zip(cell[counts > 1], counts[counts > 1]):
             self.duplicates[int(c // (F + 1))] = self.duplicates.get(int(c // (F + 1)), 0) + int(k) - 1
-        first = np.full(len(frame), True)
-        _, first_idx = np.unique(inverse * (F + 1) + frame, return_index=True)
-        first[:] = False
+        first = np.zeros(len(frame), bool)
         first[first_idx] = True                       # of duplicated rows the first is kept (the scene is refused)
         r, f = inverse[first], frame[first] - 1
         self.pos = np.full((n, F, 2), np.nan)
