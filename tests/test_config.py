@@ -247,7 +247,7 @@ def test_no_import_cycle_and_layers_point_down():
 @pytest.mark.parametrize("args,says", [
     (["src/train.py", "trainer.precision=bogus"], "error: trainer.precision must be one of"),
     (["src/train.py", "data.store.codec=bogus"], "error: data.store.codec must be one of"),
-    (["src/train.py", "model.optimizer.lr=-1"], "error: model.optimizer: lr must be >= 0, got -1"),
+    (["src/train.py", "model.optimizer.lr=-1"], "error: model.optimizer: Invalid learning rate: -1"),
     (["src/precompute.py", "raster.actor_position=[2,0]"], "error: raster.actor_position"),
     (["src/eval.py", "evaluation.precision=x"], "error: evaluation.precision must be auto, 32 or bf16"),
     (["src/train.py", "no_such_key=1"], "Could not override 'no_such_key'"),

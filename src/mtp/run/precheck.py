@@ -16,14 +16,16 @@ from omegaconf import DictConfig
 from mtp.hardware import EVAL_PRECISIONS, TRAINER_PRECISIONS
 from mtp.run.configs import dataset_spec, mix_weights, source_runs
 
-NON_NEGATIVE = ("lr", "weight_decay", "eps", "momentum")     # torch.optim refuses negatives of each
+# torch.optim refuses a negative value of each, in these words (kept, so the line is the same either way)
+NON_NEGATIVE = {"lr": "Invalid learning rate", "weight_decay": "Invalid weight_decay value",
+                "eps": "Invalid epsilon value", "momentum": "Invalid momentum value"}
 
 
 def _check_optimizer(model) -> None:
-    for key in NON_NEGATIVE:
+    for key, words in NON_NEGATIVE.items():
         value = (model.get("optimizer") or {}).get(key)
         if isinstance(value, (int, float)) and not isinstance(value, bool) and value < 0:
-            raise ValueError(f"model.optimizer: {key} must be >= 0, got {value}")
+            raise ValueError(f"model.optimizer: {words}: {value} ({key} must be >= 0)")
     scheduler = model.get("scheduler") or {}
     step = scheduler.get("step_size")
     if isinstance(step, (int, float)) and not isinstance(step, bool) and step < 1:
