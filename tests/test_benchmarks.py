@@ -10,7 +10,8 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 
 
-STUDIES = ("one_second", "domain_gap", "keyframe_noise", "transfer_diagnosis", "real_transfer", "cross_dataset")
+STUDIES = ("one_second", "domain_gap", "keyframe_noise", "transfer_diagnosis", "real_transfer", "cross_dataset",
+           "interaction_table")
 
 
 def _script(name):
@@ -71,6 +72,41 @@ def test_real_transfer_table_by_hand(tmp_path):
     assert s.trained_sources(run.parent) == {"av2"}
     (run / "config.yaml").write_text("data:\n  name: synthetic\n")
     assert s.trained_sources(run.parent) == set()
+
+
+def test_interaction_goals_by_hand():
+    """The goals on real traffic by the paired rule: a baseline's one evaluation stands for every seed;
+    ratios judged against their bound by mean ± 2 SE, differences by the findings' rule."""
+    s = _script("interaction_table")
+
+    def res(seed, a1, a6):
+        return {"config": {"seed": seed}, "results": {"trajectory": {"errors": {"selected": {"all": {
+            "displacement": {"at_1s": a1, "at_6s": a6}}}}}}}
+
+    rows = {"MTP-angle M=3": [res(0, 0.22, 4.0), res(1, 0.21, 4.2), res(2, 0.23, 4.4)],
+            "state only": [res(0, 0.16, 8.0), res(1, 0.17, 5.0), res(2, 0.16, 8.8)],
+            "STP": [res(0, 0.2, 4.1), res(1, 0.2, 4.1)],
+            "UKF": [res(0, 0.20, 12.0)], "CV": [res(0, 0.43, 12.4)]}
+    seeded = s.per_seed(rows)
+    assert [r["config"]["seed"] for r in seeded["UKF"]] == [0, 1, 2] and rows["UKF"][0]["config"]["seed"] == 0
+    got = {name: (verdict, detail) for name, verdict, detail in s.goals(seeded)}
+    # 4.0/12, 4.2/12, 4.4/12: mean 0.35, SE 0.0167/sqrt(3)... mean + 2 SE = 0.3693 <= 0.4
+    assert got["MTP-angle M=3 @6s ≤ 0.4 × UKF"][0] == "met"
+    assert "0.350 ± 0.010 (n=3)" in got["MTP-angle M=3 @6s ≤ 0.4 × UKF"][1]
+    # UKF - MTP @1s: -0.02, -0.01, -0.03: mean -0.02, SE 0.00577: below -2 SE, the UKF is better
+    assert got["MTP-angle M=3 better than UKF at 1 s"][0] == "missed"
+    assert got["MTP-angle M=3 better than CV at 1 s"][0] == "met"
+    # 4/8, 4.2/5, 4.4/8.8 = 0.5, 0.84, 0.5: mean 0.613, SE 0.113: 0.613 - 0.227 < 0.75 < 0.613 + 0.227
+    raster = got["the raster earns its place: raster + state ≥ 25 % better than the state only at 6 s"]
+    assert raster[0] == "inconclusive" and "0.613 ± 0.113 (n=3)" in raster[1]
+    # STP - MTP @6s over seeds 0, 1: +0.1, -0.1: mean 0, neither
+    assert got["multimodality earns its place: M = 3 beats M = 1 (STP) at 6 s"][0] == "inconclusive"
+    del seeded["STP"]
+    assert s.goals(seeded)[-1][1] == "not measured"
+    lines = s.verdict_lines(rows)
+    first = next(line for line in lines if line.startswith("- **1. Single-trajectory predictors"))
+    # the UKF comparison is paired over all three seeds; STP's over two, and it decides nothing
+    assert "— inconclusive" in first and "UKF − MTP-angle M=3 @6s +7.80 ± 0.12 m (n=3)" in first
 
 
 def test_real_transfer_refuses_unfinished_runs_and_reevaluates_a_new_checkpoint(tmp_path, monkeypatch):

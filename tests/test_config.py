@@ -56,9 +56,11 @@ def test_every_option_of_every_group_composes_and_builds(group, option, tmp_path
         over.append("debug=tiny")
     roots = {"av2": sample_data("av2-forecasting"), "waymo": sample_data("womd") / "motion_data_one_scenario.tfrecord",
              "scenarionet": sample_data("nuscenes-scenarionet"), "interaction": sample_data("interaction")}
-    if group in ("data", "experiment") and option in roots:      # experiment=interaction: data=interaction
-        over.append(f"data.root={roots[option]}")
-    if group == "data" and option.startswith("mix") or group == "train_on":   # the real sources' sample files
+    mix = group == "data" and option.startswith("mix") or group == "experiment" and option.endswith("_mix")
+    source = option.split("_")[0] if group == "experiment" else option     # experiment=interaction_lf
+    if group in ("data", "experiment") and source in roots and not mix:     # experiment=interaction: data=interaction
+        over.append(f"data.root={roots[source]}")
+    if mix or group == "train_on":                                          # the real sources' sample files
         over += [f"paths.sample_data={sample_data('av2-forecasting').parent}"] + (
             ["data=mix_all"] if group == "train_on" else [])
     if group == "trainer" and option == "ddp":

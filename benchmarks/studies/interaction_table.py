@@ -14,12 +14,18 @@ every location on its own (``data.source.locations=[<one>]``: the same test reco
 location is split on its own). Writes ``table.md`` — Table I in the paper's columns (displacement,
 along- and cross-track @1s, @6s and averaged over the 6 s, the paper's selected mode), Table II
 (displacement @6s per maneuver), the leaderboard metrics (minADE / minFDE / miss rate over the modes),
-the mode calibration (ECE), all mean ± std over seeds — and ``results.json`` into ``--out``.
+the mode calibration (ECE), all mean ± std over seeds, the paper's findings and the goals of real
+traffic decided by ``mtp.reporting.findings``' paired rule (see ``goals``) — and ``results.json`` into
+``--out``. The findings and goals read the rows by label: ``MTP-angle M=3``, ``STP``, ``state only``,
+``UKF``, ``CV`` (and the paper's other labels: ``ME M=3``, ``MTP-disp M=3``, ...). The baselines are
+deterministic, so their one evaluation stands for every seed in the paired comparisons (std 0).
 Evaluations are cached under ``--cache`` by run and location (and the checkpoint's size and time).
 """
 import argparse
+import copy
 import glob
 import json
+import math
 import os
 import sys
 from pathlib import Path
@@ -31,6 +37,8 @@ from mtp.data.sources.interaction import HELD_OUT_LOCATIONS, TRAINING_LOCATIONS 
 from mtp.data.store import atomic_write_text  # noqa: E402
 from mtp.evaluation.tables import _fmt, markdown, table1_cells, table2_cells  # noqa: E402
 from mtp.hardware import describe_cpu  # noqa: E402
+from mtp.reporting import findings as paper_findings  # noqa: E402
+from mtp.reporting.runs import run_seed  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).parent))
 from real_transfer import chosen_checkpoint, evaluate, finished  # noqa: E402
@@ -57,6 +65,93 @@ def leaderboard(rows) -> str:
         cells.append([label, _fmt(_pick(runs, "min_ade_")), _fmt(_pick(runs, "min_fde_")), _fmt(_pick(runs, "miss_rate_")),
                       "— (one mode)" if single else _fmt(ece), f"{runs[0]['samples']:,}"])
     return markdown(head, cells)
+
+
+def _disp(res: dict, horizon: str) -> float | None:
+    return res["results"]["trajectory"]["errors"]["selected"]["all"]["displacement"].get(horizon)
+
+
+def per_seed(rows: dict[str, list[dict]]) -> dict[str, list[dict]]:
+    """The rows with each baseline's one evaluation repeated once per seed the trained rows have (a
+    deterministic baseline is the same on every seed), so that the paired rule can compare with it."""
+    seeds = sorted({run_seed(r) for label, runs in rows.items() if label not in BASELINES for r in runs})
+    out = {}
+    for label, runs in rows.items():
+        if label in BASELINES and len(runs) == 1 and seeds:
+            copies = []
+            for seed in seeds:
+                c = copy.copy(runs[0])
+                c["config"] = {**(runs[0].get("config") or {}), "seed": seed}
+                copies.append(c)
+            runs = copies
+        out[label] = runs
+    return out
+
+
+BASELINES = ("UKF", "CV")
+
+
+def _ratio(a: list[dict], b: list[dict], horizon: str = "at_6s") -> tuple[float, float, int] | None:
+    """Mean and standard error over the shared seeds of a's error over b's, and n (None below 2 seeds)."""
+    va, vb = ({run_seed(r): _disp(r, horizon) for r in rows} for rows in (a, b))
+    seeds = [s for s in sorted(set(va) & set(vb)) if va[s] is not None and vb[s]]
+    if len(seeds) < 2:
+        return None
+    q = [va[s] / vb[s] for s in seeds]
+    mean = sum(q) / len(q)
+    return mean, math.sqrt(sum((x - mean) ** 2 for x in q) / (len(q) - 1)) / math.sqrt(len(q)), len(q)
+
+
+def _against(ratio, bound: float, text: str) -> tuple[str, str]:
+    """'met' when the ratio's mean + 2 SE is at or below the bound, 'missed' when mean − 2 SE is above it."""
+    if ratio is None:
+        return "not measured", "fewer than 2 shared seeds"
+    mean, se, n = ratio
+    verdict = "met" if mean + 2 * se <= bound else "missed" if mean - 2 * se > bound else "inconclusive"
+    return verdict, f"{text} {mean:.3f} ± {se:.3f} (n={n}) against {bound}"
+
+
+def goals(rows: dict[str, list[dict]]) -> list[tuple[str, str, str]]:
+    """(goal, verdict, the measurement) for the goals on real traffic, each by a stated rule over the
+    seeds the rows share: a ratio of @6s errors is within its bound when its mean + 2 SE is (missed
+    when mean − 2 SE is beyond it, else inconclusive); "better at 1 s" and "M = 3 beats M = 1" are
+    ``mtp.reporting.findings.better`` (the paired difference beyond 2 SE)."""
+    get, main = rows.get, "MTP-angle M=3"
+    out = []
+    for base in BASELINES:
+        r = _ratio(rows[main], rows[base]) if get(main) and get(base) else None
+        out.append((f"{main} @6s ≤ 0.4 × {base}", *_against(r, 0.4, f"{main} / {base} @6s")))
+    for base in BASELINES:
+        if get(main) and get(base):
+            v, text = paper_findings.better(rows[main], rows[base], lambda res: _disp(res, "at_1s"))
+            verdict = {"a": "met", "b": "missed", "neither": "inconclusive"}.get(v, "not measured")
+        else:
+            verdict, text = "not measured", "rows missing"
+        out.append((f"{main} better than {base} at 1 s", verdict, f"{base} − {main} @1s {text}"))
+    state = get("state only")
+    r = _ratio(rows[main], state) if get(main) and state else None
+    out.append(("the raster earns its place: raster + state ≥ 25 % better than the state only at 6 s",
+                *_against(r, 0.75, f"{main} / state only @6s")))
+    if get(main) and get("STP"):
+        v, text = paper_findings.better(rows[main], rows["STP"])
+        verdict = {"a": "met", "b": "missed", "neither": "inconclusive"}.get(v, "not measured")
+    else:
+        verdict, text = "not measured", "rows missing"
+    out.append(("multimodality earns its place: M = 3 beats M = 1 (STP) at 6 s", verdict, f"STP − {main} @6s {text}"))
+    return out
+
+
+def verdict_lines(rows: dict[str, list[dict]]) -> list[str]:
+    """The goals and the paper's findings as Markdown."""
+    rows = per_seed(rows)
+    lines = ["### The goals on real traffic, by rule\n",
+             "A ratio of errors is within its bound when its mean over the shared seeds + 2 standard errors is "
+             "(missed when the mean − 2 SE is beyond it, else inconclusive); a row is better than another "
+             "when their paired difference over the seeds exceeds 2 SE. Ratios and differences of the @6s "
+             "(or @1s) displacement of the selected mode, mean ± SE.\n"]
+    lines += [f"- **{name} — {verdict}.** {detail}" for name, verdict, detail in goals(rows)]
+    lines += ["", "### The paper's findings, by rule\n"] + paper_findings.markdown(rows)
+    return lines
 
 
 def main() -> None:
@@ -113,6 +208,8 @@ def main() -> None:
         lines.append("### Table I\n\n" + markdown(*table1_cells(rows)) + "\n")
         lines.append("### Table II (displacement @6s per maneuver)\n\n" + markdown(*table2_cells(rows)) + "\n")
         lines.append("### Over the modes, and the mode calibration\n\n" + leaderboard(rows) + "\n")
+        if scope == "all":
+            lines += verdict_lines(results[scope]) + [""]
     out = Path(a.out)
     out.mkdir(parents=True, exist_ok=True)
     atomic_write_text(out / "table.md", "\n".join(lines))
