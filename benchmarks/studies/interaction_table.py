@@ -22,10 +22,8 @@ deterministic, so their one evaluation stands for every seed in the paired compa
 Evaluations are cached under ``--cache`` by run and location (and the checkpoint's size and time).
 """
 import argparse
-import copy
 import glob
 import json
-import math
 import os
 import sys
 from pathlib import Path
@@ -67,8 +65,8 @@ def leaderboard(rows) -> str:
     return markdown(head, cells)
 
 
-def _disp(res: dict, horizon: str) -> float | None:
-    return res["results"]["trajectory"]["errors"]["selected"]["all"]["displacement"].get(horizon)
+BASELINES = ("UKF", "CV")
+BETTER = {"a": "met", "b": "missed", "neither": "inconclusive"}   # paper_findings.better's answer as a verdict
 
 
 def per_seed(rows: dict[str, list[dict]]) -> dict[str, list[dict]]:
@@ -78,34 +76,17 @@ def per_seed(rows: dict[str, list[dict]]) -> dict[str, list[dict]]:
     out = {}
     for label, runs in rows.items():
         if label in BASELINES and len(runs) == 1 and seeds:
-            copies = []
-            for seed in seeds:
-                c = copy.copy(runs[0])
-                c["config"] = {**(runs[0].get("config") or {}), "seed": seed}
-                copies.append(c)
-            runs = copies
+            runs = [{**runs[0], "config": {**(runs[0].get("config") or {}), "seed": seed}} for seed in seeds]
         out[label] = runs
     return out
 
 
-BASELINES = ("UKF", "CV")
-
-
-def _ratio(a: list[dict], b: list[dict], horizon: str = "at_6s") -> tuple[float, float, int] | None:
-    """Mean and standard error over the shared seeds of a's error over b's, and n (None below 2 seeds)."""
-    va, vb = ({run_seed(r): _disp(r, horizon) for r in rows} for rows in (a, b))
-    seeds = [s for s in sorted(set(va) & set(vb)) if va[s] is not None and vb[s]]
-    if len(seeds) < 2:
-        return None
-    q = [va[s] / vb[s] for s in seeds]
-    mean = sum(q) / len(q)
-    return mean, math.sqrt(sum((x - mean) ** 2 for x in q) / (len(q) - 1)) / math.sqrt(len(q)), len(q)
-
-
-def _against(ratio, bound: float, text: str) -> tuple[str, str]:
-    """'met' when the ratio's mean + 2 SE is at or below the bound, 'missed' when mean − 2 SE is above it."""
+def _against(a: list[dict] | None, b: list[dict] | None, bound: float, text: str) -> tuple[str, str]:
+    """Whether a's @6s error over b's, over their shared seeds, is within ``bound``: 'met' when its mean
+    + 2 SE is at or below it, 'missed' when its mean − 2 SE is above it, else 'inconclusive'."""
+    ratio = paper_findings.paired(a, b, pair=lambda x, y: x / y) if a and b else None
     if ratio is None:
-        return "not measured", "fewer than 2 shared seeds"
+        return "not measured", "fewer than 2 shared seeds" if a and b else "rows missing"
     mean, se, n = ratio
     verdict = "met" if mean + 2 * se <= bound else "missed" if mean - 2 * se > bound else "inconclusive"
     return verdict, f"{text} {mean:.3f} ± {se:.3f} (n={n}) against {bound}"
@@ -116,28 +97,23 @@ def goals(rows: dict[str, list[dict]]) -> list[tuple[str, str, str]]:
     seeds the rows share: a ratio of @6s errors is within its bound when its mean + 2 SE is (missed
     when mean − 2 SE is beyond it, else inconclusive); "better at 1 s" and "M = 3 beats M = 1" are
     ``mtp.reporting.findings.better`` (the paired difference beyond 2 SE)."""
-    get, main = rows.get, "MTP-angle M=3"
-    out = []
+    main = rows.get("MTP-angle M=3")
+
+    def better(other: str, horizon: str) -> tuple[str, str]:
+        if not (main and rows.get(other)):
+            return "not measured", "rows missing"
+        v, text = paper_findings.better(main, rows[other], lambda res: paper_findings.displacement(res, horizon))
+        return BETTER.get(v, "not measured"), text
+
+    out = [(f"MTP-angle M=3 @6s ≤ 0.4 × {base}", *_against(main, rows.get(base), 0.4, f"MTP-angle M=3 / {base} @6s"))
+           for base in BASELINES]
     for base in BASELINES:
-        r = _ratio(rows[main], rows[base]) if get(main) and get(base) else None
-        out.append((f"{main} @6s ≤ 0.4 × {base}", *_against(r, 0.4, f"{main} / {base} @6s")))
-    for base in BASELINES:
-        if get(main) and get(base):
-            v, text = paper_findings.better(rows[main], rows[base], lambda res: _disp(res, "at_1s"))
-            verdict = {"a": "met", "b": "missed", "neither": "inconclusive"}.get(v, "not measured")
-        else:
-            verdict, text = "not measured", "rows missing"
-        out.append((f"{main} better than {base} at 1 s", verdict, f"{base} − {main} @1s {text}"))
-    state = get("state only")
-    r = _ratio(rows[main], state) if get(main) and state else None
+        verdict, text = better(base, "at_1s")
+        out.append((f"MTP-angle M=3 better than {base} at 1 s", verdict, f"{base} − MTP-angle M=3 @1s {text}"))
     out.append(("the raster earns its place: raster + state ≥ 25 % better than the state only at 6 s",
-                *_against(r, 0.75, f"{main} / state only @6s")))
-    if get(main) and get("STP"):
-        v, text = paper_findings.better(rows[main], rows["STP"])
-        verdict = {"a": "met", "b": "missed", "neither": "inconclusive"}.get(v, "not measured")
-    else:
-        verdict, text = "not measured", "rows missing"
-    out.append(("multimodality earns its place: M = 3 beats M = 1 (STP) at 6 s", verdict, f"STP − {main} @6s {text}"))
+                *_against(main, rows.get("state only"), 0.75, "MTP-angle M=3 / state only @6s")))
+    verdict, text = better("STP", "at_6s")
+    out.append(("multimodality earns its place: M = 3 beats M = 1 (STP) at 6 s", verdict, f"STP − MTP-angle M=3 @6s {text}"))
     return out
 
 

@@ -7,10 +7,9 @@
 # experiment=interaction's (137,743: the same steps, so the two are compared at the same cost); the
 # checkpoint is chosen by val/ade over the two trained sources' val splits.
 defaults:
+  - interaction
   - override /data: mix_all
-  - override /raster: cpu
-  - override /backbone: mobilenetv2_050
-  - override /trainer: cpu
+  - _self_
 data:
   train_on: [synthetic, interaction]
   epoch_samples: 137743
@@ -21,18 +20,4 @@ data:
       weight: 0.5
       samples:
         stride: 10        # as experiment=interaction: one sample per vehicle and second
-  loader:
-    batch_size: 32
-    num_workers: 1
-model:
-  optimizer:
-    lr: 1.0e-3
-  scheduler:
-    step_size: 2000
-  channels_last: true
-trainer:
-  precision: auto
-  max_epochs: 2
-  limit_val_batches: 0.2
-  log_every_n_steps: 50
 label: MTP-angle M=3, INTERACTION + built-in world

@@ -24,24 +24,34 @@ ECE_THRESHOLD = 0.05
 HOLDS, NOT, INCONCLUSIVE = "holds", "does not hold", "inconclusive"
 
 
+def displacement(res: dict, horizon: str = "at_6s", part: str = "all") -> float | None:
+    """An evaluation's displacement error (m) of the selected mode at ``horizon`` (at_1s, at_6s, ...) on ``part``."""
+    return res["results"]["trajectory"]["errors"]["selected"][part]["displacement"].get(horizon)
+
+
 def _disp_6s(res: dict, part: str = "all") -> float | None:
-    return res["results"]["trajectory"]["errors"]["selected"][part]["displacement"].get("at_6s")
+    return displacement(res, "at_6s", part)
 
 
 def _ece(res: dict) -> float | None:
     return ((res.get("results") or {}).get("mode_calibration") or {}).get("ece")
 
 
-def paired(a: list[dict], b: list[dict], value=_disp_6s) -> tuple[float, float, int] | None:
-    """(mean of b − a over shared seeds, its standard error, n) or None without two shared seeds."""
+def mean_se(values: list[float]) -> tuple[float, float]:
+    """(mean, standard error = sample sd / √n) of two or more values."""
+    mean = sum(values) / len(values)
+    return mean, math.sqrt(sum((x - mean) ** 2 for x in values) / (len(values) - 1)) / math.sqrt(len(values))
+
+
+def paired(a: list[dict], b: list[dict], value=_disp_6s,
+           pair=lambda x, y: y - x) -> tuple[float, float, int] | None:
+    """(mean over shared seeds of ``pair(a's value, b's value)`` — b − a unless told — its standard
+    error, n) or None without two shared seeds."""
     va, vb = ({run_seed(r): value(r) for r in rows} for rows in (a, b))
     seeds = sorted(s for s in set(va) & set(vb) if va[s] is not None and vb[s] is not None)
     if len(seeds) < 2:
         return None
-    d = [vb[s] - va[s] for s in seeds]
-    mean = sum(d) / len(d)
-    sd = math.sqrt(sum((x - mean) ** 2 for x in d) / (len(d) - 1))
-    return mean, sd / math.sqrt(len(d)), len(d)
+    return *mean_se([pair(va[s], vb[s]) for s in seeds]), len(seeds)
 
 
 def better(a: list[dict], b: list[dict], value=_disp_6s) -> tuple[str, str]:
@@ -126,8 +136,7 @@ def findings(rows: dict[str, list[dict]]) -> list[tuple[str, str, str]]:
             outcomes.append("open")
             parts.append(f"{label} ECE: {len(values)} seed(s)")
             continue
-        mean = sum(values) / len(values)
-        se = math.sqrt(sum((x - mean) ** 2 for x in values) / (len(values) - 1)) / math.sqrt(len(values))
+        mean, se = mean_se(values)
         outcomes.append("yes" if mean + 2 * se < ECE_THRESHOLD else "no" if mean - 2 * se > ECE_THRESHOLD else "open")
         parts.append(f"{label} ECE {mean:.3f} ± {se:.3f}")
     out.append((f"5. MTP's mode probabilities are calibrated (mode ECE < {ECE_THRESHOLD})", _combine(outcomes),

@@ -1,5 +1,6 @@
 """The config checks that need neither torch nor Lightning, run by the entry points before their
-heavy imports, so a mistyped value answers in 1.1–1.3 s instead of 7.5–8 s (docs/BENCHMARKS.md, its CPU).
+heavy imports, so a mistyped value answers before them (timed, with the CPU, in docs/BENCHMARKS.md,
+"Answers to mistakes").
 
 :func:`precheck` looks at what can be judged from the composed config alone: ``modes``, ``horizon``,
 the loader sizes, the row label, ``trainer.precision`` / ``evaluation.precision`` values, the dataset
