@@ -69,9 +69,20 @@ def test_real_transfer_table_by_hand(tmp_path):
     run = tmp_path / "run" / ".hydra"
     run.mkdir(parents=True)
     (run / "config.yaml").write_text("data:\n  name: mix\n  sources: {synthetic: {}, av2: {}, waymo: {}}\n  train_on: [synthetic, av2]\n")
-    assert s.trained_sources(run.parent) == {"av2"}
-    (run / "config.yaml").write_text("data:\n  name: synthetic\n")
+    assert s.trained_sources(run.parent) == {"synthetic", "av2"}
+    (run / "config.yaml").write_text("data:\n  name: nuplan\n")             # not a source of the table
     assert s.trained_sources(run.parent) == set()
+    # a fine-tune counts what its init_from checkpoint trained on, read as data, and so on back
+    import torch
+    first, second = tmp_path / "first.ckpt", tmp_path / "second.ckpt"
+    torch.save({"mtp_config": {"data": {"name": "interaction"}}}, first)
+    torch.save({"mtp_config": {"data": {"name": "av2"}, "init_from": str(first)}}, second)
+    (run / "config.yaml").write_text(f"data:\n  name: synthetic\ninit_from: {second}\npaths:\n  run_dir: ${{hydra:run.dir}}\n")
+    assert s.trained_sources(run.parent) == {"synthetic", "av2", "interaction"}
+    # on a source scored on its test split, a run that trained on it says so
+    res["sources"]["interaction"] = {"name": "INTERACTION test", "split": "test", "baselines": res["sources"]["av2"]["baselines"],
+                                     "groups": {"ours": [{"metrics": m(0.2, 4.0), "samples": 9, "seen": True}]}}
+    assert "| INTERACTION test | ours | 1 | 9 |" in (t := s.table(res)) and t.rstrip().endswith("| trained on its train split |")
 
 
 def test_interaction_goals_by_hand():

@@ -18,7 +18,16 @@ by run and source (and the checkpoint file's size and time), so a rerun with one
 evaluates only that group; a run whose training has not finished is refused.
 
 A run's training data is checked: a group whose run trained on (or validated on) a real source
-names that source, and its cells for that source are marked "seen" rather than counted as transfer.
+names that source, and its cells for that source are marked "seen" rather than counted as transfer;
+a fine-tuned run (``init_from=``) counts the sources of the checkpoint it started from as well.
+
+Sources with a train split of their own are scored on their test split instead, for the question of
+what pretraining, fine-tuning or mixing them does elsewhere: ``--interaction-root DIR`` adds the
+INTERACTION test recordings (``data=interaction data.root=DIR data.samples.stride=10 split=test``, the
+seven training locations), ``--builtin`` the built-in world's test split at the CPU preset's 60 scenes
+(``data=synthetic data.max_scenes=60 split=test``); there a run that trained on the source is marked
+"trained on its train split". ``--eval-arg`` passes a setting to every evaluation (e.g.
+``paths.data_dir=<shards>`` to reuse precomputed shards).
 """
 import argparse
 import glob
@@ -41,6 +50,8 @@ from cross_dataset import evaluate as run_eval  # noqa: E402
 ROOT_OF = dict(ROOTS.values())           # data config -> its root under the sample data folder
 SOURCES = {"av2": "Argoverse 2 (4 scenarios)", "waymo": "Waymo Open Motion (1 scenario)",  # name in the table
            "scenarionet": "nuScenes via ScenarioNet (3 scenes)"}
+SPLIT_SOURCES = {"interaction": "INTERACTION test recordings (7 locations)",  # scored on their test split
+                 "synthetic": "built-in world, test split (60 scenes)"}
 KEYS = ("at_1s", "at_6s", "ade", "fde")
 
 
@@ -80,18 +91,27 @@ def finished(run: Path) -> bool:
 
 
 def trained_sources(run: Path) -> set[str]:
-    """The real sources a run's config trained or validated on (its ``.hydra/config.yaml``)."""
+    """The sources of the table a run's config trained or validated on (its ``.hydra/config.yaml``),
+    with those of the checkpoint it was fine-tuned from (``init_from``, read as data, and so on back)."""
     from omegaconf import OmegaConf
 
-    cfg = OmegaConf.load(run / ".hydra" / "config.yaml")
-    data = cfg.data
+    return config_sources(OmegaConf.to_container(OmegaConf.load(run / ".hydra" / "config.yaml")))
+
+
+def config_sources(cfg: dict, depth: int = 0) -> set[str]:
+    """The table's sources a run config (a plain dict) trained on, following ``init_from`` up to 8 deep."""
+    data = cfg.get("data") or {}
     if "sources" in data:
-        names = set(data.sources)
         train_on = data.get("train_on")
-        if train_on:
-            names = set(train_on) if not isinstance(train_on, str) else {train_on}
-        return names & set(SOURCES)
-    return {data.name} & set(SOURCES)
+        names = ({train_on} if isinstance(train_on, str) else set(train_on)) if train_on else set(data["sources"])
+    else:
+        names = {data.get("name")}
+    init = cfg.get("init_from")
+    if init and depth < 8:
+        from mtp.run.checkpoints import read_checkpoint
+
+        names |= config_sources(read_checkpoint(init)["mtp_config"], depth + 1)
+    return names & (set(SOURCES) | set(SPLIT_SOURCES))
 
 
 def mean_std(values: list[float]) -> tuple[float, float]:
@@ -111,15 +131,18 @@ def main() -> None:
     p.add_argument("--cache", default=str(ROOT / "outputs" / "real_transfer" / "evals"),
                    help="one folder per evaluation, reused by a rerun")
     p.add_argument("--sources", default=",".join(SOURCES), help="comma-separated data configs")
+    p.add_argument("--interaction-root", help="also score the INTERACTION test recordings of this folder")
+    p.add_argument("--builtin", action="store_true", help="also score the built-in world's test split (60 scenes)")
+    p.add_argument("--eval-arg", action="append", default=[], help="a setting for every evaluation (repeatable)")
     p.add_argument("--reference", help="a group's LABEL: also tabulate every other group's mean @1s / @6s "
                    "minus its own, per source (what each lever is worth)")
     a = p.parse_args()
     out, cache = Path(a.out), Path(a.cache)
     groups: dict[str, list[Path]] = {}
     for g in a.group:
-        label, sep, pattern = g.partition("=")
+        label, sep, pattern = g.rpartition("=")                  # labels may hold "M=3"
         runs = sorted(Path(r) for r in glob.glob(pattern) if (Path(r) / "checkpoints" / "last.ckpt").is_file())
-        if not sep or not runs:
+        if not sep or not label or not runs:
             raise SystemExit(f"error: --group {g!r}: expected LABEL=GLOB matching run folders with "
                              "checkpoints/last.ckpt, found none")
         unfinished = [str(r) for r in runs if not finished(r)]
@@ -133,20 +156,28 @@ def main() -> None:
     for s in sources:
         if s not in SOURCES:
             raise SystemExit(f"error: --sources: '{s}' is not one of {', '.join(SOURCES)}")
+    if a.interaction_root is not None and not Path(a.interaction_root).is_dir():
+        raise SystemExit(f"error: --interaction-root: no folder at '{a.interaction_root}'")
+    plan = {s: (SOURCES[s], [f"data={s}", f"data.root={Path(a.data) / ROOT_OF[s]}"], "all") for s in sources}
+    if a.interaction_root is not None:
+        plan["interaction"] = (SPLIT_SOURCES["interaction"], ["data=interaction", f"data.root={a.interaction_root}",
+                                                              "data.samples.stride=10"], "test")
+    if a.builtin:
+        plan["synthetic"] = (SPLIT_SOURCES["synthetic"], ["data=synthetic", "data.max_scenes=60"], "test")
     results: dict = {"cpu": describe_cpu(), "sources": {}}
-    for s in sources:
-        name = SOURCES[s]
-        data = [f"data={s}", f"data.root={Path(a.data) / ROOT_OF[s]}"]
-        res = {"name": name, "baselines": {}, "groups": {}}
+    for s, (name, data, split) in plan.items():
+        data = data + a.eval_arg
+        res = {"name": name, "split": split, "baselines": {}, "groups": {}}
         for label, arg in (("UKF", "baseline=ukf"), ("CV", "baseline=cv")):
-            m = evaluate(cache / f"{s}-{label.lower()}", arg, *data)
+            extra = ["raster=cpu"] if split == "test" else []       # the CPU raster's shards, as the runs'
+            m = evaluate(cache / f"{s}-{label.lower()}", arg, *extra, *data, split=split)
             res["baselines"][label] = {"metrics": m["metrics"], "samples": m.get("samples")}
         for label, runs in groups.items():
             rows = []
             for run in runs:
                 key = f"{s}-{run.parent.name}-{run.name}".replace("/", "_")
                 ckpt = chosen_checkpoint(run)
-                m = evaluate(cache / key, f"ckpt_path={ckpt}", *data, ckpt=ckpt)
+                m = evaluate(cache / key, f"ckpt_path={ckpt}", *data, ckpt=ckpt, split=split)
                 rows.append({"run": str(run), "metrics": m["metrics"], "samples": m.get("samples"),
                              "seen": s in trained_sources(run)})
             res["groups"][label] = rows
@@ -161,7 +192,8 @@ def main() -> None:
 
 def table(results: dict) -> str:
     lines = [f"Measured on {results['cpu']}; errors in metres of the selected mode (the paper's rule), mean ± "
-             "std over seeds; `split=all` of each source's sample scenes.", "",
+             "std over seeds; `split=all` of each real source's sample scenes (a source whose name says test: its "
+             "test split).", "",
              "| source | predictor | seeds | samples | @1s | @6s | ADE | FDE | along / cross ADE | minADE (M) "
              "| beats CV @6s, not worse @1s |",
              "|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---|"]
@@ -180,7 +212,8 @@ def table(results: dict) -> str:
                     for r in rows]
             mu1, mu6 = group_mean(rows, "at_1s"), group_mean(rows, "at_6s")
             wins = sum(r["metrics"]["at_6s"] < cv["at_6s"] and r["metrics"]["at_1s"] <= cv["at_1s"] for r in rows)
-            verdict = ("seen in training" if any(r["seen"] for r in rows) else
+            seen = "trained on its train split" if res.get("split") == "test" else "seen in training"
+            verdict = (seen if any(r["seen"] for r in rows) else
                        f"{'yes' if mu6 < cv['at_6s'] and mu1 <= cv['at_1s'] else 'no'} ({wins}/{len(rows)} seeds)")
             lines.append(f"| {res['name']} | {label} | {len(rows)} | {rows[0]['samples']} | " + " | ".join(cells)
                          + f" | {along_cross([r['metrics'] for r in rows])} | {mean_std(mins)[0]:.2f} | {verdict} |")
