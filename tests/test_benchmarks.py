@@ -79,6 +79,9 @@ def test_real_transfer_table_by_hand(tmp_path):
     torch.save({"mtp_config": {"data": {"name": "av2"}, "init_from": str(first)}}, second)
     (run / "config.yaml").write_text(f"data:\n  name: synthetic\ninit_from: {second}\npaths:\n  run_dir: ${{hydra:run.dir}}\n")
     assert s.trained_sources(run.parent) == {"synthetic", "av2", "interaction"}
+    first.unlink()                                                           # its start is gone: one line
+    with pytest.raises(SystemExit, match=r"init_from: .*no checkpoint at"):
+        s.trained_sources(run.parent)
     # on a source scored on its test split, a run that trained on it says so
     res["sources"]["interaction"] = {"name": "INTERACTION test", "split": "test", "baselines": res["sources"]["av2"]["baselines"],
                                      "groups": {"ours": [{"metrics": m(0.2, 4.0), "samples": 9, "seen": True}]}}

@@ -39,9 +39,9 @@ from mtp.reporting import findings as paper_findings  # noqa: E402
 from mtp.reporting.runs import run_seed  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).parent))
+from real_transfer import INTERACTION_DATA as DATA  # noqa: E402
 from real_transfer import chosen_checkpoint, evaluate, finished  # noqa: E402
 
-DATA = ["data=interaction", "data.samples.stride=10"]
 
 
 def _pick(runs, prefix: str) -> list:

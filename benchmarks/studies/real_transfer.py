@@ -52,6 +52,7 @@ SOURCES = {"av2": "Argoverse 2 (4 scenarios)", "waymo": "Waymo Open Motion (1 sc
            "scenarionet": "nuScenes via ScenarioNet (3 scenes)"}
 SPLIT_SOURCES = {"interaction": "INTERACTION test recordings (7 locations)",  # scored on their test split
                  "synthetic": "built-in world, test split (60 scenes)"}
+INTERACTION_DATA = ["data=interaction", "data.samples.stride=10"]  # its test recordings as experiment=interaction samples them
 KEYS = ("at_1s", "at_6s", "ade", "fde")
 
 
@@ -95,7 +96,10 @@ def trained_sources(run: Path) -> set[str]:
     with those of the checkpoint it was fine-tuned from (``init_from``, read as data, and so on back)."""
     from omegaconf import OmegaConf
 
-    return config_sources(OmegaConf.to_container(OmegaConf.load(run / ".hydra" / "config.yaml")))
+    try:
+        return config_sources(OmegaConf.to_container(OmegaConf.load(run / ".hydra" / "config.yaml")))
+    except (OSError, ValueError) as e:      # an init_from checkpoint gone or unreadable: one line, naming the run
+        raise SystemExit(f"error: {run}: init_from: {e}") from None
 
 
 def config_sources(cfg: dict, depth: int = 0) -> set[str]:
@@ -160,8 +164,8 @@ def main() -> None:
         raise SystemExit(f"error: --interaction-root: no folder at '{a.interaction_root}'")
     plan = {s: (SOURCES[s], [f"data={s}", f"data.root={Path(a.data) / ROOT_OF[s]}"], "all") for s in sources}
     if a.interaction_root is not None:
-        plan["interaction"] = (SPLIT_SOURCES["interaction"], ["data=interaction", f"data.root={a.interaction_root}",
-                                                              "data.samples.stride=10"], "test")
+        plan["interaction"] = (SPLIT_SOURCES["interaction"], [*INTERACTION_DATA, f"data.root={a.interaction_root}"],
+                               "test")
     if a.builtin:
         plan["synthetic"] = (SPLIT_SOURCES["synthetic"], ["data=synthetic", "data.max_scenes=60"], "test")
     results: dict = {"cpu": describe_cpu(), "sources": {}}
