@@ -88,6 +88,35 @@ def test_real_transfer_table_by_hand(tmp_path):
     assert "| INTERACTION test | ours | 1 | 9 |" in (t := s.table(res)) and t.rstrip().endswith("| trained on its train split |")
 
 
+def test_real_transfer_joins_an_earlier_table(tmp_path):
+    """--earlier: an earlier table's groups join this one's per source, a run of the same folder name
+    and label replaced by its new evaluation; the header names both machines; a file that is not such
+    a table is a one-line error."""
+    s = _script("real_transfer")
+    row = lambda run, a6: {"run": run, "metrics": {"at_6s": a6}, "samples": 9, "seen": False}  # noqa: E731
+    old = {"cpu": "old CPU", "sources": {"av2": {"groups": {
+        "INTERACTION": [row("/a/runs/i-seed0", 7.0), row("/a/runs/i-seed1", 7.4)], "built-in": [row("/a/runs/b-seed0", 19.5)]}}}}
+    path = tmp_path / "results.json"
+    path.write_text(json.dumps(old))
+    got = s.load_earlier(path)
+    merged = s.merge_groups({"built-in": [row("/b/runs/b-seed0", 18.0)], "fine-tuned": [row("/b/runs/f", 9.0)]},
+                            got["sources"]["av2"]["groups"])
+    assert list(merged) == ["built-in", "fine-tuned", "INTERACTION"]
+    assert [r["metrics"]["at_6s"] for r in merged["built-in"]] == [18.0]                 # the new evaluation
+    assert [r["run"] for r in merged["INTERACTION"]] == ["/a/runs/i-seed0", "/a/runs/i-seed1"]
+    m = {"at_1s": 0.4, "at_6s": 8.0, "ade": 1.0, "fde": 8.0}
+    text = s.table({"cpu": "new CPU", "earlier": [{"path": str(path), "cpu": "old CPU"}], "sources": {"av2": {
+        "name": "AV2", "baselines": {"CV": {"metrics": m, "samples": 9}},
+        "groups": {"x": [{"metrics": m, "samples": 9, "seen": False}]}}}})
+    assert text.startswith(f"Measured on new CPU (the runs of {path}: on old CPU);")
+    path.write_text(json.dumps({"all": {}}))
+    with pytest.raises(SystemExit, match=r"--earlier .*: not a results.json of this script"):
+        s.load_earlier(path)
+    path.write_text(json.dumps({"sources": {"av2": {"groups": {"x": [{"run": "r", "metrics": {}}]}}}}))
+    with pytest.raises(SystemExit, match=r"av2 / x run 0 lacks samples, seen"):
+        s.load_earlier(path)
+
+
 def test_interaction_goals_by_hand():
     """The goals on real traffic by the paired rule: a baseline's one evaluation stands for every seed;
     ratios judged against their bound by mean ± 2 SE, differences by the findings' rule."""
@@ -121,6 +150,48 @@ def test_interaction_goals_by_hand():
     first = next(line for line in lines if line.startswith("- **1. Single-trajectory predictors"))
     # the UKF comparison is paired over all three seeds; STP's over two, and it decides nothing
     assert "— inconclusive" in first and "UKF − MTP-angle M=3 @6s +7.80 ± 0.12 m (n=3)" in first
+
+
+def test_interaction_table_rebuilds_rows_from_an_earlier_results_json(tmp_path):
+    """An earlier table's records (format 2) join new runs: a run of the same name and label is
+    replaced, a baseline evaluated now replaces the earlier one, rows keep seed order; a file of the
+    older metrics-only format or with an incomplete record is a one-line error."""
+    s = _script("interaction_table")
+
+    def rec(run, seed, a6, samples=9):
+        res = {"config": {"seed": seed, "lr": 1}, "samples": samples, "model": {}, "metrics": {"at_6s": a6},
+               "results": {"trajectory": {"errors": {"selected": {"all": {"displacement": {"at_6s": a6}}}}}}}
+        return s.record(run, res)
+
+    assert rec("a", 2, 4.0)["config"] == {"seed": 2}                    # only the seed of the config is kept
+    earlier = {"all": {"STP": [rec("stp-seed0", 0, 6.3)], "MTP-angle M=3": [rec("m-seed1", 1, 4.8), rec("m-seed0", 0, 5.0)],
+                       "CV": [rec("baseline-cv", 0, 12.4)]}}
+    path = tmp_path / "results.json"
+    path.write_text(json.dumps({"format": s.FORMAT, "scopes": earlier}))
+    got = s.load_earlier(path)
+    assert got == json.loads(json.dumps(earlier))
+    now = {"STP": [rec("stp-seed2", 2, 6.0), rec("stp-seed1", 1, 6.1)], "MTP-angle M=3": [rec("m-seed1", 1, 4.7)],
+           "CV": [rec("baseline-cv", 0, 12.5)]}
+    merged = s.merge(now, got["all"], {"CV"})
+    assert [r["run"] for r in merged["STP"]] == ["stp-seed0", "stp-seed1", "stp-seed2"]
+    assert [r["metrics"]["at_6s"] for r in merged["MTP-angle M=3"]] == [5.0, 4.7]      # seed 1's new evaluation
+    assert merged["CV"] == now["CV"] and list(merged)[-1] == "CV"                     # the baseline of now only
+    assert s.merge({}, got["all"], set())["CV"] == got["all"]["CV"]                   # none now: the earlier one
+    # the paired goal over the merged seeds: STP − MTP @6s = 1.3, 1.4 (seeds 0, 1) -> better by the rule
+    verdicts = {name: v for name, v, _ in s.goals(merged)}
+    assert verdicts["multimodality earns its place: M = 3 beats M = 1 (STP) at 6 s"] == "met"
+    s.same_test_set("all", merged)
+    with pytest.raises(SystemExit, match=r"all: the rows were scored on different test sets .*STP stp-seed9 10"):
+        s.same_test_set("all", {**merged, "STP": merged["STP"] + [rec("stp-seed9", 9, 6.0, samples=10)]})
+    path.write_text(json.dumps({"all": {"STP": [{"at_6s": 6.3}]}}))                  # the metrics-only format
+    with pytest.raises(SystemExit, match=r"--earlier .*results.json: not a results.json of format 2"):
+        s.load_earlier(path)
+    path.write_text(json.dumps({"format": 2, "scopes": {"all": {"STP": [{"run": "x", "metrics": {}}]}}}))
+    with pytest.raises(SystemExit, match=r"all / STP record 0 lacks config, samples, model, results"):
+        s.load_earlier(path)
+    path.write_text("{")
+    with pytest.raises(SystemExit, match=r"not readable as JSON"):
+        s.load_earlier(path)
 
 
 def test_real_transfer_refuses_unfinished_runs_and_reevaluates_a_new_checkpoint(tmp_path, monkeypatch):

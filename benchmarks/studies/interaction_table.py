@@ -20,6 +20,12 @@ traffic decided by ``mtp.reporting.findings``' paired rule (see ``goals``) — a
 ``UKF``, ``CV`` (and the paper's other labels: ``ME M=3``, ``MTP-disp M=3``, ...). The baselines are
 deterministic, so their one evaluation stands for every seed in the paired comparisons (std 0).
 Evaluations are cached under ``--cache`` by run and location (and the checkpoint's size and time).
+
+``results.json`` keeps every evaluation the tables use (format 2: per scope and label, one record a
+run: its folder's name, seed, sample count, metrics and results), so that ``--earlier <results.json>``
+puts the rows of an earlier table beside new runs without their run folders or checkpoints: a run of
+an earlier table is replaced by a ``--group`` run of the same folder name and label, and the baselines
+evaluated now replace the earlier ones.
 """
 import argparse
 import glob
@@ -66,6 +72,49 @@ def leaderboard(rows) -> str:
 
 
 BASELINES = ("UKF", "CV")
+FORMAT = 2          # results.json: {"format": 2, "scopes": {scope: {label: [record, ...]}}}
+RECORD_KEYS = ("run", "config", "samples", "model", "metrics", "results")
+
+
+def record(run: str, res: dict) -> dict:
+    """What results.json keeps of one evaluation: enough for every table and verdict of this script
+    (``config`` holds only the seed)."""
+    return {"run": run, "config": {"seed": run_seed(res)}, "samples": res["samples"], "model": res.get("model") or {},
+            "metrics": res["metrics"], "results": res["results"]}
+
+
+def load_earlier(path: Path) -> dict[str, dict[str, list[dict]]]:
+    """The records of an earlier table's results.json, {scope: {label: [record]}}; a file of another
+    format or with an incomplete record is a one-line error naming it."""
+    try:
+        data = json.loads(path.read_text())
+    except (OSError, ValueError) as e:
+        raise SystemExit(f"error: --earlier {path}: not readable as JSON ({e})") from None
+    if not isinstance(data, dict) or data.get("format") != FORMAT:
+        raise SystemExit(f"error: --earlier {path}: not a results.json of format {FORMAT} (one record per run); "
+                         f"a table written before it keeps only metrics and cannot be rebuilt")
+    scopes = data.get("scopes") or {}
+    for scope, rows in scopes.items():
+        for label, recs in rows.items():
+            for i, rec in enumerate(recs):
+                missing = [k for k in RECORD_KEYS if k not in rec]
+                if missing:
+                    raise SystemExit(f"error: --earlier {path}: {scope} / {label} record {i} lacks {', '.join(missing)}")
+    return scopes
+
+
+def merge(now: dict[str, list[dict]], earlier: dict[str, list[dict]], baselines: set[str]) -> dict[str, list[dict]]:
+    """This table's rows of one scope with an earlier table's: an earlier record stays unless a run of
+    the same name has the label now, and an earlier baseline only when it is not evaluated now; the
+    rows in the order of ``now`` and then of ``earlier``, each row's runs in seed order."""
+    out = {label: list(runs) for label, runs in now.items()}
+    for label, recs in earlier.items():
+        if label in baselines:
+            continue
+        have = {r.get("run") for r in out.get(label, [])}
+        out.setdefault(label, []).extend(r for r in recs if r["run"] not in have)
+    trained = {label: sorted(runs, key=run_seed) for label, runs in out.items() if label not in BASELINES}
+    return trained | {label: runs for label, runs in out.items() if label in BASELINES}
 BETTER = {"a": "met", "b": "missed", "neither": "inconclusive"}   # paper_findings.better's answer as a verdict
 
 
@@ -130,6 +179,16 @@ def verdict_lines(rows: dict[str, list[dict]]) -> list[str]:
     return lines
 
 
+def same_test_set(scope: str, rows: dict[str, list[dict]]) -> None:
+    """A one-line error unless every run of every row was scored on as many samples (an earlier
+    table of other data or settings cannot share this one)."""
+    counts = {(label, r["run"]): r["samples"] for label, runs in rows.items() for r in runs}
+    if len(set(counts.values())) > 1:
+        raise SystemExit(f"error: {scope}: the rows were scored on different test sets (samples per row and run: "
+                         + ", ".join(f"{label} {run} {n:,}" for (label, run), n in counts.items())
+                         + "): --earlier must come from the same data and settings")
+
+
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--root", required=True, help="the INTERACTION release folder (maps/, recorded_trackfiles/)")
@@ -140,7 +199,10 @@ def main() -> None:
     p.add_argument("--data-dir", default=str(ROOT / "data"), help="paths.data_dir (the precomputed shards)")
     p.add_argument("--cache", default=str(ROOT / "outputs" / "interaction_table"))
     p.add_argument("--out", default=str(ROOT / "outputs" / "interaction_table" / "report"))
+    p.add_argument("--earlier", action="append", default=[], type=Path,
+                   help="an earlier table's results.json (format 2): its rows join this table's")
     a = p.parse_args()
+    earlier = [load_earlier(path) for path in a.earlier]
     locations = [x for x in a.locations.split(",") if x]
     held = sorted(set(locations) & set(HELD_OUT_LOCATIONS))
     if held:
@@ -165,18 +227,24 @@ def main() -> None:
             for run in runs:
                 ckpt = chosen_checkpoint(run)
                 out = cache / f"{run.name}-{scope}"
-                results[scope].setdefault(label, []).append(
-                    evaluate(out, f"ckpt_path={ckpt}", *common, *extra, ckpt=ckpt, split="test"))
+                results[scope].setdefault(label, []).append(record(
+                    run.name, evaluate(out, f"ckpt_path={ckpt}", *common, *extra, ckpt=ckpt, split="test")))
         for b in [x for x in a.baselines.split(",") if x]:
             out = cache / f"baseline-{b}-{scope}"
-            results[scope].setdefault(b.upper(), []).append(
-                evaluate(out, f"baseline={b}", "raster=cpu", *common, *extra, split="test"))
+            results[scope].setdefault(b.upper(), []).append(record(
+                f"baseline-{b}", evaluate(out, f"baseline={b}", "raster=cpu", *common, *extra, split="test")))
+        for old in earlier:
+            results[scope] = merge(results[scope], old.get(scope, {}), set(results[scope]) & set(BASELINES))
+        same_test_set(scope, results[scope])
     cpu = describe_cpu()
     lines = ["# Table I and II on real traffic: INTERACTION test recordings\n",
              "Made by `python benchmarks/studies/interaction_table.py --root <dir> "
              + " ".join(f'--group "{g}"' for g in a.group) + (" --per-location" if a.per_location else "")
+             + "".join(f" --earlier {path}" for path in a.earlier)
              + f"` on {cpu}. Errors in metres of the paper's selected mode (p >= 0.2, the most probable else); "
-               "mean ± std over the seeds of a row.\n"]
+               "mean ± std over the seeds of a row."
+             + (" The rows of `--earlier` were evaluated when its table was made (its own command and machine)."
+                if a.earlier else "") + "\n"]
     for scope in scopes:
         rows = list(results[scope].items())
         title = "all seven locations" if scope == "all" else scope
@@ -189,9 +257,7 @@ def main() -> None:
     out = Path(a.out)
     out.mkdir(parents=True, exist_ok=True)
     atomic_write_text(out / "table.md", "\n".join(lines))
-    atomic_write_text(out / "results.json", json.dumps(
-        {scope: {label: [r["metrics"] for r in runs] for label, runs in rows.items()} for scope, rows in results.items()},
-        indent=1))
+    atomic_write_text(out / "results.json", json.dumps({"format": FORMAT, "scopes": results}, separators=(",", ":")))
     print("\n".join(lines))
 
 

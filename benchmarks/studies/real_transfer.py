@@ -28,6 +28,11 @@ seven training locations), ``--builtin`` the built-in world's test split at the 
 (``data=synthetic data.max_scenes=60 split=test``); there a run that trained on the source is marked
 "trained on its train split". ``--eval-arg`` passes a setting to every evaluation (e.g.
 ``paths.data_dir=<shards>`` to reuse precomputed shards).
+
+``--earlier <results.json>`` puts the groups of an earlier table beside this one's without their run
+folders (results.json keeps every run's metrics): per source, an earlier group's runs stay unless a run
+of the same folder name has the label now; the baselines are this table's. The table names the machine
+of each.
 """
 import argparse
 import glob
@@ -129,7 +134,9 @@ def group_mean(rows: list[dict], key: str) -> float:
 
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--group", action="append", required=True, help="LABEL=GLOB of run folders (one per seed)")
+    p.add_argument("--group", action="append", default=[], help="LABEL=GLOB of run folders (one per seed)")
+    p.add_argument("--earlier", action="append", default=[], type=Path,
+                   help="an earlier table's results.json: its groups join this table's")
     p.add_argument("--data", default=str(ROOT.parent / "shared" / "data"))
     p.add_argument("--out", default=str(ROOT / "outputs" / "real_transfer"), help="table.md and results.json")
     p.add_argument("--cache", default=str(ROOT / "outputs" / "real_transfer" / "evals"),
@@ -154,8 +161,12 @@ def main() -> None:
             raise SystemExit(f"error: --group {label!r}: {', '.join(unfinished)} has not finished training "
                              "(no train_metrics.json with complete: true); wait for it or narrow the glob")
         groups[label] = runs
-    if a.reference is not None and a.reference not in groups:
-        raise SystemExit(f"error: --reference {a.reference!r}: not one of the groups' labels ({', '.join(groups)})")
+    earlier = [load_earlier(path) for path in a.earlier]
+    if not groups and not earlier:
+        raise SystemExit("error: give at least one --group LABEL=GLOB (or --earlier results.json)")
+    labels = [*groups] + [label for old in earlier for res in old["sources"].values() for label in res["groups"]]
+    if a.reference is not None and a.reference not in labels:
+        raise SystemExit(f"error: --reference {a.reference!r}: not one of the groups' labels ({', '.join(dict.fromkeys(labels))})")
     sources = [s.strip() for s in a.sources.split(",") if s.strip()]
     for s in sources:
         if s not in SOURCES:
@@ -168,7 +179,8 @@ def main() -> None:
                                "test")
     if a.builtin:
         plan["synthetic"] = (SPLIT_SOURCES["synthetic"], ["data=synthetic", "data.max_scenes=60"], "test")
-    results: dict = {"cpu": describe_cpu(), "sources": {}}
+    results: dict = {"cpu": describe_cpu(), "sources": {},
+                     "earlier": [{"path": str(path), "cpu": old.get("cpu")} for path, old in zip(a.earlier, earlier)]}
     for s, (name, data, split) in plan.items():
         data = data + a.eval_arg
         res = {"name": name, "split": split, "baselines": {}, "groups": {}}
@@ -185,6 +197,8 @@ def main() -> None:
                 rows.append({"run": str(run), "metrics": m["metrics"], "samples": m.get("samples"),
                              "seen": s in trained_sources(run)})
             res["groups"][label] = rows
+        for old in earlier:
+            res["groups"] = merge_groups(res["groups"], old["sources"].get(s, {}).get("groups", {}))
         results["sources"][s] = res
         print(f"{name}: evaluated", flush=True)
     out.mkdir(parents=True, exist_ok=True)
@@ -194,8 +208,39 @@ def main() -> None:
     print(text)
 
 
+def load_earlier(path: Path) -> dict:
+    """An earlier table's results.json ({cpu, sources: {source: {groups: {label: [run rows]}}}}); one
+    that is not is a one-line error naming it."""
+    try:
+        data = json.loads(path.read_text())
+    except (OSError, ValueError) as e:
+        raise SystemExit(f"error: --earlier {path}: not readable as JSON ({e})") from None
+    sources = data.get("sources") if isinstance(data, dict) else None
+    if not isinstance(sources, dict):
+        raise SystemExit(f"error: --earlier {path}: not a results.json of this script (no 'sources')")
+    for s, res in sources.items():
+        for label, rows in (res.get("groups") or {}).items():
+            for i, r in enumerate(rows):
+                missing = [k for k in ("run", "metrics", "samples", "seen") if k not in r]
+                if missing:
+                    raise SystemExit(f"error: --earlier {path}: {s} / {label} run {i} lacks {', '.join(missing)}")
+    return data
+
+
+def merge_groups(now: dict[str, list[dict]], earlier: dict[str, list[dict]]) -> dict[str, list[dict]]:
+    """One source's groups with an earlier table's: an earlier run stays unless a run of the same
+    folder name has its label now; the groups of now first."""
+    out = {label: list(rows) for label, rows in now.items()}
+    for label, rows in earlier.items():
+        have = {Path(r["run"]).name for r in out.get(label, [])}
+        out.setdefault(label, []).extend(r for r in rows if Path(r["run"]).name not in have)
+    return out
+
+
 def table(results: dict) -> str:
-    lines = [f"Measured on {results['cpu']}; errors in metres of the selected mode (the paper's rule), mean ± "
+    lines = [f"Measured on {results['cpu']}"
+             + "".join(f" (the runs of {e['path']}: on {e['cpu']})" for e in results.get("earlier", []))
+             + "; errors in metres of the selected mode (the paper's rule), mean ± "
              "std over seeds; `split=all` of each real source's sample scenes (a source whose name says test: its "
              "test split).", "",
              "| source | predictor | seeds | samples | @1s | @6s | ADE | FDE | along / cross ADE | minADE (M) "
