@@ -46,7 +46,7 @@ from mtp.reporting.runs import run_seed  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).parent))
 from real_transfer import INTERACTION_DATA as DATA  # noqa: E402
-from real_transfer import chosen_checkpoint, evaluate, finished  # noqa: E402
+from real_transfer import chosen_checkpoint, evaluate, finished, merge_groups, read_earlier  # noqa: E402
 
 
 
@@ -86,10 +86,7 @@ def record(run: str, res: dict) -> dict:
 def load_earlier(path: Path) -> dict[str, dict[str, list[dict]]]:
     """The records of an earlier table's results.json, {scope: {label: [record]}}; a file of another
     format or with an incomplete record is a one-line error naming it."""
-    try:
-        data = json.loads(path.read_text())
-    except (OSError, ValueError) as e:
-        raise SystemExit(f"error: --earlier {path}: not readable as JSON ({e})") from None
+    data = read_earlier(path)
     if not isinstance(data, dict) or data.get("format") != FORMAT:
         raise SystemExit(f"error: --earlier {path}: not a results.json of format {FORMAT} (one record per run); "
                          f"a table written before it keeps only metrics and cannot be rebuilt")
@@ -107,12 +104,7 @@ def merge(now: dict[str, list[dict]], earlier: dict[str, list[dict]], baselines:
     """This table's rows of one scope with an earlier table's: an earlier record stays unless a run of
     the same name has the label now, and an earlier baseline only when it is not evaluated now; the
     rows in the order of ``now`` and then of ``earlier``, each row's runs in seed order."""
-    out = {label: list(runs) for label, runs in now.items()}
-    for label, recs in earlier.items():
-        if label in baselines:
-            continue
-        have = {r.get("run") for r in out.get(label, [])}
-        out.setdefault(label, []).extend(r for r in recs if r["run"] not in have)
+    out = merge_groups(now, {label: recs for label, recs in earlier.items() if label not in baselines})
     trained = {label: sorted(runs, key=run_seed) for label, runs in out.items() if label not in BASELINES}
     return trained | {label: runs for label, runs in out.items() if label in BASELINES}
 BETTER = {"a": "met", "b": "missed", "neither": "inconclusive"}   # paper_findings.better's answer as a verdict

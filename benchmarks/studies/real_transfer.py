@@ -208,13 +208,18 @@ def main() -> None:
     print(text)
 
 
+def read_earlier(path: Path):
+    """An ``--earlier`` file's JSON, or a one-line error naming it."""
+    try:
+        return json.loads(path.read_text())
+    except (OSError, ValueError) as e:
+        raise SystemExit(f"error: --earlier {path}: not readable as JSON ({e})") from None
+
+
 def load_earlier(path: Path) -> dict:
     """An earlier table's results.json ({cpu, sources: {source: {groups: {label: [run rows]}}}}); one
     that is not is a one-line error naming it."""
-    try:
-        data = json.loads(path.read_text())
-    except (OSError, ValueError) as e:
-        raise SystemExit(f"error: --earlier {path}: not readable as JSON ({e})") from None
+    data = read_earlier(path)
     sources = data.get("sources") if isinstance(data, dict) else None
     if not isinstance(sources, dict):
         raise SystemExit(f"error: --earlier {path}: not a results.json of this script (no 'sources')")
