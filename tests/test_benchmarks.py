@@ -194,6 +194,39 @@ def test_interaction_table_rebuilds_rows_from_an_earlier_results_json(tmp_path):
         s.load_earlier(path)
 
 
+def test_interaction_table_scores_the_locations_in_one_pass(tmp_path, monkeypatch):
+    """--per-location: one evaluation with ``evaluation.group_by`` gives every scope; a cached one made
+    without the locations is made again, a location with no samples is a one-line error."""
+    s = _script("interaction_table")
+    calls = []
+
+    def fake(out, *args, ckpt=None, split="all"):
+        calls.append(args)
+        out.mkdir(parents=True, exist_ok=True)
+        if (out / "metrics.json").is_file():
+            return json.loads((out / "metrics.json").read_text())
+        res = {"samples": 5, "metrics": {"at_6s": 1.0}}
+        if any(a.startswith("evaluation.group_by=") for a in args):
+            res["groups"] = {"group_by": "x"}
+            for loc, n in (("A", 2), ("B", 3)):
+                (out / "groups" / loc).mkdir(parents=True)
+                (out / "groups" / loc / "metrics.json").write_text(json.dumps({"samples": n, "loc": loc}))
+                res["groups"][loc] = {"samples": n}
+        (out / "metrics.json").write_text(json.dumps(res))
+        return res
+
+    monkeypatch.setattr(s, "evaluate", fake)
+    out = tmp_path / "run-all"
+    assert [scope for scope, _ in s.scored(out, ["baseline=cv"], None, [])] == ["all"]   # cached, no groups
+    got = s.scored(out, ["baseline=cv"], None, ["A", "B"])
+    assert [(scope, r.get("loc"), r["samples"]) for scope, r in got] == [("all", None, 5), ("A", "A", 2), ("B", "B", 3)]
+    assert len(calls) == 3 and calls[-1][-1] == f"evaluation.group_by='{s.LOCATION_OF_SCENE}'"  # made again, grouped
+    s.scored(out, ["baseline=cv"], None, ["A"])
+    assert len(calls) == 4                                                               # the grouped one reused
+    with pytest.raises(SystemExit, match=r"run-all: no test samples of C \(the locations scored: A, B\)"):
+        s.scored(out, ["baseline=cv"], None, ["A", "C"])
+
+
 def test_real_transfer_refuses_unfinished_runs_and_reevaluates_a_new_checkpoint(tmp_path, monkeypatch):
     """A run still training (no complete train_metrics.json) is not evaluated; a cached evaluation is
     reused only for the same checkpoint file."""

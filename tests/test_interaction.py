@@ -3,6 +3,7 @@ position, heading, velocity and box at a frame as its CSV row says; a lanelet's 
 tracks' frame, checked against a hand projection of the OSM nodes; the split by recording; every
 validation case counted; precompute end to end. Needs lanelet2 (the interaction extra)."""
 import csv
+import json
 import math
 import re
 import shutil
@@ -208,3 +209,29 @@ def test_without_lanelet2_the_hint_is_one_line(tmp_path, monkeypatch):
     interaction.load_map.cache_clear()
     with user_error(r"data=interaction reads lanelet2 maps with the lanelet2 package: pip install -e '.\[interaction\]'"):
         interaction.load_map(str(root / "maps" / f"{FT}.osm"))
+
+
+def test_locations_scored_in_one_pass_equal_each_location_alone(tmp_path, tiny_ckpt):
+    """``evaluation.group_by`` by the location in the scene id: each group's numbers are those of an
+    evaluation of that location alone (``data.source.locations=[<one>]``), and the groups add up."""
+    from conftest import eval_cfg
+
+    from mtp.data.sources.interaction import LOCATION_OF_SCENE
+    from mtp.run.evaluate import evaluate
+
+    data = ["data=interaction", f"data.root={ROOT}", "data.samples.stride=10", "split=all", f"ckpt_path={tiny_ckpt}"]
+    pooled = evaluate(eval_cfg(tmp_path / "all", tmp_path / "data", *data, f"evaluation.group_by='{LOCATION_OF_SCENE}'"))
+    groups = {k: v for k, v in pooled["groups"].items() if k != "group_by"}
+    assert sorted(groups) == ["DR_DEU_Roundabout_OF", "DR_USA_Intersection_EP0", FT]
+    assert sum(g["samples"] for g in groups.values()) == pooled["samples"] > 0
+    for loc, g in groups.items():
+        alone = evaluate(eval_cfg(tmp_path / loc, tmp_path / "data", *data, f"data.source.locations=[{loc}]"))
+        saved = json.loads((tmp_path / "all" / "groups" / loc / "metrics.json").read_text())
+        assert g["samples"] == alone["samples"] == saved["samples"] == saved["dataset"]["split_samples"]
+        assert g["metrics"] == pytest.approx(alone["metrics"], rel=1e-5, abs=1e-6)
+        assert saved["results"]["trajectory"]["slices"] == alone["results"]["trajectory"]["slices"]
+        assert saved["model"]["group"] == loc and (tmp_path / "all" / "groups" / loc / "tables.md").is_file()
+    with pytest.raises(ValueError, match=r"scene id 'DR_\w+@\d+' does not match '\^\(\.\+\)_x@'"):
+        evaluate(eval_cfg(tmp_path / "bad", tmp_path / "data", *data, "evaluation.group_by='^(.+)_x@'"))
+    with pytest.raises(ValueError, match="has no group"):
+        evaluate(eval_cfg(tmp_path / "bad", tmp_path / "data", *data, "evaluation.group_by='^DR_'"))

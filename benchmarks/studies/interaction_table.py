@@ -10,8 +10,9 @@ variant of it); every run's best checkpoint by ``val/ade`` on the val recordings
 ``best_checkpoint``; no test recording chooses it) is evaluated with ``src/eval.py ckpt_path=…
 data=interaction data.root=… data.samples.stride=10 split=test`` (its raster is the checkpoint's), the
 baselines once (they are deterministic) with the CPU raster's shards. ``--per-location`` also scores
-every location on its own (``data.source.locations=[<one>]``: the same test recordings, since each
-location is split on its own). Writes ``table.md`` — Table I in the paper's columns (displacement,
+every location on its own, from the same pass (``evaluation.group_by`` by the location in each sample's
+scene id; the numbers of ``data.source.locations=[<one>]``, whose test recordings are the same since
+each location is split on its own). Writes ``table.md`` — Table I in the paper's columns (displacement,
 along- and cross-track @1s, @6s and averaged over the 6 s, the paper's selected mode), Table II
 (displacement @6s per maneuver), the leaderboard metrics (minADE / minFDE / miss rate over the modes),
 the mode calibration (ECE), all mean ± std over seeds, the paper's findings and the goals of real
@@ -19,7 +20,7 @@ traffic decided by ``mtp.reporting.findings``' paired rule (see ``goals``) — a
 ``--out``. The findings and goals read the rows by label: ``MTP-angle M=3``, ``STP``, ``state only``,
 ``UKF``, ``CV`` (and the paper's other labels: ``ME M=3``, ``MTP-disp M=3``, ...). The baselines are
 deterministic, so their one evaluation stands for every seed in the paired comparisons (std 0).
-Evaluations are cached under ``--cache`` by run and location (and the checkpoint's size and time).
+Evaluations are cached under ``--cache`` by run (and the checkpoint's size and time).
 
 ``results.json`` keeps every evaluation the tables use (format 2: per scope and label, one record a
 run: its folder's name, seed, sample count, metrics and results), so that ``--earlier <results.json>``
@@ -37,7 +38,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[2]
 os.environ.setdefault("MTP_ROOT", str(ROOT))
 
-from mtp.data.sources.interaction import HELD_OUT_LOCATIONS, TRAINING_LOCATIONS  # noqa: E402
+from mtp.data.sources.interaction import HELD_OUT_LOCATIONS, LOCATION_OF_SCENE, TRAINING_LOCATIONS  # noqa: E402
 from mtp.data.store import atomic_write_text  # noqa: E402
 from mtp.evaluation.tables import _fmt, markdown, table1_cells, table2_cells  # noqa: E402
 from mtp.hardware import describe_cpu  # noqa: E402
@@ -181,6 +182,25 @@ def same_test_set(scope: str, rows: dict[str, list[dict]]) -> None:
                          + "): --earlier must come from the same data and settings")
 
 
+def scored(out: Path, args: list[str], ckpt: Path | None, locations: list[str]) -> list[tuple[str, dict]]:
+    """``[(scope, evaluation)]`` of one pass over the test recordings of every location into ``out``:
+    ``all`` and, for each of ``locations``, that location's own samples (``evaluation.group_by`` by the
+    location in each sample's scene id: the numbers of an evaluation of that location alone). A cached
+    evaluation without the locations is made again."""
+    by = [f"evaluation.group_by='{LOCATION_OF_SCENE}'"] if locations else []
+    res = evaluate(out, *args, *by, ckpt=ckpt, split="test")
+    if locations and "groups" not in res:
+        (out / "metrics.json").unlink()
+        res = evaluate(out, *args, *by, ckpt=ckpt, split="test")
+    found = []
+    for loc in locations:
+        if loc not in res["groups"]:
+            raise SystemExit(f"error: {out}: no test samples of {loc} (the locations scored: "
+                             f"{', '.join(k for k in res['groups'] if k != 'group_by') or 'none'})")
+        found.append((loc, json.loads((out / "groups" / loc / "metrics.json").read_text())))
+    return [("all", res), *found]
+
+
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--root", required=True, help="the INTERACTION release folder (maps/, recorded_trackfiles/)")
@@ -201,7 +221,7 @@ def main() -> None:
         raise SystemExit(f"error: --locations names held-out locations ({', '.join(held)}): they are measured "
                          f"only by the cross-location test, never in this table")
     common = DATA + [f"data.root={a.root}", f"paths.data_dir={a.data_dir}"]
-    scopes = {"all": []} | ({loc: [f"data.source.locations=[{loc}]"] for loc in locations} if a.per_location else {})
+    scopes = ["all"] + (locations if a.per_location else [])
     groups = []
     for spec in a.group:
         label, pattern = spec.rsplit("=", 1) if "=" in spec else (spec, spec)   # labels hold "M=3"
@@ -214,17 +234,13 @@ def main() -> None:
         groups.append((label, runs))
     cache = Path(a.cache)
     results: dict[str, dict[str, list[dict]]] = {scope: {} for scope in scopes}
-    for scope, extra in scopes.items():
-        for label, runs in groups:
-            for run in runs:
-                ckpt = chosen_checkpoint(run)
-                out = cache / f"{run.name}-{scope}"
-                results[scope].setdefault(label, []).append(record(
-                    run.name, evaluate(out, f"ckpt_path={ckpt}", *common, *extra, ckpt=ckpt, split="test")))
-        for b in [x for x in a.baselines.split(",") if x]:
-            out = cache / f"baseline-{b}-{scope}"
-            results[scope].setdefault(b.upper(), []).append(record(
-                f"baseline-{b}", evaluate(out, f"baseline={b}", "raster=cpu", *common, *extra, split="test")))
+    evaluated = [(label, run.name, chosen_checkpoint(run)) for label, runs in groups for run in runs]
+    evaluated += [(b.upper(), f"baseline-{b}", None) for b in a.baselines.split(",") if b]
+    for label, name, ckpt in evaluated:
+        what = [f"ckpt_path={ckpt}"] if ckpt else [f"baseline={name.removeprefix('baseline-')}", "raster=cpu"]
+        for scope, res in scored(cache / f"{name}-all", [*what, *common], ckpt, locations if a.per_location else []):
+            results[scope].setdefault(label, []).append(record(name, res))
+    for scope in scopes:
         for old in earlier:
             results[scope] = merge(results[scope], old.get(scope, {}), set(results[scope]) & set(BASELINES))
         same_test_set(scope, results[scope])

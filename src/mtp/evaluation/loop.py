@@ -9,11 +9,17 @@ A predictor is any ``nn.Module`` whose ``forward(raster, state, *extra)`` return
 (B, M, H, 2) and ``logits`` (B, M) (optionally ``mode_valid`` (B, M)); ``extra_inputs`` names the
 batch fields it takes besides raster and state, and an ``evaluation_notes()`` method may add
 entries to ``metrics.json``.
+
+``evaluation.group_by`` (a regular expression on every sample's scene id, its first group naming the
+sample's group: INTERACTION's ``LOCATION_OF_SCENE`` names the location) also scores every group on
+its own in the same pass, into ``<run dir>/groups/<group>/`` and the ``groups`` entry of
+``metrics.json`` — the numbers of an evaluation of that group's samples alone.
 """
 from __future__ import annotations
 
 import contextlib
 import logging
+import re
 import time
 from pathlib import Path
 
@@ -72,14 +78,59 @@ def forward_batches(model: torch.nn.Module, loader, device: torch.device, precis
             yield batch, pred
 
 
+class Groups:
+    """Per-group copies of a metric collection: each batch's samples update the copy of the group
+    their scene id names (``pattern``'s first group, :func:`re.search`). ``metrics`` must not have
+    been updated yet (its copies start from its state)."""
+
+    def __init__(self, pattern: str, metrics: MetricCollection):
+        try:
+            self.regex = re.compile(pattern)
+        except re.error as e:
+            raise ValueError(f"evaluation.group_by: '{pattern}' is not a regular expression ({e})") from None
+        if self.regex.groups < 1:
+            raise ValueError(f"evaluation.group_by: '{pattern}' has no group; its first (...) names a sample's group")
+        self.pattern, self.blank = pattern, metrics.clone()
+        self.metrics: dict[str, MetricCollection] = {}
+        self.samples: dict[str, int] = {}
+        self.seconds: dict[str, float] = {}
+
+    def name(self, scene_id: str) -> str:
+        found = self.regex.search(scene_id)
+        if found is None or not found.group(1):
+            raise ValueError(f"evaluation.group_by: scene id '{scene_id}' does not match '{self.pattern}' "
+                             f"(expected a match whose first group names its group)")
+        return found.group(1)
+
+    def update(self, inputs: dict, scene_ids, seconds: float = 0.0) -> None:
+        """``inputs``: :func:`mtp.metrics.inputs` of one batch; ``scene_ids``: its samples' scene ids;
+        ``seconds``: the batch's time, shared among its groups by their sample counts."""
+        names = [self.name(s) for s in scene_ids]
+        for group in dict.fromkeys(names):
+            rows = [i for i, n in enumerate(names) if n == group]
+            if group not in self.metrics:
+                self.metrics[group] = self.blank.clone().to(inputs["traj"].device)
+                self.samples[group], self.seconds[group] = 0, 0.0
+            index = torch.tensor(rows, device=inputs["traj"].device)
+            self.metrics[group].update(**{k: v.index_select(0, index) for k, v in inputs.items()})
+            self.samples[group] += len(rows)
+            self.seconds[group] += seconds * len(rows) / max(len(names), 1)
+
+
 def run_inference(model: torch.nn.Module, loader, metrics: MetricCollection, device: torch.device,
-                  precision: str = "auto", channels_last: bool = True, progress: bool = True) -> int:
-    """Batched forward passes over ``loader`` (:func:`forward_batches`), updating ``metrics``;
-    returns the number of samples."""
+                  precision: str = "auto", channels_last: bool = True, progress: bool = True,
+                  groups: Groups | None = None) -> int:
+    """Batched forward passes over ``loader`` (:func:`forward_batches`), updating ``metrics`` (and
+    ``groups``' copies by each sample's scene id); returns the number of samples."""
     metrics.to(device)
-    seen = 0
+    seen, tick = 0, time.perf_counter()
     for batch, pred in forward_batches(model, loader, device, precision, channels_last, progress):
-        metrics.update(**M.inputs(pred, batch))
+        inputs = M.inputs(pred, batch)
+        metrics.update(**inputs)
+        if groups is not None:
+            now = time.perf_counter()
+            groups.update(inputs, batch["scene_id"], now - tick)
+            tick = now
         seen += len(batch["state"])
     return seen
 
@@ -103,9 +154,13 @@ def evaluate_model(model: torch.nn.Module, datamodule, metrics: MetricCollection
         raise ValueError(f"{datamodule.shard_dir}: the {split} split has no samples")
     device = device_for(str(settings.get("accelerator", "auto")))
     precision = eval_precision(str(settings.get("precision", "auto")), device)
+    groups = Groups(str(settings["group_by"]), metrics) if settings.get("group_by") else None
     start = time.perf_counter()
     seen = run_inference(model, datamodule.loader(split, training=False), metrics, device, precision,
-                         bool(settings.get("channels_last", True)), bool(settings.get("progress", True)))
+                         bool(settings.get("channels_last", True)), bool(settings.get("progress", True)), groups)
+    if groups is not None:
+        extra["groups"] = _write_groups(groups, Path(out_dir), str(datamodule.shard_dir),
+                                        _dataset(datamodule, split), split, info, device, precision, extra)
     out = _record(metrics, seen, time.perf_counter() - start, str(datamodule.shard_dir), _dataset(datamodule, split),
                   split, info, device, precision, extra)
     if hasattr(model, "evaluation_notes"):
@@ -113,6 +168,22 @@ def evaluate_model(model: torch.nn.Module, datamodule, metrics: MetricCollection
     write_outputs(Path(out_dir), out)
     log.info("%s %s: %s", info.get("label"), split, out["metrics"])
     return out
+
+
+def _write_groups(groups: Groups, out_dir: Path, shard_dir: str, dataset: dict, split: str, info: dict, device,
+                  precision, extra: dict) -> dict:
+    """Every group's ``metrics.json`` / ``tables.md`` / ``calibration.png`` into ``out_dir/groups/<group>/``
+    (its ``split_samples`` its own count); returns ``metrics.json``'s ``groups`` entry."""
+    entry = {"group_by": groups.pattern}
+    for name in sorted(groups.metrics):
+        if not re.fullmatch(r"[A-Za-z0-9][A-Za-z0-9_.-]*", name):
+            raise ValueError(f"evaluation.group_by: the group '{name}' is not a folder name (letters, digits, _ . -)")
+        n = groups.samples[name]
+        res = _record(groups.metrics[name], n, groups.seconds[name], shard_dir, {**dataset, "split_samples": n},
+                      split, {**info, "group": name}, device, precision, extra)
+        write_outputs(out_dir / "groups" / name, res)
+        entry[name] = {"samples": n, "metrics": res["metrics"]}
+    return entry
 
 
 def _dataset(datamodule, split: str) -> dict:
@@ -139,6 +210,9 @@ def evaluate_sources(model: torch.nn.Module, datamodules: dict, metrics: MetricC
     ``out_dir/sources/<name>/`` (``metrics.json``, ``tables.md``, ``calibration.png``), and the pool
     of all into ``out_dir`` (its ``sources`` entry: each source's headline metrics, samples and
     shard folder). A source whose split is empty is noted, not an error; all empty is one."""
+    if settings.get("group_by"):
+        raise ValueError("evaluation.group_by scores the groups of one source; a mix is scored per source "
+                         "already (sources/<name>/): leave group_by unset")
     info = dict(info or {})
     extra = {k: info.pop(k) for k in ("config", "checkpoint") if k in info}
     device = device_for(str(settings.get("accelerator", "auto")))

@@ -58,6 +58,8 @@ TRAINING_LOCATIONS = ("DR_USA_Intersection_GL", "DR_USA_Roundabout_FT", "DR_USA_
                       "DR_DEU_Roundabout_OF")
 # The project's cross-location test: never trained, tuned or selected on (docs/DATA.md).
 HELD_OUT_LOCATIONS = ("DR_USA_Roundabout_SR", "DR_DEU_Merging_MT", "DR_CHN_Roundabout_LN")
+# A scene id is <location>_<recording>@<scene>: evaluation.group_by=<this> scores every location on its own.
+LOCATION_OF_SCENE = r"^(.+)_[0-9]+@[0-9]+$"
 VEHICLE_TYPES = {"car": VEHICLE, "truck": VEHICLE, "bus": VEHICLE}
 VEHICLE_COLUMNS = ("track_id", "frame_id", "timestamp_ms", "agent_type", "x", "y", "vx", "vy", "psi_rad", "length",
                    "width")
