@@ -207,7 +207,7 @@ def test_interaction_table_scores_the_locations_in_one_pass(tmp_path, monkeypatc
             return json.loads((out / "metrics.json").read_text())
         res = {"samples": 5, "metrics": {"at_6s": 1.0}}
         if any(a.startswith("evaluation.group_by=") for a in args):
-            res["groups"] = {"group_by": "x"}
+            res["group_by"], res["groups"] = "x", {}
             for loc, n in (("A", 2), ("B", 3)):
                 (out / "groups" / loc).mkdir(parents=True)
                 (out / "groups" / loc / "metrics.json").write_text(json.dumps({"samples": n, "loc": loc}))

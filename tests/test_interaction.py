@@ -221,7 +221,8 @@ def test_locations_scored_in_one_pass_equal_each_location_alone(tmp_path, tiny_c
 
     data = ["data=interaction", f"data.root={ROOT}", "data.samples.stride=10", "split=all", f"ckpt_path={tiny_ckpt}"]
     pooled = evaluate(eval_cfg(tmp_path / "all", tmp_path / "data", *data, f"evaluation.group_by='{LOCATION_OF_SCENE}'"))
-    groups = {k: v for k, v in pooled["groups"].items() if k != "group_by"}
+    groups = pooled["groups"]
+    assert pooled["group_by"] == LOCATION_OF_SCENE
     assert sorted(groups) == ["DR_DEU_Roundabout_OF", "DR_USA_Intersection_EP0", FT]
     assert sum(g["samples"] for g in groups.values()) == pooled["samples"] > 0
     for loc, g in groups.items():

@@ -196,7 +196,7 @@ def scored(out: Path, args: list[str], ckpt: Path | None, locations: list[str]) 
     for loc in locations:
         if loc not in res["groups"]:
             raise SystemExit(f"error: {out}: no test samples of {loc} (the locations scored: "
-                             f"{', '.join(k for k in res['groups'] if k != 'group_by') or 'none'})")
+                             f"{', '.join(res['groups']) or 'none'})")
         found.append((loc, json.loads((out / "groups" / loc / "metrics.json").read_text())))
     return [("all", res), *found]
 
@@ -234,10 +234,10 @@ def main() -> None:
         groups.append((label, runs))
     cache = Path(a.cache)
     results: dict[str, dict[str, list[dict]]] = {scope: {} for scope in scopes}
-    evaluated = [(label, run.name, chosen_checkpoint(run)) for label, runs in groups for run in runs]
-    evaluated += [(b.upper(), f"baseline-{b}", None) for b in a.baselines.split(",") if b]
-    for label, name, ckpt in evaluated:
-        what = [f"ckpt_path={ckpt}"] if ckpt else [f"baseline={name.removeprefix('baseline-')}", "raster=cpu"]
+    evaluated = [(label, run.name, ckpt, [f"ckpt_path={ckpt}"])
+                 for label, runs in groups for run in runs for ckpt in [chosen_checkpoint(run)]]
+    evaluated += [(b.upper(), f"baseline-{b}", None, [f"baseline={b}", "raster=cpu"]) for b in a.baselines.split(",") if b]
+    for label, name, ckpt, what in evaluated:
         for scope, res in scored(cache / f"{name}-all", [*what, *common], ckpt, locations if a.per_location else []):
             results[scope].setdefault(label, []).append(record(name, res))
     for scope in scopes:

@@ -9,6 +9,6 @@ channels_last: true # memory layout for the backbone at inference (the same mode
 progress: ${oc.select:trainer.enable_progress_bar,true}
 group_by: null      # a regular expression on each sample's scene id whose first group names its group: every group
                     # is also scored on its own in the same pass (groups/<group>/, metrics.json "groups"); e.g.
-                    # INTERACTION's locations: '^(.+)_[0-9]+@' (mtp.data.sources.interaction.LOCATION_OF_SCENE)
+                    # INTERACTION's locations: '^(.+)_[0-9]+@[0-9]+$' (mtp.data.sources.interaction.LOCATION_OF_SCENE)
 lane_fallback: cv   # lane-following checkpoints: who predicts actors without a candidate lane,
                     # cv | ukf | <MTP checkpoint trained on the LF raster setup without the lane layer>

@@ -13,7 +13,7 @@ entries to ``metrics.json``.
 ``evaluation.group_by`` (a regular expression on every sample's scene id, its first group naming the
 sample's group: INTERACTION's ``LOCATION_OF_SCENE`` names the location) also scores every group on
 its own in the same pass, into ``<run dir>/groups/<group>/`` and the ``groups`` entry of
-``metrics.json`` — the numbers of an evaluation of that group's samples alone.
+``metrics.json`` (``{group: {samples, metrics}}``, the pattern in ``group_by``) — the numbers of an evaluation of that group's samples alone.
 """
 from __future__ import annotations
 
@@ -159,8 +159,9 @@ def evaluate_model(model: torch.nn.Module, datamodule, metrics: MetricCollection
     seen = run_inference(model, datamodule.loader(split, training=False), metrics, device, precision,
                          bool(settings.get("channels_last", True)), bool(settings.get("progress", True)), groups)
     if groups is not None:
-        extra["groups"] = _write_groups(groups, Path(out_dir), str(datamodule.shard_dir),
-                                        _dataset(datamodule, split), split, info, device, precision, extra)
+        extra.update(group_by=groups.pattern, groups=_write_groups(
+            groups, Path(out_dir), str(datamodule.shard_dir), _dataset(datamodule, split), split, info, device,
+            precision, extra))
     out = _record(metrics, seen, time.perf_counter() - start, str(datamodule.shard_dir), _dataset(datamodule, split),
                   split, info, device, precision, extra)
     if hasattr(model, "evaluation_notes"):
@@ -173,8 +174,9 @@ def evaluate_model(model: torch.nn.Module, datamodule, metrics: MetricCollection
 def _write_groups(groups: Groups, out_dir: Path, shard_dir: str, dataset: dict, split: str, info: dict, device,
                   precision, extra: dict) -> dict:
     """Every group's ``metrics.json`` / ``tables.md`` / ``calibration.png`` into ``out_dir/groups/<group>/``
-    (its ``split_samples`` its own count); returns ``metrics.json``'s ``groups`` entry."""
-    entry = {"group_by": groups.pattern}
+    (its ``split_samples`` its own count); returns ``metrics.json``'s ``groups`` entry (the pattern is
+    its ``group_by``)."""
+    entry = {}
     for name in sorted(groups.metrics):
         if not re.fullmatch(r"[A-Za-z0-9][A-Za-z0-9_.-]*", name):
             raise ValueError(f"evaluation.group_by: the group '{name}' is not a folder name (letters, digits, _ . -)")
