@@ -766,7 +766,7 @@ def test_small_worlds_fill_every_split():
 
 def test_too_few_scenes_say_the_split_is_the_cause(tmp_path):
     data = tmp_path / "data"
-    with pytest.raises(ValueError, match=r"val split of this dataset hold no scenes: the split by scene "
+    with pytest.raises(ValueError, match=r"val split of this dataset holds no scenes: the split by scene "
                                          r"\(data.split.*from 2 usable scenes; use at least 3 scenes"):
         train(train_cfg(tmp_path / "run", data, "data.source.num_scenes=2", "data.split.seed=0", "logger=none"))
     result = train(train_cfg(tmp_path / "six", data, "data.source.num_scenes=6", "data.split.seed=0",

@@ -205,7 +205,7 @@ def _check_splits(shards: Path) -> None:
     if no_scenes:
         total = sum(c["scenes"] for c in splits.values())
         raise ValueError(f"{shards}: the {' and '.join(no_scenes)} split{'s' if len(no_scenes) > 1 else ''} of this "
-                         f"dataset hold no scenes: the split by scene (data.split, docs/DATA.md 'Splits') cannot fill "
+                         f"dataset {'hold' if len(no_scenes) > 1 else 'holds'} no scenes: the split by scene (data.split, docs/DATA.md 'Splits') cannot fill "
                          f"train, val and test from {total} usable scene{'s' if total != 1 else ''}; use at least 3 "
                          f"scenes (data.max_scenes, data.source.num_scenes), or change data.split.ratios")
     empty = [s for s in ("train", "val") if splits[s]["samples"] == 0]
