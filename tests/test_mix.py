@@ -4,13 +4,14 @@ what; the cross-dataset matrix writes every cell; difficulty slices against hand
 import json
 import subprocess
 import sys
+from contextlib import nullcontext
 
 import numpy as np
 import pytest
 import torch
 
 from conftest import ROOT, compose, train_cfg
-from mtp.data.datamodule import MixSampler, mix_counts
+from mtp.data.datamodule import InterleavedOrder, MixSampler, mix_counts
 from mtp.metrics import DifficultySlices
 from mtp.run.builders import dataset_spec, mix_weights, source_runs
 from mtp.run.evaluate import evaluate_checkpoint
@@ -56,6 +57,42 @@ def test_a_mix_resumes_and_partitions_like_a_single_source():
     assert len(parts[0]) == len(parts[1]) == 200
     first = [[i for i in p if i < 125][:62] for p in parts]          # a rank's first pass of the big source
     assert len(set(first[0])) == 62 and not set(first[0]) & set(first[1])   # ranks read disjoint samples of a pass
+
+
+def test_a_mix_is_evaluated_with_its_sources_interleaved_so_a_leading_part_holds_each():
+    """Validation with ``trainer.limit_val_batches`` < 1 takes the leading batches: the sources one
+    after another would validate on the first source alone (a mix's checkpoint chosen on it)."""
+    sizes = [np.array([40, 35, 50]), np.array([7, 5]), np.array([3])]      # 125, 12 and 3 samples
+    offsets = np.concatenate([[0], np.cumsum([z.sum() for z in sizes])])
+    order = np.array(list(InterleavedOrder(sizes, offsets, chunk=8)))
+    assert sorted(order) == list(range(140))                              # every sample once
+    src = np.searchsorted(offsets, order, side="right") - 1
+    for k in range(3):
+        assert list(order[src == k]) == list(range(offsets[k], offsets[k + 1]))   # each source in its own order
+    assert set(src[:24]) == {0, 1, 2}                                     # the first 3 batches: every source
+    big = [10 * z for z in sizes]                                          # 1250, 120 and 30 samples
+    offsets10 = np.concatenate([[0], np.cumsum([z.sum() for z in big])])
+    lead = np.searchsorted(offsets10, list(InterleavedOrder(big, offsets10, chunk=8))[:1400 // 5], side="right") - 1
+    for k, n in enumerate([1250, 120, 30]):                               # a fifth of the order: each source
+        assert abs((lead == k).mean() - n / 1400) < 0.02                  # about in its share
+    parts = [np.array(list(InterleavedOrder(sizes, offsets, chunk=8, rank=r, world_size=2))) for r in range(2)]
+    assert sorted(np.concatenate(parts)) == list(range(140))              # DDP ranks: disjoint, complete
+    assert set(np.searchsorted(offsets, parts[1][:16], side="right") - 1) >= {0, 1}   # each rank's lead mixed
+
+
+@pytest.mark.parametrize("limit", ["0.3", "1"])
+def test_limited_validation_of_a_mix_scores_each_source_it_saw_and_logs_none_it_did_not(tmp_path, limit):
+    """``trainer.limit_val_batches=0.3``: town_b (a quarter of the samples, the second source) is
+    validated too; ``=1`` (one batch, town_a's first): town_b is not logged at all, never as 0."""
+    cfg = train_cfg(tmp_path / "run", tmp_path / "data", "data=mix_debug", "trainer.max_steps=4", "trainer.val_check_interval=4",
+                    f"trainer.limit_val_batches={limit}")
+    with pytest.warns(UserWarning, match="val/town_b: no validation samples") if limit == "1" else nullcontext():
+        result = train(cfg)
+    assert result["metrics"]["val/town_a/ade"] > 0 and result["metrics"]["val/ade"] > 0
+    if limit == "1":
+        assert not any(k.startswith("val/town_b/") for k in result["metrics"])
+    else:
+        assert result["metrics"]["val/town_b/ade"] > 0 and result["metrics"]["val/town_b/at_6s"] > 0
 
 
 def test_mix_weights_and_their_errors():

@@ -431,11 +431,42 @@ class MixSampler(ResumableOrder):
         return self.n
 
 
+class InterleavedOrder(ResumableOrder):
+    """The evaluation order of a mix: every sample once, each source in its own fixed order, the
+    sources interleaved in chunks of ``chunk`` samples (a batch) in proportion to their sizes, every
+    source's first chunk among the first. So any leading part of the order — the batches
+    ``trainer.limit_val_batches`` < 1 keeps — holds every source, each about in its share (the
+    sources one after another would leave all but the first out). Over DDP ranks by chunks, rank r
+    taking chunks r, r + W, …: each rank's leading part is interleaved the same way."""
+
+    def __init__(self, sizes: list[np.ndarray], offsets: np.ndarray, chunk: int, rank: int = 0, world_size: int = 1):
+        if not 0 <= rank < world_size:
+            raise ValueError(f"rank {rank} outside world size {world_size}")
+        if chunk < 1:
+            raise ValueError(f"chunk must be >= 1, got {chunk}")
+        keys, rows = [], []
+        for s, n in enumerate(int(np.sum(z)) for z in sizes):
+            m = -(-n // chunk)                    # chunks of this source; the k-th is due at k / m
+            for k in range(m):
+                keys.append((k / m, s))
+                rows.append(int(offsets[s]) + np.arange(k * chunk, min((k + 1) * chunk, n)))
+        due = sorted(range(len(keys)), key=keys.__getitem__)[rank::world_size]
+        self.order = np.concatenate([rows[i] for i in due] + [np.zeros(0, np.int64)]).astype(np.int64)
+
+    def _part(self) -> np.ndarray:
+        return self.order
+
+    def __len__(self) -> int:
+        return len(self.order)
+
+
 class MixDataModule(MTPDataModule):
     """Several precomputed datasets at once (``data=mix``): ``shard_dirs`` maps a source name to its
     shard folder. Training draws from every source with a positive weight in its share
     (:class:`MixSampler`; ``weights`` null: proportional to the train splits' sizes); evaluation
-    loaders walk the sources one after another, every sample once. Batches carry ``source``.
+    loaders take every sample once, the sources interleaved batch by batch in proportion to their
+    sizes (:class:`InterleavedOrder`: a leading part of the batches, as ``trainer.limit_val_batches``
+    < 1 takes, holds every source). Batches carry ``source``.
     ``trained``: the names with a positive weight (validation pools only these)."""
 
     def __init__(self, shard_dirs: dict, weights: dict | None = None, epoch_samples: int | None = None, **kwargs):
@@ -485,10 +516,15 @@ class MixDataModule(MTPDataModule):
         if split not in self.datasets:
             self.setup()
         train = split == "train" if training is None else training
-        if not train:
-            return super().loader(split, training=False)
         ds = self.datasets[split]
         rank, world = self._rank_world()
+        if not train:
+            sampler = InterleavedOrder([p.sizes for p in ds.parts], ds.offsets, self.eval_batch_size, rank, world)
+            kwargs = dict(batch_size=self.eval_batch_size, sampler=sampler, num_workers=self.num_workers,
+                          collate_fn=collate, pin_memory=self.pin_memory, persistent_workers=self.persistent_workers)
+            if self.num_workers > 0 and self.prefetch_factor:
+                kwargs["prefetch_factor"] = self.prefetch_factor
+            return DataLoader(ds, **kwargs)
         weights = self.train_weights()
         used = [len(p) for p, w in zip(ds.parts, weights) if w > 0]
         n = int(self.epoch_samples or sum(used))

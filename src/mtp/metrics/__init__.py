@@ -38,7 +38,7 @@ from mtp.metrics.distance import AngleDistance, DisplacementDistance, Distance
 from mtp.metrics.trajectory import TrajectoryMetrics
 
 __all__ = ["AngleDistance", "DifficultySlices", "DisplacementDistance", "Distance", "ManeuverCalibration", "ModeCalibration",
-           "TrajectoryMetrics", "compute", "inputs", "summary"]
+           "TrajectoryMetrics", "compute", "inputs", "samples", "summary"]
 
 
 def inputs(pred: dict, batch: dict) -> dict:
@@ -67,6 +67,15 @@ def summary(metrics: MetricCollection, results: dict) -> dict[str, float]:
         elif isinstance(res, (int, float)):
             out[name] = float(res)
     return out
+
+
+def samples(metrics: MetricCollection, results: dict) -> int | None:
+    """How many samples :func:`compute`'s ``results`` are over (those of the collection's
+    :class:`TrajectoryMetrics`, summed over DDP ranks), or None where it has none."""
+    for name, m in metrics.items(keep_base=True):
+        if isinstance(m, TrajectoryMetrics):
+            return int(results[name]["slices"]["all"]["samples"])
+    return None
 
 
 def _plain(value):

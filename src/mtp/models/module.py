@@ -6,9 +6,11 @@ completes (the head with the backbone's pooled width and the outputs the loss de
 """
 from __future__ import annotations
 
+import warnings
 from typing import Callable
 
 import lightning as L
+from lightning.pytorch.utilities import rank_zero_warn
 import torch
 from torch import nn
 from torchmetrics import MetricCollection
@@ -201,6 +203,7 @@ class TrajectoryPredictor(L.LightningModule):
                 dm.setup(stage)
             with_val = [n for n in names if len(dm.parts[n].datasets["val"])]
             self.source_metrics = nn.ModuleDict({n: self.val_metrics.clone() for n in with_val})
+            self._unseen_sources: set[str] = set()
             self._source_index = {n: names.index(n) for n in with_val}
             self.register_buffer("_trained_ids", torch.tensor([names.index(n) for n in dm.trained]), persistent=False)
         # torch.compile for training only (model.compile=true): in place, so the checkpoint's keys stay
@@ -278,8 +281,18 @@ class TrajectoryPredictor(L.LightningModule):
             self.log(f"val/{k}", v, prog_bar=k == "ade")
         self.val_metrics.reset()
         for name, metric in (getattr(self, "source_metrics", None) or {}).items():
-            for k, v in M.summary(metric, M.compute(metric)).items():
-                self.log(f"val/{name}/{k}", v)
+            with warnings.catch_warnings():     # a source this validation did not reach: torchmetrics says so per metric
+                warnings.filterwarnings("ignore", message=r".*was called before the ``update`` method")
+                results = M.compute(metric)
+            if M.samples(metric, results) == 0:     # none of its batches in this validation: nothing to log, not 0
+                if name not in self._unseen_sources:
+                    self._unseen_sources.add(name)
+                    rank_zero_warn(f"val/{name}: no validation samples of data.sources.{name} this epoch "
+                                   f"(trainer.limit_val_batches={self.trainer.limit_val_batches}); val/{name}/* "
+                                   "are not logged")
+            else:
+                for k, v in M.summary(metric, results).items():
+                    self.log(f"val/{name}/{k}", v)
             metric.reset()
 
     def configure_optimizers(self):
