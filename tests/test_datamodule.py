@@ -65,6 +65,24 @@ def test_ranks_get_disjoint_parts(world):
         assert len(ShardBlockSampler(sizes, False, rank=r, world_size=world, drop_last=False)) == len(part)
 
 
+def test_validation_reads_the_shards_spread_so_a_leading_part_spans_the_split(dataset):
+    """``trainer.limit_val_batches=0.2`` keeps the leading fifth of the val order: in the shards' own
+    order that is the first fifth of the recordings (INTERACTION's: four of its seven locations)."""
+    sizes = np.full(50, 10)
+    order = np.array(list(ShardBlockSampler(sizes, False, drop_last=False, spread=True)))
+    assert sorted(order) == list(range(500))                                 # every sample once
+    shard_of = order // 10
+    assert (np.diff(shard_of) != 0).sum() == 49                              # each shard read in one run
+    first = np.sort(shard_of[:100:10])                                       # the shards of a leading fifth
+    assert first.min() <= 5 and first.max() >= 44 and np.diff(first).max() <= 10   # spread over all 50
+    cfg, out = dataset
+    dm = MTPDataModule(str(out), batch_size=4, num_workers=0, persistent_workers=False)
+    dm.setup()
+    assert dm.loader("val").sampler.spread and not dm.loader("test").sampler.spread   # test: the shards' own order
+    val = [i for b in dm.loader("val") for i in b["index"].tolist()]
+    assert sorted(val) == list(range(len(dm.datasets["val"])))
+
+
 def test_training_order_is_shard_local_and_changes_per_epoch():
     sizes = np.array([50, 50, 50])
     s = ShardBlockSampler(sizes, True, seed=0)

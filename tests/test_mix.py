@@ -64,7 +64,10 @@ def test_a_mix_is_evaluated_with_its_sources_interleaved_so_a_leading_part_holds
     after another would validate on the first source alone (a mix's checkpoint chosen on it)."""
     sizes = [np.array([40, 35, 50]), np.array([7, 5]), np.array([3])]      # 125, 12 and 3 samples
     offsets = np.concatenate([[0], np.cumsum([z.sum() for z in sizes])])
-    order = np.array(list(InterleavedOrder(sizes, offsets, chunk=8)))
+    def orders(sz):
+        return [np.arange(z.sum()) for z in sz]
+
+    order = np.array(list(InterleavedOrder(orders(sizes), offsets, chunk=8)))
     assert sorted(order) == list(range(140))                              # every sample once
     src = np.searchsorted(offsets, order, side="right") - 1
     for k in range(3):
@@ -72,10 +75,10 @@ def test_a_mix_is_evaluated_with_its_sources_interleaved_so_a_leading_part_holds
     assert set(src[:24]) == {0, 1, 2}                                     # the first 3 batches: every source
     big = [10 * z for z in sizes]                                          # 1250, 120 and 30 samples
     offsets10 = np.concatenate([[0], np.cumsum([z.sum() for z in big])])
-    lead = np.searchsorted(offsets10, list(InterleavedOrder(big, offsets10, chunk=8))[:1400 // 5], side="right") - 1
+    lead = np.searchsorted(offsets10, list(InterleavedOrder(orders(big), offsets10, chunk=8))[:1400 // 5], side="right") - 1
     for k, n in enumerate([1250, 120, 30]):                               # a fifth of the order: each source
         assert abs((lead == k).mean() - n / 1400) < 0.02                  # about in its share
-    parts = [np.array(list(InterleavedOrder(sizes, offsets, chunk=8, rank=r, world_size=2))) for r in range(2)]
+    parts = [np.array(list(InterleavedOrder(orders(sizes), offsets, chunk=8, rank=r, world_size=2))) for r in range(2)]
     assert sorted(np.concatenate(parts)) == list(range(140))              # DDP ranks: disjoint, complete
     assert set(np.searchsorted(offsets, parts[1][:16], side="right") - 1) >= {0, 1}   # each rank's lead mixed
 

@@ -26,7 +26,10 @@ mixes up to K shards' scenes; K = 1 walks shard by shard, 0 shuffles the whole s
 each DDP rank its own contiguous, equally long part (the remainder is dropped, so no sample
 repeats). A rank therefore reads only the shards of its own windows. Evaluation
 splits the fixed order into contiguous parts that differ by at most one sample, so every
-sample is seen exactly once across ranks. Trainers must therefore run with
+sample is seen exactly once across ranks. The fixed order is the shards' own, except for
+the val split's, which takes the shards spread (:func:`spread_shards`): a leading
+part of it (``trainer.limit_val_batches`` < 1) then spans the whole split — every location and
+recording of a real source written in order — rather than its first shards. Trainers must therefore run with
 ``use_distributed_sampler=False`` (the ``trainer`` configs do).
 
 Resuming mid-epoch is exact: the training loader tells Lightning (``state_dict``) the epoch and
@@ -178,25 +181,39 @@ class ResumableOrder(Sampler):
         return iter(part.tolist())
 
 
+PHI = (5 ** 0.5 - 1) / 2
+
+
+def spread_shards(n: int) -> np.ndarray:
+    """A fixed order of ``n`` shards whose every leading part is spread over all of them: shard i
+    sorted by frac(i·φ) (the golden-ratio sequence; its first k hit every stretch of about n/k
+    consecutive shards)."""
+    return np.argsort((np.arange(n) * PHI) % 1.0, kind="stable")
+
+
 class ShardBlockSampler(ResumableOrder):
     """The sample order, partitioned over DDP ranks (see the module docstring). ``mix_shards``
     K: training shuffles the shards, then the samples of each window of K consecutive shards
-    together (K = 1: shard by shard; 0: the whole split at once)."""
+    together (K = 1: shard by shard; 0: the whole split at once). ``spread`` (no shuffle): the
+    shards in :func:`spread_shards`' order, each shard's samples in theirs."""
 
     def __init__(self, sizes: np.ndarray, shuffle: bool, seed: int = 0, rank: int = 0, world_size: int = 1,
-                 drop_last: bool = True, mix_shards: int = 1):
+                 drop_last: bool = True, mix_shards: int = 1, spread: bool = False):
         if not 0 <= rank < world_size:
             raise ValueError(f"rank {rank} outside world size {world_size}")
         if mix_shards < 0:
             raise ValueError(f"data.loader.mix_shards must be >= 0 (0: the whole split), got {mix_shards}")
         self.mix = int(mix_shards) or max(len(sizes), 1)
         self.sizes, self.shuffle, self.seed = np.asarray(sizes, np.int64), shuffle, seed
-        self.rank, self.world, self.drop_last = rank, world_size, drop_last
+        self.rank, self.world, self.drop_last, self.spread = rank, world_size, drop_last, spread
 
     def _order(self) -> np.ndarray:
         starts = np.concatenate([[0], np.cumsum(self.sizes)])
         if not self.shuffle:
-            return np.arange(starts[-1])
+            if not self.spread:
+                return np.arange(starts[-1])
+            return np.concatenate([starts[s] + np.arange(self.sizes[s]) for s in spread_shards(len(self.sizes))]
+                                  + [np.zeros(0, np.int64)])
         rng = np.random.default_rng([self.seed, self.epoch])
         shards = rng.permutation(len(self.sizes))
         windows = []
@@ -301,7 +318,7 @@ class MTPDataModule(L.LightningDataModule):
         train = split == "train" if training is None else training
         rank, world = self._rank_world()
         sampler = ShardBlockSampler(ds.sizes, shuffle=train, seed=self.seed, rank=rank, world_size=world,
-                                    drop_last=train, mix_shards=self.mix_shards)
+                                    drop_last=train, mix_shards=self.mix_shards, spread=split == "val" and not train)
         kwargs = dict(batch_size=self.batch_size if train else self.eval_batch_size, sampler=sampler,
                       num_workers=self.num_workers, collate_fn=collate, pin_memory=self.pin_memory,
                       persistent_workers=self.persistent_workers, drop_last=train)
@@ -432,24 +449,25 @@ class MixSampler(ResumableOrder):
 
 
 class InterleavedOrder(ResumableOrder):
-    """The evaluation order of a mix: every sample once, each source in its own fixed order, the
-    sources interleaved in chunks of ``chunk`` samples (a batch) in proportion to their sizes, every
-    source's first chunk among the first. So any leading part of the order — the batches
-    ``trainer.limit_val_batches`` < 1 keeps — holds every source, each about in its share (the
-    sources one after another would leave all but the first out). Over DDP ranks by chunks, rank r
-    taking chunks r, r + W, …: each rank's leading part is interleaved the same way."""
+    """The evaluation order of a mix: every sample once, each source in its own fixed order
+    (``orders[s]``: its sample indices, e.g. a :class:`ShardBlockSampler`'s), the sources interleaved
+    in chunks of ``chunk`` samples (a batch) in proportion to their sizes, every source's first chunk
+    among the first. So any leading part of the order — the batches ``trainer.limit_val_batches`` < 1
+    keeps — holds every source, each about in its share (the sources one after another would leave
+    all but the first out). Over DDP ranks by chunks, rank r taking chunks r, r + W, …: each rank's
+    leading part is interleaved the same way."""
 
-    def __init__(self, sizes: list[np.ndarray], offsets: np.ndarray, chunk: int, rank: int = 0, world_size: int = 1):
+    def __init__(self, orders: list[np.ndarray], offsets: np.ndarray, chunk: int, rank: int = 0, world_size: int = 1):
         if not 0 <= rank < world_size:
             raise ValueError(f"rank {rank} outside world size {world_size}")
         if chunk < 1:
             raise ValueError(f"chunk must be >= 1, got {chunk}")
         keys, rows = [], []
-        for s, n in enumerate(int(np.sum(z)) for z in sizes):
-            m = -(-n // chunk)                    # chunks of this source; the k-th is due at k / m
+        for s, order in enumerate(orders):
+            m = -(-len(order) // chunk)           # chunks of this source; the k-th is due at k / m
             for k in range(m):
                 keys.append((k / m, s))
-                rows.append(int(offsets[s]) + np.arange(k * chunk, min((k + 1) * chunk, n)))
+                rows.append(int(offsets[s]) + np.asarray(order[k * chunk:(k + 1) * chunk], np.int64))
         due = sorted(range(len(keys)), key=keys.__getitem__)[rank::world_size]
         self.order = np.concatenate([rows[i] for i in due] + [np.zeros(0, np.int64)]).astype(np.int64)
 
@@ -519,7 +537,8 @@ class MixDataModule(MTPDataModule):
         ds = self.datasets[split]
         rank, world = self._rank_world()
         if not train:
-            sampler = InterleavedOrder([p.sizes for p in ds.parts], ds.offsets, self.eval_batch_size, rank, world)
+            orders = [ShardBlockSampler(p.sizes, shuffle=False, spread=split == "val")._order() for p in ds.parts]
+            sampler = InterleavedOrder(orders, ds.offsets, self.eval_batch_size, rank, world)
             kwargs = dict(batch_size=self.eval_batch_size, sampler=sampler, num_workers=self.num_workers,
                           collate_fn=collate, pin_memory=self.pin_memory, persistent_workers=self.persistent_workers)
             if self.num_workers > 0 and self.prefetch_factor:
