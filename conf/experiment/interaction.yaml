@@ -26,5 +26,5 @@ model:
 trainer:
   precision: auto         # bf16-mixed where the CPU has native bf16, else 32-true (mtp.hardware)
   max_epochs: 2
-  limit_val_batches: 0.2  # validation on a fifth of the val recordings' samples (the checkpoint's choice)
+  limit_val_batches: 0.2  # validation on a fifth of the val samples, its shards spread over every location (the checkpoint's choice)
   log_every_n_steps: 50
