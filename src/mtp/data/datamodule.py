@@ -316,17 +316,20 @@ class MTPDataModule(L.LightningDataModule):
             self.setup()
         ds = self.datasets[split]
         train = split == "train" if training is None else training
-        rank, world = self._rank_world()
-        sampler = ShardBlockSampler(ds.sizes, shuffle=train, seed=self.seed, rank=rank, world_size=world,
-                                    drop_last=train, mix_shards=self.mix_shards, spread=split == "val" and not train)
-        kwargs = dict(batch_size=self.batch_size if train else self.eval_batch_size, sampler=sampler,
-                      num_workers=self.num_workers, collate_fn=collate, pin_memory=self.pin_memory,
-                      persistent_workers=self.persistent_workers, drop_last=train)
+        kwargs = dict(batch_size=self.batch_size if train else self.eval_batch_size,
+                      sampler=self._sampler(ds, split, train, *self._rank_world()), num_workers=self.num_workers,
+                      collate_fn=collate, pin_memory=self.pin_memory, persistent_workers=self.persistent_workers,
+                      drop_last=train)
         if self.num_workers > 0 and self.prefetch_factor:
             kwargs["prefetch_factor"] = self.prefetch_factor
         if train:
             return ResumableLoader(ds, progress=self._trained_batches, **kwargs)
         return DataLoader(ds, **kwargs)
+
+    def _sampler(self, ds, split: str, train: bool, rank: int, world: int) -> ResumableOrder:
+        """The order of ``loader``: the val split's shards spread (:func:`spread_shards`)."""
+        return ShardBlockSampler(ds.sizes, shuffle=train, seed=self.seed, rank=rank, world_size=world,
+                                 drop_last=train, mix_shards=self.mix_shards, spread=split == "val" and not train)
 
     def _trained_batches(self) -> int:
         """Batches of the current training epoch processed so far (Lightning's progress counter)."""
@@ -530,28 +533,13 @@ class MixDataModule(MTPDataModule):
         w = np.array(given, float)
         return w / w.sum() if w.sum() > 0 else w
 
-    def loader(self, split: str, training: bool | None = None) -> DataLoader:
-        if split not in self.datasets:
-            self.setup()
-        train = split == "train" if training is None else training
-        ds = self.datasets[split]
-        rank, world = self._rank_world()
-        if not train:
-            orders = [ShardBlockSampler(p.sizes, shuffle=False, spread=split == "val")._order() for p in ds.parts]
-            sampler = InterleavedOrder(orders, ds.offsets, self.eval_batch_size, rank, world)
-            kwargs = dict(batch_size=self.eval_batch_size, sampler=sampler, num_workers=self.num_workers,
-                          collate_fn=collate, pin_memory=self.pin_memory, persistent_workers=self.persistent_workers)
-            if self.num_workers > 0 and self.prefetch_factor:
-                kwargs["prefetch_factor"] = self.prefetch_factor
-            return DataLoader(ds, **kwargs)
+    def _sampler(self, ds, split: str, train: bool, rank: int, world: int) -> ResumableOrder:
+        if not train:     # each source in a single source's order, the sources interleaved
+            orders = [super(MixDataModule, self)._sampler(p, split, False, 0, 1)._order() for p in ds.parts]
+            return InterleavedOrder(orders, ds.offsets, self.eval_batch_size, rank, world)
         weights = self.train_weights()
         used = [len(p) for p, w in zip(ds.parts, weights) if w > 0]
         n = int(self.epoch_samples or sum(used))
         n = max(n, self.batch_size * world)          # at least one batch per rank
-        sampler = MixSampler([p.sizes for p in ds.parts], weights, ds.offsets, n, seed=self.seed, rank=rank,
-                             world_size=world, mix_shards=self.mix_shards, names=self.source_names)
-        kwargs = dict(batch_size=self.batch_size, sampler=sampler, num_workers=self.num_workers, collate_fn=collate,
-                      pin_memory=self.pin_memory, persistent_workers=self.persistent_workers, drop_last=True)
-        if self.num_workers > 0 and self.prefetch_factor:
-            kwargs["prefetch_factor"] = self.prefetch_factor
-        return ResumableLoader(ds, progress=self._trained_batches, **kwargs)
+        return MixSampler([p.sizes for p in ds.parts], weights, ds.offsets, n, seed=self.seed, rank=rank,
+                          world_size=world, mix_shards=self.mix_shards, names=self.source_names)
