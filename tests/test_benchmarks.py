@@ -11,7 +11,7 @@ ROOT = Path(__file__).resolve().parents[1]
 
 
 STUDIES = ("one_second", "domain_gap", "keyframe_noise", "transfer_diagnosis", "real_transfer", "cross_dataset",
-           "interaction_table")
+           "interaction_table", "learning_curves")
 
 
 def _script(name):
@@ -365,3 +365,49 @@ def test_transfer_diagnosis_fit_by_hand():
     rate = {b["bin"]: b for b in out["bins"]["|heading rate| (rad/s)"]}
     assert rate["≥ 0.2"]["model"] == pytest.approx(0.2) and rate["< 0.02"]["cv"] == pytest.approx(0.5)
     assert sum(b["samples"] for b in out["bins"]["speed (m/s)"]) == 3
+
+
+def _metrics_csv(run: Path, rows: list[dict]) -> None:
+    """A CSV logger's metrics.csv: train/loss rows and validation rows, blanks where a row lacks a column."""
+    import csv
+
+    run.mkdir(parents=True)
+    cols = ["epoch", "step", "train/loss", "val/at_6s", "val/loss"]
+    with (run / "metrics.csv").open("w", newline="") as f:
+        w = csv.DictWriter(f, cols)
+        w.writeheader()
+        w.writerows({c: r.get(c, "") for c in cols} for r in rows)
+
+
+def test_learning_curves_by_hand(tmp_path, monkeypatch, capsys):
+    s = _script("learning_curves")
+    # two runs of 2 epochs of 100 steps; train/loss every 25 steps; a third still in its first epoch
+    a = [{"epoch": 0, "step": k, "train/loss": 4.0 - k / 100} for k in (24, 49, 74, 99)] + \
+        [{"epoch": 0, "step": 99, "val/at_6s": 6.0, "val/loss": 3.5}] + \
+        [{"epoch": 1, "step": k, "train/loss": 3.0 - (k - 100) / 100} for k in (124, 149, 174, 199)] + \
+        [{"epoch": 1, "step": 199, "val/at_6s": 5.0, "val/loss": 2.5}]
+    b = [{**r, "val/at_6s": r["val/at_6s"] + 1.0} if "val/at_6s" in r else r for r in a]
+    _metrics_csv(tmp_path / "run-a", a)
+    _metrics_csv(tmp_path / "run-b", b)
+    curve = s.read_curve(tmp_path / "run-a", "val/at_6s", tail=50)
+    # the tail before step 99: steps 74 and 99 (49 is not within 50 steps), losses 3.26 and 3.01
+    assert [v["train_tail"] for v in curve["val"]] == pytest.approx([(3.26 + 3.01) / 2, (2.26 + 2.01) / 2])
+    rows = s.summarize([curve, s.read_curve(tmp_path / "run-b", "val/at_6s", tail=50)], "val/at_6s")
+    assert [r["epoch"] for r in rows] == [0, 1] and [r["runs"] for r in rows] == [2, 2]
+    assert rows[0]["metric"] == pytest.approx((6.5, 2 ** -0.5)) and rows[0]["change"] is None
+    assert rows[1]["metric"][0] == pytest.approx(5.5) and rows[1]["change"] == pytest.approx(-1.0)
+    assert rows[1]["gap"][0] == pytest.approx(2.5 - 2.135) and rows[1]["gap"][1] == pytest.approx(0.0)
+    # the script: two --group of one label are one group; a run that has not validated is an error naming it
+    out = tmp_path / "out"
+    monkeypatch.setattr(sys, "argv", ["learning_curves.py", "--group", f"M=3={tmp_path}/run-a", "--group",
+                                      f"M=3={tmp_path}/run-b", "--tail", "50", "--out", str(out)])
+    s.main()
+    page = (out / "curves.md").read_text()
+    assert "| M=3 | 1 | 2 | 5.500 ± 0.707 | -1.000 |" in page and (out / "curves.png").stat().st_size > 1000
+    _metrics_csv(tmp_path / "run-c", a[:2])
+    monkeypatch.setattr(sys, "argv", ["learning_curves.py", "--group", f"x={tmp_path}/run-*", "--out", str(out)])
+    with pytest.raises(SystemExit, match="run-c: no validation logged yet"):
+        s.main()
+    monkeypatch.setattr(sys, "argv", ["learning_curves.py", "--group", f"x={tmp_path}/run-a", "--metric", "val/ade"])
+    with pytest.raises(SystemExit, match="no column val/ade"):
+        s.main()
