@@ -3,6 +3,7 @@ the run's files as artifacts, readable back through MLflow's own client and equa
 folder's numbers; a resumed run continues the same MLflow run; a bad tracking URI is one line
 before any work."""
 import json
+import re
 import time
 
 import pytest
@@ -117,4 +118,5 @@ def test_a_resumed_run_continues_its_wandb_run(tmp_path, monkeypatch):
     assert train(train_cfg(tmp_path / "run", tmp_path / "data", "trainer.max_steps=4", *common))["global_step"] == 4
     assert json.loads((tmp_path / "run" / "trackers.json").read_text())["wandb"] == first
     parts = sorted((tmp_path / "run" / "wandb").glob("offline-run-*"))
-    assert len(parts) == 2 and all(p.name.endswith(first) for p in parts)   # one W&B run id: `wandb sync` joins them
+    # one W&B run id: `wandb sync` joins them (two parts started in the same second: wandb adds "-1" to the second)
+    assert len(parts) == 2 and all(re.fullmatch(rf"offline-run-\d{{8}}_\d{{6}}-{first}(-\d+)?", p.name) for p in parts)

@@ -1,4 +1,5 @@
 import json
+from pathlib import Path
 
 import pytest
 import torch
@@ -70,6 +71,24 @@ def test_resume_continues_steps_and_schedule(tmp_path, shared_data_dir):
     sched = state["lr_schedulers"][0]
     assert sched["last_epoch"] == 8                                  # the schedule did not restart
     assert state["optimizer_states"][0]["param_groups"][0]["lr"] == pytest.approx(1e-4 * 0.9 ** 4)
+
+
+def test_a_copied_run_folder_trained_on_keeps_one_last_ckpt(tmp_path, shared_data_dir):
+    """``cp -r a b`` and train b on to more epochs: b resumes from its own last.ckpt, which stays its
+    latest state (Lightning, seeing a's dirpath in the checkpoint, wrote last-v1.ckpt beside a stale
+    last.ckpt, so the next resume of b went back to a's end), and a is left as it was."""
+    import shutil
+
+    common = ["trainer.limit_train_batches=2", "trainer.limit_val_batches=1", "logger=none"]
+    train(train_cfg(tmp_path / "a", shared_data_dir, "trainer.max_epochs=1", *common))
+    shutil.copytree(tmp_path / "a", tmp_path / "b")
+    result = train(train_cfg(tmp_path / "b", shared_data_dir, "trainer.max_epochs=2", *common))
+    ckpts = tmp_path / "b" / "checkpoints"
+    assert result["global_step"] == 4 and not list(ckpts.glob("last-v*.ckpt"))
+    assert torch.load(_last_ckpt(tmp_path / "b"), weights_only=False)["global_step"] == 4
+    assert result["last_checkpoint"] == str(ckpts / "last.ckpt") and Path(result["best_checkpoint"]).parent == ckpts
+    assert len(list(ckpts.glob("epoch*.ckpt"))) == 1                   # top-1 across both epochs, in b
+    assert torch.load(_last_ckpt(tmp_path / "a"), weights_only=False)["global_step"] == 2
 
 
 def test_same_config_same_weights_and_metrics(tmp_path, shared_data_dir):

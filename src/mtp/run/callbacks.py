@@ -117,7 +117,35 @@ class ModelCheckpoint(L.pytorch.callbacks.ModelCheckpoint):
     ``monitor: val/ade`` it held the best epoch so far, not the last one, and a run resumed from it
     went back to that epoch (measured: 10 epochs, the best at epoch 8, ``last.ckpt`` byte-identical
     to it). Here ``last.ckpt`` is also written after every validation (or training-epoch end, where
-    the checkpointing runs there) at which the parent did not write it."""
+    the checkpointing runs there) at which the parent did not write it.
+
+    A run folder that was moved or copied (``cp -r outputs/a outputs/b``, a folder brought from another
+    machine) and is resumed from its own ``last.ckpt`` (``own_folder``, set by :mod:`mtp.run.train`)
+    reads the saved checkpoint paths as this folder's files of the same names: Lightning, seeing
+    another ``dirpath`` in the checkpoint, would forget them, write ``last-v1.ckpt`` beside the stale
+    ``last.ckpt`` (so the next resume went back to the old state) and choose the best checkpoint
+    among the new epochs only."""
+
+    #: True when the run resumes from its own folder's ``last.ckpt`` (wherever the folder was then)
+    own_folder: bool = False
+
+    def load_state_dict(self, state_dict: dict) -> None:
+        saved = state_dict.get("dirpath")
+        if self.own_folder and self.dirpath and saved and saved != self.dirpath:
+            state_dict = self._in_this_folder(state_dict)
+        super().load_state_dict(state_dict)
+
+    def _in_this_folder(self, state: dict) -> dict:
+        """``state`` with its checkpoint paths replaced by this ``dirpath``'s files of the same names
+        (those that are not here dropped)."""
+        def here(path):
+            mine = Path(self.dirpath) / Path(path).name if path else None
+            return str(mine) if mine is not None and mine.is_file() else ""
+
+        best_k = {here(p): score for p, score in (state.get("best_k_models") or {}).items() if here(p)}
+        return {**state, "dirpath": self.dirpath, "best_model_path": here(state.get("best_model_path")),
+                "kth_best_model_path": here(state.get("kth_best_model_path")), "best_k_models": best_k,
+                "last_model_path": here(state.get("last_model_path"))}
 
     def _write_last(self, trainer) -> None:
         if self.save_last and not self._should_skip_saving_checkpoint(trainer):

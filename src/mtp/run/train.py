@@ -17,6 +17,7 @@ from mtp.data.store import atomic_write_json, atomic_write_text, read_manifest
 from mtp.hardware import accelerator_type, hardware_record, trainer_precision
 from mtp.run.builders import (build_baseline, build_datamodule, build_metrics, build_model, build_trainer, dataset_spec,
                               ensure_dataset, init_weights, instantiate, mix_weights, run_config, source_runs)
+from mtp.run.callbacks import ModelCheckpoint
 from mtp.run.checkpoints import CheckpointMismatch, check_weights, config_differences, read_checkpoint
 from mtp.run.distributed import ProcessGroupScope, check_trainer, is_launch_leader
 from mtp.run.evaluate import evaluate_baseline, evaluate_checkpoint
@@ -262,13 +263,17 @@ def _fit(cfg: DictConfig, model, shards, summary: Path, resume) -> dict:
     ckpt_path, step, auto = resume if resume is not None else (None, 0, False)
     leader = is_launch_leader()      # DDP ranks > 0 leave the run folder to rank 0
     if auto and leader:   # the CSV log of this folder continues; rows from the checkpoint's step on are logged again
-        log.info("resuming the interrupted run in %s from %s (step %d)", summary.parent, ckpt_path, step)
+        # an interrupted run, or a finished one trained on (trainer.max_epochs= raised)
+        log.info("resuming the run in %s from %s (step %d)", summary.parent, ckpt_path, step)
         _trim_csv(summary.parent / "metrics.csv", step)
     elif leader:          # a fresh run in this folder: an old log is not its own
         (summary.parent / "metrics.csv").unlink(missing_ok=True)
     if leader:
         summary.unlink(missing_ok=True)  # a resumed run in the same directory must not read the old one
     trainer = build_trainer(cfg)
+    for callback in trainer.callbacks:    # a moved or copied run folder keeps its checkpoints' bookkeeping
+        if isinstance(callback, ModelCheckpoint):
+            callback.own_folder = auto
     hardware = hardware_record(accelerator_type(cfg.trainer.get("accelerator", "auto")), str(trainer.precision))
     trainer.callbacks.append(RunSummary(summary, shard_dir=_shard_record(shards), seed=cfg.seed, hardware=hardware))
     trainer.callbacks.append(TrackerRecord(summary.parent, run_config(cfg)))
