@@ -35,6 +35,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(ROOT / "src"))
 
+from mtp.reporting.findings import mean_std  # noqa: E402
 from mtp.reporting.runs import write_page  # noqa: E402
 
 
@@ -77,14 +78,11 @@ def summarize(curves: list[dict], metric: str) -> list[dict]:
         at = [next((v for v in c["val"] if v["epoch"] == e), None) for c in curves]
         rows = [v for v in at if v is not None]
 
-        def ms(xs):
-            return statistics.fmean(xs), (statistics.stdev(xs) if len(xs) > 1 else 0.0)
-
         before = [next((v for v in c["val"] if v["epoch"] == e - 1), None) for c in curves]
         change = [v[metric] - b[metric] for v, b in zip(at, before) if v is not None and b is not None]
-        out.append({"epoch": e, "runs": len(rows), "metric": ms([v[metric] for v in rows]),
-                    "val_loss": ms([v["val/loss"] for v in rows]), "train_loss": ms([v["train_tail"] for v in rows]),
-                    "gap": ms([v["val/loss"] - v["train_tail"] for v in rows]),
+        out.append({"epoch": e, "runs": len(rows), "metric": mean_std([v[metric] for v in rows]),
+                    "val_loss": mean_std([v["val/loss"] for v in rows]), "train_loss": mean_std([v["train_tail"] for v in rows]),
+                    "gap": mean_std([v["val/loss"] - v["train_tail"] for v in rows]),
                     "change": statistics.fmean(change) if change else None})
     return out
 

@@ -38,7 +38,6 @@ import argparse
 import glob
 import json
 import os
-import statistics
 import sys
 from pathlib import Path
 
@@ -47,6 +46,7 @@ os.environ.setdefault("MTP_ROOT", str(ROOT))
 
 from mtp.data.store import atomic_write_text  # noqa: E402
 from mtp.hardware import describe_cpu  # noqa: E402
+from mtp.reporting.findings import mean_std  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).parent))
 from cross_dataset import SOURCES as ROOTS  # noqa: E402
@@ -121,10 +121,6 @@ def config_sources(cfg: dict, depth: int = 0) -> set[str]:
 
         names |= config_sources(read_checkpoint(init)["mtp_config"], depth + 1)
     return names & (set(SOURCES) | set(SPLIT_SOURCES))
-
-
-def mean_std(values: list[float]) -> tuple[float, float]:
-    return statistics.fmean(values), (statistics.stdev(values) if len(values) > 1 else 0.0)
 
 
 def group_mean(rows: list[dict], key: str) -> float:

@@ -37,6 +37,12 @@ def _ece(res: dict) -> float | None:
     return ((res.get("results") or {}).get("mode_calibration") or {}).get("ece")
 
 
+def mean_std(values: list[float]) -> tuple[float, float]:
+    """(mean, sample standard deviation) of one or more values; the deviation of one value is 0."""
+    mean = sum(values) / len(values)
+    return mean, (math.sqrt(sum((x - mean) ** 2 for x in values) / (len(values) - 1)) if len(values) > 1 else 0.0)
+
+
 def mean_se(values: list[float]) -> tuple[float, float]:
     """(mean, standard error = sample sd / √n) of two or more values."""
     mean = sum(values) / len(values)
