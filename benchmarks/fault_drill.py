@@ -24,7 +24,10 @@ scene per shard) in a temporary folder:
 6. ``--readers``: a real scene of each reader (AV2, WOMD, ScenarioNet, from ``../shared/data``) with a
    NaN heading at a valid step, precomputed with ``on_error=skip_scene`` and ``drop``: the scene must
    be skipped with its reason, or the track counted in ``dropped_elements``; the same for duplicated
-   (track, step) rows; ScenarioNet's own Waymo file must read;
+   (track, step) rows; ScenarioNet's own Waymo file must read; damaged copies of the INTERACTION
+   sample (a map whose way names a missing node, a corrupt frame_id, header-only / too-short / empty
+   track files, a location without brackets) and a refused resume: one line or a counted skip, the work
+   bounded, the run folder's record unchanged;
 7. ``--misuse``: a careless user and an attacker (docs/RELIABILITY.md): precompute / verify /
    overwrite into folders mtp did not make, files of the user's where predict and export write, a
    checkpoint whose data config asks for a million scenes or a root of ``/``, absurd sizes, weights
@@ -286,6 +289,94 @@ def reader_duplicates(tmp: Path) -> list[dict]:
     return rows
 
 
+def reader_interaction(tmp: Path) -> list[dict]:
+    """Damaged copies of the INTERACTION sample (a map, recordings, the run folder) through the CLI:
+    each must end as docs/RELIABILITY.md promises ("Damaged recordings and maps")."""
+    import faults
+
+    sample = ROOT.parent / "shared" / "data" / "interaction"
+    ft = "DR_USA_Roundabout_FT"
+    rows = []
+
+    def pre(root: Path, name: str, *extra: str) -> tuple[subprocess.CompletedProcess, dict]:
+        folder = tmp / f"ia-{name}"
+        r = run([PY, str(ROOT / "src" / "precompute.py"), "data=interaction", f"data.root={root}", "raster=debug",
+                 "data.split.official=false", f"data.store.dir={folder}", f"paths.data_dir={tmp}", "workers=1",
+                 f"hydra.run.dir={folder}-h", *extra], timeout=120)
+        m = json.loads((folder / "manifest.json").read_text()) if r.returncode == 0 else {}
+        return r, m
+
+    def one_line(r: subprocess.CompletedProcess, *says: str) -> bool:
+        last = (r.stderr.strip().splitlines() or [""])[-1]
+        return r.returncode == 2 and last.startswith("error: ") and all(s in last for s in says)
+
+    _, clean = pre(faults.interaction_copy(sample, tmp / "ia-clean-root"), "clean")
+    made = sum(c["samples"] for c in clean["splits"].values())
+
+    root = faults.interaction_copy(sample, tmp / "ia-map-root")
+    osm = root / "maps" / f"{ft}.osm"
+    osm.write_text(faults.osm_without_node(osm.read_text()))
+    r, _ = pre(root, "map")
+    r2, m = pre(root, "map-counted", "data.max_failed_fraction=1.0")
+    counted = sum(1 for v in m.get("skipped_scenes", {}).values() if "names node 1457" in v)
+    rows.append({"fault": "INTERACTION map: a way names a node the file lacks (lanelet2 crashed, signal 11)",
+                 "injected": 2, "detected": int(one_line(r, str(osm), "names node 1457")) + int(counted == 9),
+                 "repaired": int(one_line(r, str(osm))) + int(counted == 9 and ft in m["source"]["empty_locations"]),
+                 "samples lost": 0})
+
+    root = faults.interaction_copy(sample, tmp / "ia-frame-root")
+    faults.corrupt_frame(root / "recorded_trackfiles" / ft / "vehicle_tracks_000.csv", 499)
+    start = time.perf_counter()
+    r, m = pre(root, "frame")
+    ok = r.returncode == 0 and m["scenes"]["found"] == clean["scenes"]["found"] and time.perf_counter() - start < 60
+    left = (m.get("source") or {}).get("rows_left_out", {})
+    rows.append({"fault": "INTERACTION: one frame_id x10^4 (made millions of windows)", "injected": 1,
+                 "detected": int(sum(left.values()) == 1), "repaired": int(ok),
+                 "samples lost": made - sum(c["samples"] for c in m["splits"].values()) if m else made,
+                 "note": "the samples whose window held that row"})
+
+    root = faults.interaction_copy(sample, tmp / "ia-rec-root")
+    folder = root / "recorded_trackfiles"
+    header, data = faults.track_rows(folder / ft / "vehicle_tracks_000.csv")
+    (folder / ft / "vehicle_tracks_001.csv").write_text(header + "\n")
+    faults.write_rows(folder / ft / "vehicle_tracks_002.csv", header, [x for x in data if int(x.split(",")[1]) <= 50])
+    (folder / ft / "vehicle_tracks_003.csv").write_text("")
+    r, _ = pre(root, "rec")
+    r2, m = pre(root, "rec-counted", "data.max_failed_fraction=1.0")
+    skipped = (m.get("source") or {}).get("skipped", {})
+    rows.append({"fault": "INTERACTION: a header-only, a too-short and a 0-byte track file", "injected": 3,
+                 "detected": sum(f"{ft}_00{k}" in skipped for k in (1, 2, 3)),
+                 "repaired": 3 * int(one_line(r, "3 of 6 recordings were skipped")), "samples lost": 0})
+
+    mine = tmp / "ia-mine"
+    mine.mkdir()
+    (mine / "thesis.tex").write_text("years of work")
+    r = run([PY, str(ROOT / "src" / "precompute.py"), "data=debug", "raster=debug", f"data.store.dir={mine}",
+             f"paths.data_dir={tmp}", "workers=1", f"hydra.run.dir={tmp}/ia-mine-h"])
+    rows.append({"fault": "a refused precompute into my folder leaves no lock file", "injected": 1,
+                 "detected": int(r.returncode == 2), "repaired": int(not (tmp / ".ia-mine.lock").exists()),
+                 "samples lost": 0})
+
+    run_dir = tmp / "ia-run"
+    common = ["debug=tiny", "logger=none", f"paths.data_dir={tmp}/ia-train-data", f"hydra.run.dir={run_dir}",
+              "trainer.max_steps=2", "trainer.limit_val_batches=1"]
+    assert run([PY, str(ROOT / "src" / "train.py"), *common]).returncode == 0
+    record = {p.name: p.read_bytes() for p in (run_dir / ".hydra").iterdir()}
+    r = run([PY, str(ROOT / "src" / "train.py"), *common, "model.head.hidden=[16]"])
+    same = {p.name: p.read_bytes() for p in (run_dir / ".hydra").iterdir()} == record
+    rows.append({"fault": "a refused resume (another config) and the run folder's .hydra record", "injected": 1,
+                 "detected": int(r.returncode == 2), "repaired": int(same and not list(run_dir.glob(".hydra-staged-*"))),
+                 "samples lost": 0})
+
+    root = faults.interaction_copy(sample, tmp / "ia-loc-root")
+    r, m = pre(root, "loc", f"data.source.locations={ft}")
+    ids = list(m.get("scene_splits", {}))
+    rows.append({"fault": "data.source.locations=<one location> without brackets", "injected": 1,
+                 "detected": int(bool(ids)), "repaired": int(bool(ids) and all(s.startswith(ft) for s in ids)),
+                 "samples lost": 0})
+    return rows
+
+
 def _snapshot(paths) -> dict:
     out = {}
     for root in paths:
@@ -445,7 +536,7 @@ def main() -> None:
         rows += [training_kills(tmp, a.train_kills, rng)] if a.train_kills else []
         if a.gadgets and a.train_kills:
             rows.append(checkpoint_gadgets(tmp, tmp / "train-ref" / "checkpoints" / "last.ckpt", rng))
-        rows += reader_nans(tmp) + reader_duplicates(tmp) if a.readers else []
+        rows += reader_nans(tmp) + reader_duplicates(tmp) + reader_interaction(tmp) if a.readers else []
         if a.misuse:
             ckpt = tmp / "train-ref" / "checkpoints" / "last.ckpt"
             if not ckpt.exists():

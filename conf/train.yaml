@@ -19,6 +19,11 @@ defaults:
   - hparams_search: null   # mtp_optuna: an Optuna search over this run's settings (pip install -e '.[search]')
   - debug: null       # tiny: the tests' preset (tiny world, 64 px rasters, tiny backbone, CPU), applied last
 
+hydra:
+  # Hydra's record of the run is staged here and moves to .hydra/ only once the training is known to run
+  # (a refused command leaves the folder's record as it was: mtp.run.record)
+  output_subdir: .hydra-staged-${mtp_pid:}
+
 task_name: train
 modes: 3        # M; modes=1 is the single-trajectory predictor (STP)
 horizon: 60     # H: future steps at 10 Hz (6 s)

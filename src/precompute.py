@@ -30,6 +30,16 @@ def _summary(m: dict) -> None:
     if m.get("skipped_scenes"):
         print(f"  {len(m['skipped_scenes'])} scenes skipped (manifest.json: skipped_scenes), e.g. "
               f"{next(iter(m['skipped_scenes'].items()))}")
+    source = m.get("source") or {}
+    if source.get("skipped"):
+        print(f"  {len(source['skipped'])} of {source['found']} {source.get('unit', 'recordings')} skipped "
+              f"(manifest.json: source.skipped), e.g. {next(iter(source['skipped'].items()))}")
+    if source.get("rows_left_out"):
+        print(f"  rows left out: {source['rows_left_out']} of {source['rows']} (manifest.json: source.recordings)")
+    for loc, why in (source.get("empty_locations") or {}).items():
+        print(f"  location {loc} yields no scene: {why}")
+    if source.get("held_out_locations_read"):
+        print(f"  held-out locations read: {', '.join(source['held_out_locations_read'])}")
     for key in ("dropped_samples", "dropped_elements"):
         if m.get(key):
             print(f"  {key.replace('_', ' ')}: {m[key]}")

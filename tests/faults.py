@@ -232,3 +232,47 @@ def scenarionet_with_duplicates(src_file: Path, dst: Path) -> tuple[str, str]:
 
 def manifest(out: Path) -> dict:
     return json.loads((Path(out) / "manifest.json").read_text())
+
+
+# --- damaged INTERACTION recordings and maps (a cut download, a hand edit, a corrupt digit) ------------
+
+INTERACTION_LOCATIONS = ("DR_USA_Roundabout_FT", "DR_USA_Intersection_EP0", "DR_DEU_Roundabout_OF")
+
+
+def interaction_copy(src_root: Path, dst_root: Path, locs=INTERACTION_LOCATIONS) -> Path:
+    """A copy of the INTERACTION sample's ``locs`` (maps and track files) under ``dst_root``."""
+    import shutil
+
+    (dst_root / "maps").mkdir(parents=True)
+    for loc in locs:
+        shutil.copy(src_root / "maps" / f"{loc}.osm", dst_root / "maps")
+        shutil.copytree(src_root / "recorded_trackfiles" / loc, dst_root / "recorded_trackfiles" / loc)
+    return dst_root
+
+
+def osm_without_node(text: str, node: str = "1457") -> str:
+    """An OSM map whose node ``node`` (a lanelet bound's, in the FT map) is gone: lanelet2 crashed on it."""
+    import re
+
+    return re.sub(rf'\s*<node id="{node}"[^>]*/>', "", text, count=1)
+
+
+def track_rows(path: Path) -> tuple[str, list[str]]:
+    """(header, data rows) of a track file."""
+    lines = path.read_text().splitlines()
+    return lines[0], lines[1:]
+
+
+def write_rows(path: Path, header: str, rows: list[str]) -> None:
+    path.write_text("\n".join([header, *rows]) + "\n")
+
+
+def corrupt_frame(path: Path, row: int, digits: str = "0000") -> tuple[str, str]:
+    """``digits`` appended to data row ``row``'s frame_id (a corrupt digit: 102 -> 1020000);
+    returns (its track_id, its timestamp_ms)."""
+    header, rows = track_rows(path)
+    f = rows[row].split(",")
+    f[1] += digits
+    rows[row] = ",".join(f)
+    write_rows(path, header, rows)
+    return f[0], f[2]

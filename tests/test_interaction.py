@@ -143,7 +143,7 @@ def test_every_validation_case_is_counted(tmp_path):
     src = InteractionSource(root)
     skipped = src.skipped()
     assert skipped and all(k.startswith("DR_USA_Intersection_EP0_000@") for k in skipped)
-    assert all("cannot read the lanelet2 map" in v or "has no lanelets" in v for v in skipped.values())
+    assert all("not a readable OSM XML file" in v for v in skipped.values())
     scene = src.load(f"{FT}_000@0000")
     counts = scene.meta["reader_dropped"]["tracks"]
     assert counts["frame_id: frames missing inside a track"] == 5
@@ -158,7 +158,7 @@ def test_every_validation_case_is_counted(tmp_path):
     assert report["dropped"]["tracks"]["frame_id: frames missing inside a track"] == 5
     assert not cleaned.tracks.valid[cleaned.tracks.ids.index("1")].any()
     (root / "recorded_trackfiles" / FT / "vehicle_tracks_001.csv").write_text("garbage\x00\x01,\n1,2\n")
-    assert "cannot read frame_id" in InteractionSource(root).skipped()[f"{FT}_001"]
+    assert "cannot read the track file" in InteractionSource(root).accounting()["skipped"][f"{FT}_001"]
 
 
 def test_locations_held_out_and_missing(tmp_path):

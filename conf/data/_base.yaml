@@ -21,7 +21,8 @@ validation:             # what a source read is checked for (mtp.data.validate),
   max_speed_mps: 100.0    # track velocities and the speed between consecutive positions
   on_error: skip_scene    # skip_scene (counted in the manifest) | drop (the bad lane / polygon / track)
 strict: false           # any skipped scene is an error (the tests' debug data sets true)
-max_failed_fraction: 0.05   # more skipped scenes than this share of the scenes found is an error
+max_failed_fraction: 0.05   # more skipped scenes (or recordings) than this share of those found is an error
+max_plan_scenes: 1000000    # precompute refuses to plan more scenes than this (null: no bound)
 lanes: null             # lane-following rasters: mtp.data.lanes.LaneConfig settings (experiment=lane_following)
 store:
   codec: zlib           # raw | zlib | png (all lossless)

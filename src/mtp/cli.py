@@ -69,6 +69,8 @@ def _study_seed(storage, study_name, seed) -> int:
 OmegaConf.register_new_resolver("mtp_hash", _short_hash, replace=True)
 OmegaConf.register_new_resolver("mtp_study_seed", _study_seed, replace=True)
 OmegaConf.register_new_resolver("mtp_sqlite", _sqlite_url, replace=True)
+# ``${mtp_pid:}``: this process's id (train's staging folder for the run record: mtp.run.record)
+OmegaConf.register_new_resolver("mtp_pid", lambda: os.getpid(), replace=True)
 SAMPLE_DATA_ENV = "MTP_SAMPLE_DATA"
 
 
@@ -153,14 +155,19 @@ def entry(config_name: str):
     def decorate(fn):
         @functools.wraps(fn)
         def main(cfg):
+            from mtp.run import record
             from mtp.run.precheck import precheck
 
-            precheck(cfg)                     # a bad value: one line before torch and Lightning are imported
             hydra_cfg = HydraConfig.get()
-            with open_dict(cfg):
-                cfg.paths.run_dir = hydra_cfg.runtime.output_dir
-            _record_rank_command(hydra_cfg)
-            return fn(cfg)
+            record.stage(hydra_cfg.runtime.output_dir, hydra_cfg.output_subdir)
+            try:
+                precheck(cfg)                 # a bad value: one line before torch and Lightning are imported
+                with open_dict(cfg):
+                    cfg.paths.run_dir = hydra_cfg.runtime.output_dir
+                _record_rank_command(hydra_cfg)
+                return fn(cfg)
+            finally:
+                record.discard()              # a record not committed (refused, skipped) leaves .hydra/ as it was
 
         return hydra.main(version_base="1.3", config_path=str(REPO_ROOT / "conf"), config_name=config_name)(
             clear_errors(main))

@@ -338,7 +338,8 @@ def parse_slice(text) -> tuple[int, int] | None:
 
 
 def precompute(source, spec: DatasetSpec, out_dir: Path, workers: int = 2, overwrite: bool = False,
-               progress: bool = True, verify: bool = False, part: tuple[int, int] | None = None) -> dict:
+               progress: bool = True, verify: bool = False, part: tuple[int, int] | None = None,
+               max_plan_scenes: int | None = None) -> dict:
     """Make (or finish, or with ``verify`` check and repair) the dataset in ``out_dir``; returns the
     manifest. ``overwrite`` removes the dataset's own files first (never anything else: :func:`_claim`)
     and rebuilds it. Shards kept from an earlier run always pass their checksums (every raster's, when finishing an interrupted run or verifying).
@@ -347,7 +348,12 @@ def precompute(source, spec: DatasetSpec, out_dir: Path, workers: int = 2, overw
     shard from the i-th; each shard's content depends on its scenes alone) and writes no manifest;
     it returns what it did. A run without ``part`` afterwards checks every shard and writes the
     manifest, the same as a single run over the same scenes (anything a failed task left out it
-    renders then)."""
+    renders then).
+
+    The plan (scenes per split, shards) is logged before any shard is rendered; more than
+    ``max_plan_scenes`` scenes (``data.max_plan_scenes``; None: no bound) is refused before anything
+    is written. A source's :meth:`~mtp.data.sources.base.SceneSource.accounting` goes into the
+    manifest as ``source``."""
     out_dir = Path(out_dir)
     wanted = spec.hash()
     if part is not None and overwrite:
@@ -362,17 +368,27 @@ def precompute(source, spec: DatasetSpec, out_dir: Path, workers: int = 2, overw
     if manifest is not None and manifest.get("complete") and not verify:
         check_complete(out_dir, manifest)
         return manifest
-    out_dir.mkdir(parents=True, exist_ok=True)
-    for tmp in out_dir.iterdir() if part is None else ():       # left by a killed run (the tasks of
-        if OWN_TEMP.fullmatch(tmp.name) and tmp.is_file() and not tmp.is_symlink():   # an array write theirs at once)
-            tmp.unlink()
-
     found = source.scene_ids()
-    ids = found[:spec.max_scenes] if spec.max_scenes else found
+    asked = min(len(found), spec.max_scenes or len(found))
+    if max_plan_scenes is not None and asked > max_plan_scenes:      # before a single id is listed
+        raise ValueError(f"{out_dir}: precompute would make {asked:,} scenes in about "
+                         f"{-(-asked // spec.scenes_per_shard):,} shards, more than data.max_plan_scenes="
+                         f"{max_plan_scenes:,}; if the source really holds that many, raise it (or null: no bound), "
+                         f"or take fewer with data.max_scenes=")
+    ids = list(found[:asked])
     from_source = {sid: why for sid, why in source.skipped().items()}
     official = {s: source.official_split(s) for s in ids} if spec.split.get("official") else None
     splits = assign_splits(ids, spec.split.get("ratios", (3, 1, 1)), spec.split.get("seed", 0), official)
     jobs = plan(splits, spec.scenes_per_shard)
+    per_split = {s: sum(1 for v in splits.values() if v == s) for s in SPLITS}
+    log.info("plan: %d scenes (%s) in %d shards of up to %d scenes into %s (%d scenes found, %d skipped by the "
+             "source)", len(ids), ", ".join(f"{k} {v}" for k, v in per_split.items()), len(jobs),
+             spec.scenes_per_shard, out_dir, len(found), len(from_source))
+    out_dir.mkdir(parents=True, exist_ok=True)
+    for tmp in out_dir.iterdir() if part is None else ():       # left by a killed run (the tasks of
+        if OWN_TEMP.fullmatch(tmp.name) and tmp.is_file() and not tmp.is_symlink():   # an array write theirs at once)
+            tmp.unlink()
+    accounting = source.accounting() if hasattr(source, "accounting") else {}
     base = {"format": DATASET_FORMAT, "schema_version": SCHEMA_VERSION, "config_hash": wanted, "config": spec.to_dict(),
             "scene_splits": splits, "shard_files": [j.file for j in jobs]}
     if part is not None:
@@ -395,7 +411,7 @@ def precompute(source, spec: DatasetSpec, out_dir: Path, workers: int = 2, overw
     manifest = {**base, "complete": True, "shards": shards, "splits": totals,
                 "scenes": {"found": len(found) + len(from_source), "asked": len(ids),
                            "used": len(ids) - sum(len(s["skipped_scenes"]) for s in shards), "skipped": len(skipped)},
-                "skipped_scenes": skipped, **dropped,
+                "skipped_scenes": skipped, **dropped, **({"source": accounting} if accounting else {}),
                 "raster_shape": [spec.raster.channels, spec.raster.size, spec.raster.size],
                 "bytes_per_sample": (sum(t["bytes"] for t in totals.values()) / n) if n else None,
                 "seconds": round(time.time() - start, 1)}
@@ -504,22 +520,27 @@ def check_complete(out_dir: Path, manifest: dict) -> None:
 
 def check_failures(manifest: dict, shard_dir: Path, strict: bool, max_failed_fraction: float) -> None:
     """Raise :class:`DatasetErrors` when scenes were skipped and ``strict``, or when more than
-    ``max_failed_fraction`` of the scenes found were."""
+    ``max_failed_fraction`` of the scenes found were — or, where the source fails in a larger unit
+    (``manifest["source"]["unit"]``: recordings), more than that share of those units."""
     skipped = manifest.get("skipped_scenes") or {}
-    if not skipped:
-        return
-    found = max(int((manifest.get("scenes") or {}).get("found", len(skipped))), 1)
-    share = len(skipped) / found
-    if strict or share > max_failed_fraction:
-        first = "; ".join(f"{sid}: {why}" for sid, why in list(skipped.items())[:3])
+    source = manifest.get("source") or {}
+    units = source.get("skipped") or {}
+    checks = [("scenes", skipped, max(int((manifest.get("scenes") or {}).get("found", len(skipped))), 1))]
+    if units:
+        checks.append((str(source.get("unit", "recordings")), units, max(int(source.get("found", len(units))), 1)))
+    for unit, failed, found in checks:
+        if not failed or not (strict or len(failed) / found > max_failed_fraction):
+            continue
+        first = "; ".join(f"{sid}: {why}" for sid, why in list(failed.items())[:3])
         rule = "data.strict=true" if strict else f"more than data.max_failed_fraction={max_failed_fraction:g}"
-        raise DatasetErrors(f"{shard_dir}: {len(skipped)} of {found} scenes were skipped ({rule}): {first}"
-                            f"{' …' if len(skipped) > 3 else ''} (all in manifest.json: skipped_scenes)")
+        where = "skipped_scenes" if unit == "scenes" else "source.skipped"
+        raise DatasetErrors(f"{shard_dir}: {len(failed)} of {found} {unit} were skipped ({rule}): {first}"
+                            f"{' …' if len(failed) > 3 else ''} (all in manifest.json: {where})")
 
 
 def ensure(spec: DatasetSpec, out_dir: Path, make_source, workers: int = 2, overwrite: bool = False,
            progress: bool = True, verify: bool = False, strict: bool = False, max_failed_fraction: float = 0.05,
-           part: tuple[int, int] | None = None) -> dict:
+           part: tuple[int, int] | None = None, max_plan_scenes: int | None = None) -> dict:
     """The manifest of a complete dataset for ``spec`` in ``out_dir``, precomputing it (with the
     source ``make_source()`` builds) unless it is already there (``verify``: checked and repaired,
     ``overwrite``: rebuilt). Runs of a parallel sweep that need the same shards wait on a file lock
@@ -530,9 +551,26 @@ def ensure(spec: DatasetSpec, out_dir: Path, make_source, workers: int = 2, over
     if part is not None:     # a task of an array: no lock (the tasks run at once), no manifest
         out_dir.mkdir(parents=True, exist_ok=True)
         return precompute(make_source(), spec, out_dir, workers=workers, overwrite=overwrite, progress=progress,
-                          part=part)
+                          part=part, max_plan_scenes=max_plan_scenes)
     out_dir.parent.mkdir(parents=True, exist_ok=True)
-    with open(out_dir.parent / f".{out_dir.name}.lock", "a") as lock:     # "a": never truncates a file
+    lock_path = out_dir.parent / f".{out_dir.name}.lock"
+    made_lock = not lock_path.exists() and not lock_path.is_symlink()
+    try:
+        manifest = _ensure_locked(spec, out_dir, lock_path, make_source, workers, overwrite, progress, verify,
+                                  max_plan_scenes)
+    except BaseException:
+        # a refused (or failed) first precompute leaves no empty lock file of ours beside the user's folder
+        if made_lock and lock_path.is_file() and not lock_path.is_symlink() and lock_path.stat().st_size == 0:
+            lock_path.unlink()
+        raise
+    check_failures(manifest, out_dir, strict, max_failed_fraction)
+    return manifest
+
+
+def _ensure_locked(spec: DatasetSpec, out_dir: Path, lock_path: Path, make_source, workers: int, overwrite: bool,
+                   progress: bool, verify: bool, max_plan_scenes: int | None) -> dict:
+    """:func:`ensure`'s work under the lock file beside the folder."""
+    with open(lock_path, "a") as lock:     # "a": never truncates a file
         try:
             fcntl.flock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except BlockingIOError:
@@ -546,8 +584,7 @@ def ensure(spec: DatasetSpec, out_dir: Path, make_source, workers: int = 2, over
         if manifest is None or not manifest.get("complete") or manifest.get("config_hash") != spec.hash():
             log.info("%s %s into %s", "verifying" if verify else "precomputing", spec.name, out_dir)
             manifest = precompute(make_source(), spec, out_dir, workers=workers, overwrite=overwrite,
-                                  progress=progress, verify=verify)
+                                  progress=progress, verify=verify, max_plan_scenes=max_plan_scenes)
         else:
             check_complete(out_dir, manifest)
-    check_failures(manifest, out_dir, strict, max_failed_fraction)
     return manifest

@@ -191,8 +191,12 @@ def _write_groups(groups: Groups, out_dir: Path, shard_dir: str, dataset: dict, 
 def _dataset(datamodule, split: str) -> dict:
     """``metrics.json["dataset"]`` of one precomputed dataset."""
     manifest = datamodule.manifest
-    return {"name": manifest["config"]["name"], "config_hash": manifest["config_hash"],
-            "source": manifest["config"]["source"], "split_samples": len(datamodule.datasets[split])}
+    out = {"name": manifest["config"]["name"], "config_hash": manifest["config_hash"],
+           "source": manifest["config"]["source"], "split_samples": len(datamodule.datasets[split])}
+    held = (manifest.get("source") or {}).get("held_out_locations_read")
+    if held:           # read from locations kept out of training, tuning and selection (INTERACTION)
+        out["held_out_locations_read"] = list(held)
+    return out
 
 
 def _record(metrics, seen: int, seconds: float, shard_dir, dataset: dict, split: str, info: dict, device, precision,

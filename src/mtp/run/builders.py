@@ -286,8 +286,12 @@ def ensure_dataset(cfg: DictConfig, progress: bool = True):
     ensure(dataset_spec(cfg), out, lambda: instantiate(cfg.data.source), workers=int(cfg.get("workers", 2)),
            overwrite=bool(cfg.get("overwrite", False)), progress=progress, verify=bool(cfg.get("verify", False)),
            strict=bool(cfg.data.get("strict", False)), max_failed_fraction=float(cfg.data.get("max_failed_fraction", 0.05)),
-           part=parse_slice(cfg.get("slice")))
+           part=parse_slice(cfg.get("slice")), max_plan_scenes=_optional_int(cfg.data.get("max_plan_scenes")))
     return out
+
+
+def _optional_int(value) -> int | None:
+    return None if value is None else int(value)
 
 
 def build_datamodule(cfg: DictConfig, shards, **overrides) -> MTPDataModule:

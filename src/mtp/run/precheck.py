@@ -33,8 +33,52 @@ def _check_optimizer(model) -> None:
         raise ValueError(f"model.scheduler: step_size must be >= 1, got {step}")
 
 
+# Keys that hold a list: a single value given for one (``data.source.locations=DR_USA_Roundabout_FT``, no
+# brackets) is read as a one-item list, not letter by letter; where the list has a fixed length it is refused.
+# ``*`` stands for any key (the sources of a mix).
+LIST_KEYS = {"data.source.locations": None, "data.sources.*.source.locations": None, "data.samples.actor_types": None,
+             "data.sources.*.samples.actor_types": None, "data.train_on": None, "model.inputs": None,
+             "model.head.hidden": None, "trusted_targets": None, "metrics.metrics.trajectory.ks": None,
+             "metrics.metrics.difficulty.edges": None, "data.source.traffic.maneuver_probs": 3,
+             "data.split.ratios": 3, "data.sources.*.split.ratios": 3, "raster.actor_position": 2,
+             "model.state_scale": 3}
+
+
+def _list_paths(cfg, pattern: str, prefix: str = ""):
+    head, _, rest = pattern.partition(".")
+    keys = [k for k in cfg.keys()] if head == "*" else [head]
+    for k in keys:
+        if k not in cfg:
+            continue
+        path = f"{prefix}{k}"
+        if not rest:
+            yield cfg, k, path
+        elif isinstance(cfg.get(k), DictConfig):
+            yield from _list_paths(cfg[k], rest, path + ".")
+
+
+def lists_as_lists(cfg: DictConfig) -> None:
+    """A single value where :data:`LIST_KEYS` names a list becomes a one-item list (in place), or,
+    for a list of fixed length, one line naming the key and what was expected."""
+    from omegaconf import ListConfig, open_dict
+
+    for pattern, length in LIST_KEYS.items():
+        for node, key, path in list(_list_paths(cfg, pattern)):
+            value = node._get_node(key)
+            if value is None or value._is_none() or value._is_missing() or value._is_interpolation() \
+                    or isinstance(value, (ListConfig, DictConfig)):
+                continue
+            if length is not None:
+                raise ValueError(f"{path}: expected a list of {length} values ([a, b{', c' if length == 3 else ''}]), "
+                                 f"got {node[key]!r}")
+            with open_dict(node):
+                node[key] = [node[key]]
+
+
 def precheck(cfg: DictConfig) -> None:
-    """Refuse what the composed ``cfg`` alone shows to be impossible, naming the key (one line)."""
+    """Refuse what the composed ``cfg`` alone shows to be impossible, naming the key (one line);
+    single values of list keys become one-item lists (:func:`lists_as_lists`)."""
+    lists_as_lists(cfg)
     if "modes" in cfg and (not isinstance(cfg.modes, int) or cfg.modes < 1):
         raise ValueError(f"modes must be an integer >= 1 (modes=1 is STP), got {cfg.modes}")
     if "horizon" in cfg and (not isinstance(cfg.horizon, int) or cfg.horizon < 1):

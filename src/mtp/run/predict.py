@@ -111,7 +111,7 @@ def _scenes(source, run: DictConfig, split: str) -> list[str]:
     """The scene ids of ``split`` (``all``: every one), split as precompute splits them."""
     spec = dataset_spec(run)
     ids = source.scene_ids()
-    ids = ids[:spec.max_scenes] if spec.max_scenes else ids
+    ids = list(ids[:spec.max_scenes] if spec.max_scenes else ids)
     if split == "all":
         return ids
     if split not in SPLITS:

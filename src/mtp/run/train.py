@@ -17,6 +17,7 @@ from mtp.data.store import atomic_write_json, atomic_write_text, read_manifest
 from mtp.hardware import accelerator_type, hardware_record, trainer_precision
 from mtp.run.builders import (build_baseline, build_datamodule, build_metrics, build_model, build_trainer, dataset_spec,
                               ensure_dataset, init_weights, instantiate, mix_weights, run_config, source_runs)
+from mtp.run import record
 from mtp.run.callbacks import ModelCheckpoint
 from mtp.run.checkpoints import CheckpointMismatch, check_weights, config_differences, read_checkpoint
 from mtp.run.distributed import ProcessGroupScope, check_trainer, is_launch_leader
@@ -164,6 +165,7 @@ def _train(cfg: DictConfig, run_dir: Path) -> dict:
     shards = ensure_dataset(cfg)
     summary = run_dir / "train_metrics.json"
     if cfg.get("baseline") is not None:
+        record.commit()
         test = evaluate_baseline(build_baseline(cfg.baseline), cfg, shards, run_dir)
         result = {"metrics": {}, "global_step": 0, "best_checkpoint": None, "last_checkpoint": None,
                   "shard_dir": _shard_record(shards), "seed": cfg.seed, "test": test["metrics"]}
@@ -201,8 +203,16 @@ def _check_mix_splits(shards: dict, weights: dict) -> None:
 
 def _check_splits(shards: Path) -> None:
     """Training needs samples in train and val: a dataset without them is an error, not a run."""
-    splits = read_manifest(shards)["splits"]
+    manifest = read_manifest(shards)
+    splits = manifest["splits"]
     no_scenes = [s for s in ("train", "val") if splits[s]["scenes"] == 0]
+    if no_scenes and (manifest.get("config") or {}).get("split", {}).get("official"):
+        held = ", ".join(f"{s} {c['scenes']}" for s, c in splits.items())
+        raise ValueError(f"{shards}: the {' and '.join(no_scenes)} split{'s' if len(no_scenes) > 1 else ''} of the "
+                         f"source's own split (data.split.official=true: {held} scenes) "
+                         f"{'hold' if len(no_scenes) > 1 else 'holds'} no scenes: its recordings (or folders) are too "
+                         f"few to fill train, val and test (INTERACTION: 3 or more recordings per location); split by "
+                         f"scene instead with data.split.official=false, or add recordings")
     if no_scenes:
         total = sum(c["scenes"] for c in splits.values())
         raise ValueError(f"{shards}: the {' and '.join(no_scenes)} split{'s' if len(no_scenes) > 1 else ''} of this "
@@ -259,6 +269,7 @@ def _fit(cfg: DictConfig, model, shards, summary: Path, resume) -> dict:
         _check_mix_splits(shards, mix_weights(cfg.data))
     else:
         _check_splits(shards)
+    record.commit()                        # known to run: Hydra's record of this run replaces the folder's
     datamodule = build_datamodule(cfg, shards)
     ckpt_path, step, auto = resume if resume is not None else (None, 0, False)
     leader = is_launch_leader()      # DDP ranks > 0 leave the run folder to rank 0

@@ -75,9 +75,17 @@ def load_map(path: Path) -> VectorMap:
         raw = json.loads(Path(path).read_text())
     except (OSError, json.JSONDecodeError) as e:
         raise AV2FormatError(f"{path}: cannot read AV2 map JSON ({e})") from e
+    if not isinstance(raw, dict):
+        raise AV2FormatError(f"{path}: an AV2 map is a JSON object, this file holds a {type(raw).__name__}")
     for key in ("lane_segments", "drivable_areas", "pedestrian_crossings"):
         if key not in raw:
             raise AV2FormatError(f"{path}: missing key '{key}' in AV2 map")
+        if not isinstance(raw[key], dict):
+            raise AV2FormatError(f"{path}: '{key}' must be an object of id -> feature, got a {type(raw[key]).__name__}")
+    if not raw["lane_segments"]:
+        # every AV2 log map holds lanes; none means a damaged or hand-edited file, and scenes without a
+        # map would train the model on empty rasters
+        raise AV2FormatError(f"{path}: the map holds no lane_segments (every AV2 log map has lanes)")
     lanes = {}
     for key, ls in raw["lane_segments"].items():
         where = f"{path}: lane_segments[{key}]"

@@ -33,6 +33,13 @@ class SceneSource(ABC):
         parquet), with why; precompute counts them in the manifest (``skipped_scenes``)."""
         return {}
 
+    def accounting(self) -> dict:
+        """What the source's files hold beyond its scenes, for the manifest (``source``): where a
+        unit larger than a scene can fail whole (a recording of many windows), ``{"unit": "recordings",
+        "found": n, "skipped": {id: reason}, ...}``, so the failed fraction is counted in that unit.
+        {} (default): scenes are the unit."""
+        return {}
+
     def official_split(self, scene_id: str) -> str | None:
         """``train`` / ``val`` / ``test`` where the dataset's own layout assigns the scene a split
         (kept with ``data.split.official=true``); None to let precompute split it 3:1:1."""

@@ -43,6 +43,7 @@ your own, never commit it.
 from __future__ import annotations
 
 import functools
+import logging
 import re
 from pathlib import Path
 
@@ -50,6 +51,7 @@ import numpy as np
 
 from mtp.data.scene import OTHER, VEHICLE, LaneSegment, Scene, Tracks, VectorMap
 from mtp.data.sources.base import SceneSource
+from mtp.data.sources.lanelet2_map import MapError, read_lanelet2
 from mtp.data.splits import assign_splits
 from mtp.geometry import lane_sides
 
@@ -67,21 +69,20 @@ PEDESTRIAN_COLUMNS = ("track_id", "frame_id", "timestamp_ms", "agent_type", "x",
 PEDESTRIAN_BOX_M = 0.8
 STOP_SIGNS = ("usR1-1", "de206")
 FILE = re.compile(r"vehicle_tracks_(\d+)\.csv")
+log = logging.getLogger(__name__)
 
 
 class InteractionFormatError(ValueError):
     pass
 
 
-def _lanelet2():
+def _lanelet2() -> None:
+    """The install hint where lanelet2 is missing (it reads the maps, in a child process)."""
     try:
         import lanelet2  # noqa: F401
-        from lanelet2.io import Origin
-        from lanelet2.projection import UtmProjector
     except ImportError:
         raise ValueError("data=interaction reads lanelet2 maps with the lanelet2 package: "
                          "pip install -e '.[interaction]'") from None
-    return lanelet2, Origin, UtmProjector
 
 
 def _xy(linestring) -> np.ndarray:
@@ -119,65 +120,68 @@ def _crossings(edges: list[np.ndarray]) -> list[np.ndarray]:
 
 @functools.lru_cache(maxsize=16)
 def load_map(path: str) -> tuple[VectorMap, dict]:
-    """(the map of one ``.osm`` file, what it left out by type). Cached per process."""
-    lanelet2, Origin, UtmProjector = _lanelet2()
+    """(the map of one ``.osm`` file, what it left out by type). Cached per process. The file's
+    references are checked before lanelet2 sees it, and lanelet2 reads it in a child process
+    (:mod:`mtp.data.sources.lanelet2_map`): a damaged map is an :class:`InteractionFormatError`
+    naming the file and the first broken reference, never a crash."""
+    _lanelet2()
     if not Path(path).is_file():
         raise InteractionFormatError(f"{path}: no such map file")
     try:
-        lmap, errors = lanelet2.io.loadRobust(path, UtmProjector(Origin(0, 0)))
-    except Exception as e:  # noqa: BLE001 - lanelet2 raises its own error types for unreadable files
-        raise InteractionFormatError(f"{path}: cannot read the lanelet2 map ({type(e).__name__}: {e})") from None
-    if not len(lmap.laneletLayer):
+        raw = read_lanelet2(path)
+    except MapError as e:
+        raise InteractionFormatError(str(e)) from None
+    errors = raw["errors"]
+    if not raw["lanelets"]:
         raise InteractionFormatError(f"{path}: the lanelet2 map has no lanelets"
-                                     + (f" ({len(errors)} errors: {errors[0]})" if errors else ""))
-    rules = lanelet2.traffic_rules.create(lanelet2.traffic_rules.Locations.Germany,
-                                          lanelet2.traffic_rules.Participants.Vehicle)
-    graph = lanelet2.routing.RoutingGraph(lmap, rules)
+                                     + (f" ({raw['num_errors']} errors: {errors[0]})" if errors else ""))
     left_out: dict[str, int] = {}
-    if errors:
-        left_out["osm: lanelet2 load errors"] = len(errors)
+    if raw["num_errors"]:
+        left_out["osm: lanelet2 load errors"] = int(raw["num_errors"])
     lanes, areas = {}, []
-    for ll in lmap.laneletLayer:
-        centre, left, right = _xy(ll.centerline), _xy(ll.leftBound), _xy(ll.rightBound)
+    for ll in raw["lanelets"]:
+        centre, left, right = (np.array(ll[k], np.float64).reshape(-1, 2) for k in ("centre", "left", "right"))
         if len(centre) < 2:
             left_out["lanelet: fewer than 2 points"] = left_out.get("lanelet: fewer than 2 points", 0) + 1
             continue
-        succ = tuple(int(s.id) for s in graph.following(ll) if not s.inverted())
-        pred = tuple(int(s.id) for s in graph.previous(ll) if not s.inverted())
-        lanes[int(ll.id)] = LaneSegment(int(ll.id), centre, left, right, succ, pred)
+        lanes[ll["id"]] = LaneSegment(ll["id"], centre, left, right, tuple(ll["succ"]), tuple(ll["pred"]))
         areas.append(np.concatenate([left, right[::-1]]))
     lines, edges, markings, stops = [], [], [], []
-    for ls in lmap.lineStringLayer:
-        kind = ls.attributes["type"] if "type" in ls.attributes else "untyped"
-        pts = _xy(ls)
+    for ls in raw["lines"]:
+        kind = ls["type"] or "untyped"
+        pts = np.array(ls["points"], np.float64).reshape(-1, 2)
         if kind in ("line_thin", "line_thick", "stop_line"):
             lines.append(pts)
         elif kind in ("curbstone", "road_border"):
             edges.append(pts)
         elif kind == "pedestrian_marking":
             markings.append(pts)
-        elif kind == "traffic_sign" and "subtype" in ls.attributes and ls.attributes["subtype"] in STOP_SIGNS:
+        elif kind == "traffic_sign" and ls["subtype"] in STOP_SIGNS:
             stops.append(pts.mean(0))
         else:
             key = f"{kind}: not drawn" if kind != "traffic_sign" else "traffic_sign: not a stop sign"
             left_out[key] = left_out.get(key, 0) + 1
-    keepout = [_xy(a.outerBound[0]) if len(a.outerBound) == 1 else
-               np.concatenate([_xy(b) for b in a.outerBound]) for a in lmap.areaLayer
-               if "subtype" in a.attributes and a.attributes["subtype"] == "keepout"]
+    keepout = [np.concatenate([np.array(b, np.float64).reshape(-1, 2) for b in a["outer"]])
+               for a in raw["areas"] if a["subtype"] == "keepout" and a["outer"]]
     vmap = VectorMap(lanes, [a for a in areas if len(a) >= 3], _crossings([m for m in markings if len(m) >= 2]),
                      road_edges=edges, road_lines=lines, stop_signs=np.array(stops, np.float64).reshape(-1, 2),
                      keepout_areas=[k for k in keepout if len(k) >= 3])
     return vmap, left_out
 
 
-def _read_csv(path: Path, columns: tuple[str, ...]) -> dict[str, np.ndarray]:
+def _read_csv(path: Path, columns: tuple[str, ...], only: bool = False) -> dict[str, np.ndarray]:
+    """The ``columns`` of a track file (numbers as float64, ids and types as str); ``only``: read
+    no other column (a missing one is then named by pyarrow)."""
     import pyarrow as pa
     import pyarrow.csv as pacsv
 
+    if path.is_file() and path.stat().st_size == 0:
+        raise InteractionFormatError(f"{path}: an empty file (0 bytes: a cut download?)")
     try:
         table = pacsv.read_csv(path, convert_options=pacsv.ConvertOptions(
-            column_types={"track_id": pa.string(), "agent_type": pa.string()}))
-    except (pa.ArrowInvalid, OSError) as e:
+            column_types={"track_id": pa.string(), "agent_type": pa.string()},
+            include_columns=list(columns) if only else None))
+    except (pa.ArrowInvalid, pa.ArrowKeyError, OSError) as e:
         raise InteractionFormatError(f"{path}: cannot read the track file ({str(e).splitlines()[0]})") from None
     missing = [c for c in columns if c not in table.column_names]
     if missing:
@@ -193,6 +197,72 @@ def _read_csv(path: Path, columns: tuple[str, ...]) -> dict[str, np.ndarray]:
             except (pa.ArrowInvalid, ValueError, TypeError) as e:
                 raise InteractionFormatError(f"{path}: column {c} is not numeric ({e})") from None
     return out
+
+
+MAX_TRACK_GAP = 100     # frames (10 s): a track's rows farther than this from the rest of it are out of place
+MAX_EMPTY_STRETCH = 3000   # frames (5 min) with no row at all: a recording is continuous, what lies beyond is not it
+SCAN_COLUMNS = ("track_id", "frame_id", "timestamp_ms")
+
+
+def place_rows(track: np.ndarray, frame: np.ndarray, timestamp: np.ndarray) -> tuple[np.ndarray, dict, int | None]:
+    """Which rows of a recording to keep, so that its work follows from the rows it holds: ``(keep
+    (N,) bool, {reason: rows left out}, index of the first row left out or None)``. Left out: a
+    ``frame_id`` that is no whole number from 1; rows of a track more than :data:`MAX_TRACK_GAP`
+    frames from the largest run of its rows (a corrupt digit puts one row millions of frames
+    away); rows beyond more than :data:`MAX_EMPTY_STRETCH` frames without any row, away from the
+    recording's largest stretch. ``track`` (N,) ids (unique per file and kind), ``frame`` and
+    ``timestamp`` (N,) as read (float64, NaN where empty)."""
+    n = len(frame)
+    keep = np.ones(n, bool)
+    counts: dict[str, int] = {}
+    first: list[int] = []
+
+    def leave_out(rows: np.ndarray, reason: str) -> None:
+        if len(rows):
+            keep[rows] = False
+            counts[reason] = counts.get(reason, 0) + len(rows)
+            first.append(int(rows.min()))
+
+    with np.errstate(invalid="ignore"):
+        bad = ~np.isfinite(frame) | (frame < 1) | (frame != np.round(frame))
+    leave_out(np.flatnonzero(bad), "frame_id: not a whole number from 1")
+    idx = np.flatnonzero(~bad)
+    if len(idx):
+        f = frame[idx].astype(np.int64)
+        _, tr = np.unique(track[idx], return_inverse=True)
+        far = _outside_largest_run(tr, f, MAX_TRACK_GAP)
+        leave_out(idx[far], f"frame_id: more than {MAX_TRACK_GAP} frames from the rest of its track")
+        idx = idx[~far]
+    if len(idx):
+        far = _outside_largest_run(np.zeros(len(idx), np.int64), frame[idx].astype(np.int64), MAX_EMPTY_STRETCH)
+        leave_out(idx[far], f"frame_id: beyond {MAX_EMPTY_STRETCH} frames without any row")
+    return keep, counts, (min(first) if first else None)
+
+
+def _outside_largest_run(group: np.ndarray, frame: np.ndarray, gap: int) -> np.ndarray:
+    """(N,) bool: the rows outside their group's largest run of frames (runs split where consecutive
+    frames of the group lie more than ``gap`` apart; of equal runs the earliest is kept)."""
+    order = np.lexsort((frame, group))
+    g, f = group[order], frame[order]
+    new = np.r_[True, (g[1:] != g[:-1]) | (np.diff(f) > gap)]
+    run = np.cumsum(new) - 1
+    size = np.bincount(run)
+    run_group = g[new]
+    best = np.lexsort((np.arange(len(size)), -size, run_group))        # per group: largest, then earliest
+    keep_run = np.zeros(len(size), bool)
+    keep_run[best[np.r_[True, run_group[best][1:] != run_group[best][:-1]]]] = True
+    out = np.zeros(len(group), bool)
+    out[order] = ~keep_run[run]
+    return out
+
+
+def _first_left_out(path: Path, cols: dict, i: int, reasons: dict) -> str:
+    """One line naming the file, the row and the track of the first row :func:`place_rows` left out."""
+    frame, ts = cols["frame_id"][i], cols["timestamp_ms"][i]
+    said = f"; its timestamp_ms {ts:.0f} says frame {ts / 100:.0f}" if np.isfinite(ts) else ""
+    total = sum(reasons.values())
+    return (f"{path}: row {i + 1}: track {cols['track_id'][i]} frame_id {frame:.0f}{said}: left out "
+            f"({', '.join(f'{v} rows: {k}' for k, v in reasons.items())}; {total} in all)")
 
 
 class Recording:
@@ -211,11 +281,15 @@ class Recording:
         is_ped = np.concatenate(kinds)
         tid = np.concatenate([r["track_id"] for r in rows])
         atype = np.concatenate([r["agent_type"] for r in rows])
-        frame = col["frame_id"]
-        if len(frame) and (not np.isfinite(frame).all() or frame.min() < 1 or (frame != np.round(frame)).any()):
-            raise InteractionFormatError(f"{vehicle_csv}: frame_id must be whole numbers from 1")
-        frame = frame.astype(np.int64)
         key = np.char.add(np.where(is_ped, "p:", "v:"), tid)
+        # rows out of place are left out as the scan left them out (InteractionSource counts them per recording)
+        keep, self.rows_left_out, _ = place_rows(key, col["frame_id"], col["timestamp_ms"])
+        col = {c: v[keep] for c, v in col.items()}
+        is_ped, tid, atype, key = is_ped[keep], tid[keep], atype[keep], key[keep]
+        frame = col["frame_id"].astype(np.int64)
+        # frames first_frame..num_frames (1-based) are held: the arrays span what the rows span, no more
+        self.first_frame = int(frame.min(initial=1))
+        frame = frame - (self.first_frame - 1)
         ids, inverse = np.unique(key, return_inverse=True)
         order = np.argsort([k.startswith("p:") for k in ids], kind="stable")   # vehicles first
         rank = np.empty_like(order)
@@ -224,7 +298,7 @@ class Recording:
         self.ids = [ids[i][2:] for i in order]
         self.is_pedestrian = np.array([ids[i].startswith("p:") for i in order], bool)
         n, F = len(self.ids), int(frame.max(initial=0))
-        self.num_frames = F
+        self.num_frames = F + self.first_frame - 1
         cell, first_idx, counts = np.unique(inverse * (F + 1) + frame, return_index=True, return_counts=True)
         self.duplicates = {}
         for c, k in zip(cell[counts > 1], counts[counts > 1]):
@@ -241,7 +315,8 @@ class Recording:
         self.head[r, f] = col["psi_rad"][first]
         self.valid[r, f] = True                       # a row present is a valid step: its numbers go to validation
         self.bad_time = np.zeros(F, np.int64)         # rows per frame whose timestamp_ms is not 100 * frame_id
-        np.add.at(self.bad_time, frame[first] - 1, (np.abs(col["timestamp_ms"][first] - 100.0 * frame[first]) > 1.0))
+        np.add.at(self.bad_time, frame[first] - 1,
+                  np.abs(col["timestamp_ms"][first] - 100.0 * (frame[first] + self.first_frame - 1)) > 1.0)
         self.types = [OTHER if ped else VEHICLE for ped in self.is_pedestrian]
         self.unknown_types = {}                       # agent_type -> rows per frame, for the types read as vehicles
         for t in set(np.unique(atype[first & ~is_ped]).tolist()) - set(VEHICLE_TYPES):
@@ -266,7 +341,8 @@ class Recording:
 
     def window(self, f0: int, f1: int) -> tuple[Tracks, dict]:
         """Tracks of frames ``[f0, f1)`` (0-based) with a valid step there, and their meta counts."""
-        v = self.valid[:, f0:f1]
+        lo, hi = f0 - (self.first_frame - 1), f1 - (self.first_frame - 1)    # into the held frames
+        v = _frames(self.valid, lo, hi, False)
         rows = np.flatnonzero(v.any(1))
         valid = v[rows]
         gaps = 0
@@ -274,20 +350,39 @@ class Recording:
             steps = np.flatnonzero(row)
             gaps += int(steps[-1] - steps[0] + 1 - len(steps)) if len(steps) else 0
         tracks = Tracks(ids=[self.ids[i] for i in rows], object_type=[self.types[i] for i in rows],
-                        position=self.pos[rows, f0:f1], heading=self.head[rows, f0:f1], valid=valid,
-                        size=self.size[rows], category=np.where(self.is_pedestrian[rows], 0, 2),
-                        velocity=self.vel[rows, f0:f1])
+                        position=_frames(self.pos[rows], lo, hi, np.nan), heading=_frames(self.head[rows], lo, hi,
+                                                                                          np.nan),
+                        valid=valid, size=self.size[rows], category=np.where(self.is_pedestrian[rows], 0, 2),
+                        velocity=_frames(self.vel[rows], lo, hi, np.nan))
         dup = {k: self.duplicates[int(i)] for k, i in enumerate(rows) if int(i) in self.duplicates}
         counts = {}
         if gaps:
             counts["frame_id: frames missing inside a track"] = gaps
-        bad_time = int(self.bad_time[f0:f1].sum())
+        bad_time = int(self.bad_time[max(lo, 0):max(hi, 0)].sum())
         if bad_time:
             counts["timestamp_ms: not 100 x frame_id"] = bad_time
         for t, per_frame in self.unknown_types.items():
-            if per_frame[f0:f1].sum():
-                counts[f"agent_type: '{t}' read as a vehicle"] = int(per_frame[f0:f1].sum())
+            rows_of_type = int(per_frame[max(lo, 0):max(hi, 0)].sum())
+            if rows_of_type:
+                counts[f"agent_type: '{t}' read as a vehicle"] = rows_of_type
         return tracks, {"duplicate_rows": dup, "reader_dropped": {"tracks": counts} if counts else {}}
+
+
+def _sum_counts(parts) -> dict[str, int]:
+    out: dict[str, int] = {}
+    for counts in parts:
+        for k, v in counts.items():
+            out[k] = out.get(k, 0) + v
+    return out
+
+
+def _frames(a: np.ndarray, lo: int, hi: int, fill) -> np.ndarray:
+    """``a[:, lo:hi]`` (axis 1: frames), where steps before 0 or past the end are ``fill``."""
+    out = np.full((a.shape[0], hi - lo, *a.shape[2:]), fill, a.dtype)
+    a0, a1 = max(lo, 0), min(hi, a.shape[1])
+    if a1 > a0:
+        out[:, a0 - lo:a1 - lo] = a[:, a0:a1]
+    return out
 
 
 class InteractionSource(SceneSource):
@@ -309,8 +404,6 @@ class InteractionSource(SceneSource):
 
     def __init__(self, root: str, locations=None, scene_steps: int = 100, history_steps: int = 10,
                  horizon: int = 60, split_ratios=(3, 1, 1), split_seed: int = 0):
-        import pyarrow.csv as pacsv
-
         self.root = Path(root).expanduser()
         if not (self.root / "recorded_trackfiles").is_dir():
             raise FileNotFoundError(f"data.source.root: no INTERACTION release under '{self.root}' (expected "
@@ -322,7 +415,7 @@ class InteractionSource(SceneSource):
         if locations is None:
             self.locations = tuple(x for x in found if x not in HELD_OUT_LOCATIONS)
         else:
-            self.locations = tuple(str(x) for x in locations)
+            self.locations = (str(locations),) if isinstance(locations, str) else tuple(str(x) for x in locations)
             missing = [x for x in self.locations if x not in found]
             if missing:
                 raise FileNotFoundError(f"data.source.locations: {', '.join(missing)} not under "
@@ -330,46 +423,104 @@ class InteractionSource(SceneSource):
         if not self.locations:
             raise ValueError(f"data.source.locations: no location to read under {self.root} (found: "
                              f"{', '.join(found) or 'none'}; the held-out ones are read only when named)")
-        self._skipped: dict[str, str] = {}
+        held = [x for x in self.locations if x in HELD_OUT_LOCATIONS]
+        if held:
+            log.warning("data.source.locations names %s, held out from training, tuning and selection "
+                        "(docs/DATA.md): recorded in the manifest (source.held_out_locations_read)", ", ".join(held))
+        self._skipped: dict[str, str] = {}          # windows: scene id -> reason
         self._scenes: dict[str, tuple[str, str, int, int]] = {}     # id -> (location, NNN, first frame, end)
         self._rec_split: dict[tuple[str, str], str] = {}
-        span = self.scene_steps + self.history_steps + self.horizon
+        self._recordings: dict[str, dict] = {}      # recording id -> what its files hold and what became of it
+        self._empty_locations: dict[str, str] = {}  # location -> why it yields no scene
         for loc in self.locations:
             folder = self.root / "recorded_trackfiles" / loc
             files = sorted(p for p in folder.glob("vehicle_tracks_*.csv") if FILE.fullmatch(p.name)) \
                 if folder.is_dir() else []
             if not files:
-                self._skipped[loc] = f"{folder}: no vehicle_tracks_NNN.csv (location {loc} not found)"
+                self._empty_locations[loc] = f"{folder}: no vehicle_tracks_NNN.csv"
                 continue
             map_problem = self._map_problem(loc)
-            recs = []
-            for path in files:
-                rec = FILE.fullmatch(path.name).group(1)
-                rid = f"{loc}_{rec}"
-                try:
-                    frames = pacsv.read_csv(path, convert_options=pacsv.ConvertOptions(
-                        include_columns=["frame_id"])).column("frame_id").to_numpy(zero_copy_only=False)
-                    last = int(np.nanmax(frames)) if len(frames) else 0
-                except Exception as e:  # noqa: BLE001 - pyarrow raises several types for unreadable files
-                    self._skipped[rid] = f"{path}: cannot read frame_id ({str(e).splitlines()[0]})"
-                    continue
-                k = 0
-                while k * self.scene_steps + self.history_steps + self.horizon < last:
-                    f0 = k * self.scene_steps
-                    if map_problem:          # every scene of the recording, counted with the reason
-                        self._skipped[f"{rid}@{k:04d}"] = map_problem
-                    else:
-                        self._scenes[f"{rid}@{k:04d}"] = (loc, rec, f0, min(f0 + span, last))
-                    k += 1
-                if not map_problem:
-                    recs.append(rec)
+            recs = [rec for rec in (self._scan(loc, path, map_problem) for path in files) if rec is not None]
+            if not any(self._recordings[f"{loc}_{r}"]["windows"] for r in recs) or map_problem:
+                why = map_problem or "; ".join(f"{r}: {v['skipped']}" for r, v in self._recordings.items()
+                                               if v["location"] == loc and v["skipped"])
+                self._empty_locations[loc] = why or "no window"
+            if map_problem:
+                continue
             ids = [f"{loc}/{r}" for r in recs]
             for key, split in assign_splits(ids, tuple(split_ratios), int(split_seed)).items():
                 self._rec_split[tuple(key.split("/"))] = split
+        for loc, why in self._empty_locations.items():
+            log.warning("data.source: location %s yields no scene: %s", loc, why)
         if not self._scenes:
+            first = next(iter({**self._empty_locations, **self._skipped}.values()), None)
             raise FileNotFoundError(f"data.source.root: no INTERACTION recordings of {', '.join(self.locations)} "
-                                    f"under '{self.root}'" + (f" ({next(iter(self._skipped.values()))})"
-                                                              if self._skipped else ""))
+                                    f"under '{self.root}'" + (f" ({first})" if first else ""))
+
+    def _scan(self, loc: str, path: Path, map_problem: str | None) -> str | None:
+        """Plan the windows of one recording from the rows its files hold (:func:`place_rows`): a
+        window only where a vehicle row lies in its sample steps, so the work follows from the rows.
+        Records what the recording holds and what became of it; its number, or None if it yields
+        nothing (listed with the reason)."""
+        rec = FILE.fullmatch(path.name).group(1)
+        rid = f"{loc}_{rec}"
+        entry = self._recordings[rid] = {"location": loc, "rows": 0, "rows_kept": 0, "rows_left_out": {}, "windows": 0,
+                                         "skipped_windows": 0, "skipped": None}
+        try:
+            parts = [_read_csv(path, SCAN_COLUMNS, only=True)]
+            ped = path.with_name(f"pedestrian_tracks_{rec}.csv")
+            if ped.is_file():
+                parts.append(_read_csv(ped, SCAN_COLUMNS, only=True))
+        except InteractionFormatError as e:
+            entry["skipped"] = str(e)
+            return None
+        vehicle_rows = len(parts[0]["frame_id"])
+        cols = {c: np.concatenate([p[c] for p in parts]) for c in SCAN_COLUMNS}
+        entry["rows"] = len(cols["frame_id"])
+        if not vehicle_rows:
+            entry["skipped"] = f"{path}: no vehicle rows (only the header: a cut download?)"
+            return None
+        kinds = np.r_[np.zeros(vehicle_rows, bool), np.ones(entry["rows"] - vehicle_rows, bool)]
+        keep, left_out, first = place_rows(np.char.add(np.where(kinds, "p:", "v:"), cols["track_id"]),
+                                           cols["frame_id"], cols["timestamp_ms"])
+        entry["rows_kept"] = int(keep.sum())
+        if left_out:
+            entry["rows_left_out"] = left_out
+            where = path if first < vehicle_rows else ped
+            at = first if first < vehicle_rows else first - vehicle_rows
+            log.warning("%s", _first_left_out(where, {c: v[vehicle_rows:] if first >= vehicle_rows else v
+                                                      for c, v in cols.items()}, at, left_out))
+        frames = cols["frame_id"][keep & ~kinds].astype(np.int64)
+        last = int(frames.max(initial=0))
+        P, H, C = self.history_steps, self.horizon, self.scene_steps
+        # window k's sample steps are frames [k C + P + 1, k C + P + C]; its last first-step future must fit
+        ks = np.unique((frames[frames > P] - 1 - P) // C)
+        ks = ks[ks * C + P + H < last]
+        if not len(ks):
+            entry["skipped"] = (f"{path}: {last} frames of vehicle rows, shorter than one window "
+                                f"({P} history + 1 + {H} future frames)")
+            return None
+        for k in ks.tolist():
+            f0 = k * C
+            if map_problem:          # every window of the recording, counted with the reason
+                self._skipped[f"{rid}@{k:04d}"] = map_problem
+            else:
+                self._scenes[f"{rid}@{k:04d}"] = (loc, rec, f0, min(f0 + C + P + H, last))
+        entry["skipped_windows" if map_problem else "windows"] = len(ks)
+        return rec
+
+    def accounting(self) -> dict:
+        """What the files under ``root`` hold and what became of it, for the manifest: per recording
+        its rows, the rows left out by reason, its windows (and those skipped), or why it yields
+        nothing; the locations that yield nothing; the held-out locations read."""
+        return {"unit": "recordings", "found": len(self._recordings),
+                "skipped": {r: v["skipped"] for r, v in self._recordings.items() if v["skipped"]},
+                "rows": sum(v["rows"] for v in self._recordings.values()),
+                "rows_kept": sum(v["rows_kept"] for v in self._recordings.values()),
+                "rows_left_out": _sum_counts(v["rows_left_out"] for v in self._recordings.values()),
+                "recordings": {r: {k: v for k, v in e.items() if k != "location"} for r, e in self._recordings.items()},
+                "empty_locations": dict(self._empty_locations),
+                "held_out_locations_read": [x for x in self.locations if x in HELD_OUT_LOCATIONS]}
 
     def _map_problem(self, loc: str) -> str | None:
         try:

@@ -5,6 +5,8 @@ be made in any order, in any process, with the same result.
 """
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import numpy as np
 
 from mtp.data.scene import VEHICLE, Scene, Tracks
@@ -25,6 +27,31 @@ def _range(key: str, value, unit: str) -> tuple[float, float]:
         raise ValueError(f"data.source.tracker.{key} must be a value or [low, high] in {unit} with 0 < low <= high, "
                          f"got {value}")
     return out
+
+
+class NumberedIds(Sequence):
+    """``synth-000000`` … ``synth-<n-1>``, sorted, made when asked: a source of 10⁹ scenes costs no
+    memory until ids are taken (``ids[:max_scenes]`` makes only those), and ``in`` reads the number."""
+
+    def __init__(self, n: int):
+        self.n = int(n)
+
+    def __len__(self) -> int:
+        return self.n
+
+    def __getitem__(self, k):
+        if isinstance(k, slice):
+            return [f"synth-{i:06d}" for i in range(*k.indices(self.n))]
+        i = range(self.n)[k]
+        return f"synth-{i:06d}"
+
+    def __contains__(self, sid) -> bool:
+        prefix, _, num = str(sid).partition("-")
+        return prefix == "synth" and num.isdigit() and len(num) >= 6 and (len(num) == 6 or num[0] != "0") \
+            and int(num) < self.n
+
+    def __eq__(self, other) -> bool:
+        return list(self) == list(other) if isinstance(other, (list, tuple, NumberedIds)) else NotImplemented
 
 
 class SyntheticSource(SceneSource):
@@ -80,8 +107,8 @@ class SyntheticSource(SceneSource):
             raise ValueError(f"data.source.tracker.keyframe_every must be >= 1, got {self.keyframe_every}")
         self.keyframe_noise, self.keyframe_heading_noise = noise, heading
 
-    def scene_ids(self) -> list[str]:
-        return [f"synth-{i:06d}" for i in range(self.num_scenes)]
+    def scene_ids(self) -> "NumberedIds":
+        return NumberedIds(self.num_scenes)
 
     def load(self, scene_id: str) -> Scene:
         index = int(scene_id.split("-")[1])
