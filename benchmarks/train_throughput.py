@@ -1,16 +1,32 @@
-"""Training-loop samples/s on precomputed shards vs. the same model on in-memory batches.
+"""Training-step samples/s: on precomputed shards vs in memory, where the time of a step goes, and what each
+speed lever gives, side by side in one run.
 
     python benchmarks/train_throughput.py [--steps 40] [--warmup 5] [train.yaml overrides ...]
+    python benchmarks/train_throughput.py --profile [--before] [--steps 10] experiment=interaction data.root=<dir>
+    python benchmarks/train_throughput.py --levers [--repeats 3] experiment=interaction data.root=<dir>
 
-``trainer.precision=auto`` (the presets' default) is resolved for this machine as training resolves
-it (:func:`mtp.hardware.trainer_precision`); the line printed names the precision and the CPU.
-Both runs use the full Lightning loop (no validation, no logging or checkpoints), the same
-model config and batch size. The in-memory run cycles through batches taken from the same
-shards beforehand, so it measures the model alone; the ratio shards / in-memory says whether
-the input pipeline starves the model (1.0 = never).
+Default: ``trainer.precision=auto`` (the presets' default) resolved as training resolves it
+(:func:`mtp.hardware.trainer_precision`); both runs use the full Lightning loop (no validation, no logging
+or checkpoints), the same model config and batch size. The in-memory run cycles through batches taken from
+the same shards beforehand, so it measures the model alone; the ratio shards / in-memory says whether the
+input pipeline starves the model (1.0 = never).
+
+``--profile``: torch.profiler over ``--steps`` training steps on in-memory batches (forward, loss,
+backward, Adam step: a plain loop, Lightning's per-step work measured apart), its operators' own time by
+kind — 1×1 convolutions, depthwise convolutions (strided and not), the stem, batch norm, activations,
+dtype casts, the head's matrix products, the optimizer, everything else — forward and backward apart;
+the step's FLOPs (three times the forward's, counted by ``torch.utils.flop_counter``) and the GFLOP/s it reaches against this machine's fp32
+and bf16 GEMM rates measured in the same run; and what Lightning's loop adds per step.
+
+``--levers``: each lever against the configuration as it was before the levers (in-place ReLU6, strided
+depthwise convolutions under autocast, Adam's for-loop) and all of them together, in fp32 and in bf16,
+in memory, alternated and repeated ``--repeats`` times (the median is printed): a ratio measured side by
+side on one machine.
 """
 import argparse
+import contextlib
 import os
+import statistics
 import time
 from pathlib import Path
 
@@ -20,9 +36,11 @@ os.environ.setdefault("MTP_ROOT", str(ROOT))
 import lightning as L  # noqa: E402
 import torch  # noqa: E402
 from hydra import compose, initialize_config_dir  # noqa: E402
+from torch import nn  # noqa: E402
 from torch.utils.data import DataLoader  # noqa: E402
 
 from mtp.hardware import describe_cpu, trainer_precision  # noqa: E402
+from mtp.models import backbones  # noqa: E402
 from mtp.run.builders import build_datamodule, build_model, ensure_dataset  # noqa: E402
 
 
@@ -51,11 +69,15 @@ class InMemory(L.LightningDataModule):
         return DataLoader(self.batches, batch_size=None, shuffle=False)
 
 
-def fit(cfg, datamodule, steps, warmup) -> float:
+def fit(cfg, datamodule, steps, warmup, precision: str | None = None, old_relu6: bool = False) -> float:
     torch.manual_seed(0)
     model = build_model(cfg)
+    if old_relu6:
+        for m in model.modules():
+            if isinstance(m, nn.ReLU6):
+                m.inplace = True
     timer = Timer(warmup)
-    precision = trainer_precision(cfg.trainer.precision, cfg.trainer.accelerator)
+    precision = precision or trainer_precision(cfg.trainer.precision, cfg.trainer.accelerator)
     trainer = L.Trainer(accelerator=cfg.trainer.accelerator, devices=1, precision=precision,
                         max_steps=warmup + steps, limit_val_batches=0, logger=False, enable_checkpointing=False,
                         enable_progress_bar=False, enable_model_summary=False, callbacks=[timer],
@@ -64,27 +86,195 @@ def fit(cfg, datamodule, steps, warmup) -> float:
     return timer.rate()
 
 
-def main():
-    p = argparse.ArgumentParser()
-    p.add_argument("--steps", type=int, default=40)
-    p.add_argument("--warmup", type=int, default=5)
-    p.add_argument("overrides", nargs="*")
-    a = p.parse_args()
+def load(overrides):
     with initialize_config_dir(config_dir=str(ROOT / "conf"), version_base="1.3"):
-        cfg = compose("train", [*a.overrides, "paths.run_dir=outputs/benchmarks/train_throughput"])
+        cfg = compose("train", [*overrides, "paths.run_dir=outputs/benchmarks/train_throughput"])
+    return cfg
+
+
+def cached_batches(cfg, n: int = 8):
     dm = build_datamodule(cfg, ensure_dataset(cfg))
     dm.setup()
-    cached = []
+    out = []
     for batch in dm.loader("train"):
-        cached.append(batch)
-        if len(cached) == 8:
+        out.append(batch)
+        if len(out) == n:
             break
+    return dm, out
+
+
+def gemm_rate(dtype, n: int = 1024, repeats: int = 30) -> float:
+    x, y = torch.randn(n, n, dtype=dtype), torch.randn(n, n, dtype=dtype)
+    for _ in range(3):
+        x @ y
+    start = time.perf_counter()
+    for _ in range(repeats):
+        x @ y
+    return 2 * n ** 3 * repeats / (time.perf_counter() - start) / 1e9
+
+
+# --- --profile ------------------------------------------------------------------------------------
+
+def _kind(name: str, shapes) -> str | None:
+    """The kind of an operator of a MobileNet training step, from its name and input shapes."""
+    if name in ("aten::convolution_backward", "aten::mkldnn_convolution", "aten::thnn_conv2d",
+                "aten::_slow_conv2d_forward", "aten::_slow_conv2d_backward"):
+        back = name.endswith("backward")
+        w = shapes[2] if back else shapes[1]
+        x, y = (shapes[1], shapes[0]) if back else (shapes[0], None)
+        if len(w) != 4:
+            return "convolution (other)"
+        if w[1] == 1 and w[2] > 1:      # the backward's input and output shapes show the stride
+            strided = y is not None and len(y) == 4 and len(x) == 4 and y[-1] < x[-1]
+            what = "depthwise 3x3, strided," if strided else "depthwise 3x3"
+        elif w[2] == 1:
+            what = "1x1 convolution"
+        else:
+            what = "stem convolution"
+        return f"{what} {'backward' if back else 'forward'}"
+    if "batch_norm" in name:
+        return f"batch norm {'backward' if 'backward' in name else 'forward'}"
+    if name in ("aten::hardtanh_backward", "aten::threshold_backward"):
+        return "ReLU6 / ReLU backward"
+    if name in ("aten::hardtanh", "aten::hardtanh_", "aten::clamp", "aten::clamp_", "aten::relu", "aten::relu_"):
+        return "ReLU6 / ReLU forward"
+    if name in ("aten::copy_", "aten::_to_copy", "aten::clone"):
+        return "dtype / layout copies"
+    if name in ("aten::addmm", "aten::mm", "aten::bmm", "aten::linear"):
+        return "head matrix products"
+    if "adam" in name.lower() or name.startswith("aten::_foreach") or name in ("aten::lerp_", "aten::addcdiv_",
+                                                                                 "aten::addcmul_", "aten::sqrt"):
+        return "optimizer"
+    return None
+
+
+def profile(overrides, batches, steps: int, bf16: bool, before: bool = False) -> None:
+    from torch.profiler import ProfilerActivity
+    from torch.profiler import profile as torch_profile
+    from torch.utils.flop_counter import FlopCounterMode
+
+    torch.manual_seed(0)
+    # before: the step as it was before the levers (in-place ReLU6, strided depthwise under autocast, Adam's for-loop)
+    cfg = load([*overrides, *(["model.optimizer.fused=false"] if before else [])])
+    backbones.FP32_STRIDED_DEPTHWISE_ON_CPU = not before
+    model = build_model(cfg)
+    for m in model.modules() if before else ():
+        if isinstance(m, nn.ReLU6):
+            m.inplace = True
+    model.train()
+    opt = model.configure_optimizers()
+    opt = opt["optimizer"] if isinstance(opt, dict) else opt
+
+    def step(b):
+        with torch.autocast("cpu", dtype=torch.bfloat16, enabled=bf16):
+            out = model.loss(model(b["raster"], b["state"]), b["future"], b["future_valid"])
+        opt.zero_grad(set_to_none=True)
+        out["loss"].backward()
+        opt.step()
+
+    for i in range(5):
+        step(batches[i % len(batches)])
+    start = time.perf_counter()
+    for i in range(steps):
+        step(batches[i % len(batches)])
+    wall = (time.perf_counter() - start) / steps
+    # FLOPs: the forward's, counted, times 3 for forward + backward (torch's counter takes a grouped
+    # convolution's backward for a dense one: 18x the forward for MobileNet-v2 instead of about 2x)
+    with FlopCounterMode(display=False) as flops, torch.no_grad():
+        model(batches[0]["raster"], batches[0]["state"])
+    gflop = 3 * flops.get_total_flops() / 1e9
+    with torch_profile(activities=[ProfilerActivity.CPU], record_shapes=True) as prof:
+        for i in range(steps):
+            step(batches[i % len(batches)])
+    kinds: dict[str, float] = {}
+    total = 0.0
+    for e in prof.key_averages(group_by_input_shape=True):
+        if e.key.startswith(("autograd::", "Optimizer.", "ProfilerStep")) or "Backward" in e.key:
+            continue
+        ms = e.self_cpu_time_total / 1000 / steps
+        total += ms
+        kind = _kind(e.key, e.input_shapes) or ("optimizer" if e.key.startswith("aten::_fused_adam") else "other operators")
+        kinds[kind] = kinds.get(kind, 0.0) + ms
+    b = len(batches[0]["state"])
+    fp32, bf16_rate = gemm_rate(torch.float32), gemm_rate(torch.bfloat16)
+    print(f"\nprofile{' (before the levers)' if before else ''}: {'bf16-mixed' if bf16 else '32-true'}, batch {b}, {steps} steps; {wall * 1000:.1f} ms a step "
+          f"({b / wall:.0f} samples/s unprofiled), operators {total:.1f} ms a step under the profiler")
+    print("| kind | ms a step | share |\n|---|---:|---:|")
+    for k, v in sorted(kinds.items(), key=lambda kv: -kv[1]):
+        print(f"| {k} | {v:.1f} | {100 * v / total:.0f} % |")
+    print(f"\n{gflop:.2f} GFLOP a step ({gflop / b:.3f} a sample, 3x the forward): {gflop / wall:.0f} GFLOP/s; "
+          f"this machine's GEMM 1024x1024: fp32 {fp32:.0f}, bf16 {bf16_rate:.0f} GFLOP/s "
+          f"({100 * gflop / wall / (bf16_rate if bf16 else fp32):.0f} % of the {'bf16' if bf16 else 'fp32'} rate)")
+
+
+# --- --levers -------------------------------------------------------------------------------------
+
+@contextlib.contextmanager
+def strided_depthwise_fp32(on: bool):
+    before = backbones.FP32_STRIDED_DEPTHWISE_ON_CPU
+    backbones.FP32_STRIDED_DEPTHWISE_ON_CPU = on
+    try:
+        yield
+    finally:
+        backbones.FP32_STRIDED_DEPTHWISE_ON_CPU = before
+
+
+def levers(overrides, steps: int, warmup: int, repeats: int) -> None:
+    base = load(overrides)
+    _, batches = cached_batches(base)
+    arms = {}
+    for precision in ("32-true", "bf16-mixed"):
+        p = "fp32" if precision == "32-true" else "bf16"
+        before = dict(precision=precision, fused=False, relu6=True, dw=False)
+        arms[f"{p}: as before the levers"] = before
+        arms[f"{p}: + ReLU6 not in place"] = {**before, "relu6": False}
+        arms[f"{p}: + fused Adam"] = {**before, "fused": True}
+        if p == "bf16":
+            arms[f"{p}: + strided depthwise in fp32"] = {**before, "dw": True}
+        arms[f"{p}: all levers"] = dict(precision=precision, fused=True, relu6=False, dw=p == "bf16")
+    rates: dict[str, list[float]] = {k: [] for k in arms}
+    for _ in range(repeats):
+        for name, arm in arms.items():
+            cfg = load([*overrides, f"model.optimizer.fused={str(arm['fused']).lower()}"])
+            with strided_depthwise_fp32(arm["dw"]):
+                rates[name].append(fit(cfg, InMemory(batches), steps, warmup, arm["precision"], arm["relu6"]))
+    ref = {p: statistics.median(rates[f"{p}: as before the levers"]) for p in ("fp32", "bf16")}
+    print(f"\nlevers, in memory, batch {len(batches[0]['state'])}, median of {repeats} alternated runs of {steps} steps "
+          f"(CPU {describe_cpu()}; {' '.join(overrides)}):")
+    print("| configuration | samples/s | runs | against the same precision before | against fp32 before |")
+    print("|---|---:|---|---:|---:|")
+    for name, r in rates.items():
+        p = name.split(":")[0]
+        med = statistics.median(r)
+        print(f"| {name} | {med:.0f} | {', '.join(f'{x:.0f}' for x in r)} | {med / ref[p]:.2f}x | "
+              f"{med / ref['fp32']:.2f}x |")
+
+
+def main():
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--steps", type=int, default=40)
+    p.add_argument("--warmup", type=int, default=5)
+    p.add_argument("--repeats", type=int, default=3)
+    p.add_argument("--profile", action="store_true")
+    p.add_argument("--levers", action="store_true")
+    p.add_argument("--before", action="store_true", help="with --profile: the step before the levers")
+    p.add_argument("overrides", nargs="*")
+    a = p.parse_args()
+    if a.levers:
+        return levers(a.overrides, a.steps, a.warmup, a.repeats)
+    cfg = load(a.overrides)
+    dm, cached = cached_batches(cfg)
+    precision = trainer_precision(cfg.trainer.precision, cfg.trainer.accelerator)
+    if a.profile:
+        profile(a.overrides, cached, a.steps, precision.startswith("bf16"), a.before)
+        lit = fit(cfg, InMemory(cached), 20, a.warmup)
+        print(f"Lightning's loop on the same batches: {lit:.0f} samples/s")
+        return
     mem = fit(cfg, InMemory(cached), a.steps, a.warmup)
     shards = fit(cfg, dm, a.steps, a.warmup)
     gpu = ""
     if torch.cuda.is_available():
         gpu = f"   {torch.cuda.get_device_name()}: peak {torch.cuda.max_memory_allocated() / 2 ** 30:.2f} GiB allocated"
-    precision = trainer_precision(cfg.trainer.precision, cfg.trainer.accelerator)
     print(f"in-memory {mem:7.1f} samples/s   shards {shards:7.1f} samples/s   ratio {shards / mem:.2f}{gpu}   "
           f"precision {precision}   CPU {describe_cpu()}   ({' '.join(a.overrides)})")
 

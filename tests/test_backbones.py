@@ -210,3 +210,36 @@ def test_timm_backbone_head_width():
     b = create_backbone("timm/mobilenetv3_small_100", in_chans=3)
     assert b.num_features != pooled_width(b) == b(torch.rand(1, 3, 64, 64)).shape[1]
     assert timm.__version__
+
+
+def test_strided_depthwise_convolutions_run_in_fp32_under_cpu_autocast_with_the_same_weights():
+    """MobileNet-v2's strided depthwise convolutions are plain Conv2d weights (the state-dict keys of
+    every earlier checkpoint) that compute in fp32 under CPU bf16 autocast (its bf16 backward was 3-8x
+    slower, docs/BENCHMARKS.md) and return the autocast dtype; every other layer stays autocast's; no
+    ReLU6 is in place (autograd cloned its input). Off (the A/B switch): autocast decides."""
+    from mtp.models import backbones
+    from mtp.models.backbones import StridedDepthwiseConv2d, create_backbone
+
+    model = create_backbone("mobilenetv2_050")
+    strided = [m for m in model.modules() if isinstance(m, StridedDepthwiseConv2d)]
+    assert len(strided) == 4 and all(m.stride == (2, 2) and m.groups == m.in_channels for m in strided)
+    assert not any(m.inplace for m in model.modules() if isinstance(m, torch.nn.ReLU6))
+    plain = {k: v.shape for k, v in model.state_dict().items()}
+    assert "features.2.block.1.0.weight" in plain                   # where nn.Conv2d's weight always was
+    conv = strided[0]
+    x = torch.rand(2, conv.in_channels, 16, 16)
+    seen = []
+    with torch.autocast("cpu", dtype=torch.bfloat16):
+        orig = torch.nn.Conv2d._conv_forward
+        torch.nn.Conv2d._conv_forward = lambda self, inp, w, b: (seen.append(inp.dtype), orig(self, inp, w, b))[1]
+        try:
+            y = conv(x.bfloat16())
+            backbones.FP32_STRIDED_DEPTHWISE_ON_CPU = False
+            z = conv(x.bfloat16())
+        finally:
+            backbones.FP32_STRIDED_DEPTHWISE_ON_CPU = True
+            torch.nn.Conv2d._conv_forward = orig
+    assert seen == [torch.float32, torch.bfloat16] and y.dtype == z.dtype == torch.bfloat16
+    exact = torch.nn.functional.conv2d(x.bfloat16().float(), conv.weight, None, 2, 1, 1, conv.groups)
+    assert torch.allclose(y.float(), exact, atol=1e-2, rtol=1e-2)
+    assert torch.equal(conv(x), torch.nn.functional.conv2d(x, conv.weight, None, 2, 1, 1, conv.groups))   # fp32: as it was

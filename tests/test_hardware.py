@@ -66,14 +66,53 @@ def test_bad_precisions_are_named():
         eval_precision("16", "cpu")
 
 
-@pytest.mark.parametrize("native,want", [(False, "32-true"), (True, "bf16-mixed")])
-def test_the_cpu_preset_trains_in_the_precision_the_cpu_computes(tmp_path, cpu_bf16, native, want):
+@pytest.mark.parametrize("native,measured,want", [(False, "bf16-mixed", "32-true"), (True, "bf16-mixed", "bf16-mixed"),
+                                                   (True, "32-true", "32-true")])
+def test_the_cpu_preset_trains_in_the_precision_the_cpu_computes_fastest(tmp_path, cpu_bf16, monkeypatch, native,
+                                                                         measured, want):
+    """Without native bf16: fp32, never measured; with it: what the measurement answers (here set by
+    MTP_CPU_PRECISION, which answers without measuring)."""
+    from mtp.run import precision
     from mtp.run.builders import build_trainer
 
     cpu_bf16(native)
+    monkeypatch.setenv("MTP_CPU_PRECISION", measured)
+    monkeypatch.setattr(precision, "_measure", lambda *a, **k: pytest.fail("measured although told"))
     cfg = compose("train", ["experiment=cpu_small", f"paths.run_dir={tmp_path}", "logger=none"])
     assert cfg.trainer.precision == "auto"
     assert build_trainer(cfg).precision == want
+
+
+def test_auto_measures_once_takes_the_faster_and_caches_it(tmp_path, cpu_bf16, monkeypatch, caplog):
+    """On a CPU with native bf16, ``auto`` times the run's model in both precisions (the real measurement,
+    on the tiny preset), takes bf16 only when it is 3 % faster, caches the answer per machine and model,
+    and leaves the run's random generators as they were."""
+    import torch
+
+    from mtp.run import precision
+    from mtp.run.builders import build_model
+
+    cpu_bf16(True)
+    monkeypatch.delenv("MTP_CPU_PRECISION", raising=False)
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "cache"))
+    cfg = compose("train", ["debug=tiny", f"paths.run_dir={tmp_path}"])
+    torch.manual_seed(7)
+    expected = torch.rand(3)
+    torch.manual_seed(7)
+    with caplog.at_level(logging.INFO, logger="mtp.run.precision"):
+        choice = precision.measured_cpu_precision(cfg, build_model, steps=1, repeats=1)
+    assert torch.equal(torch.rand(3), expected)                      # the run's generators untouched
+    saved = json.loads((tmp_path / "cache" / "mtp" / "cpu_precision.json").read_text())
+    (entry,) = saved.values()
+    rates = entry["samples_per_s"]
+    assert entry["choice"] == choice == ("bf16-mixed" if rates["bf16-mixed"] > 1.03 * rates["32-true"] else "32-true")
+    assert any(r.getMessage().startswith(f"trainer.precision=auto: {choice} on this CPU") for r in caplog.records)
+    monkeypatch.setattr(precision, "_measure", lambda *a, **k: pytest.fail("measured twice"))
+    assert precision.measured_cpu_precision(cfg, build_model) == choice                  # read from the cache
+    for bf16, fp32, want in ((105.0, 100.0, "bf16-mixed"), (102.0, 100.0, "32-true"), (90.0, 100.0, "32-true")):
+        monkeypatch.setattr(precision, "_measure", lambda *a, b=bf16, f=fp32, **k: {"bf16-mixed": b, "32-true": f})
+        other = compose("train", ["debug=tiny", f"paths.run_dir={tmp_path}", f"data.loader.batch_size={int(bf16)}"])
+        assert precision.measured_cpu_precision(other, build_model) == want
 
 
 def test_presets_default_to_auto():

@@ -16,7 +16,7 @@ data:
     stride: 10            # one sample per vehicle and second (the windows of the dataset's own count)
   loader:
     batch_size: 32
-    num_workers: 1
+    num_workers: 0        # the loader in the training process (a worker competed for the 2 cores: docs/BENCHMARKS.md)
 model:
   optimizer:
     lr: 1.0e-3
@@ -24,7 +24,7 @@ model:
     step_size: 2000       # x0.9 every 2,000 steps (4,300 steps an epoch)
   channels_last: true
 trainer:
-  precision: auto         # bf16-mixed where the CPU has native bf16, else 32-true (mtp.hardware)
+  precision: auto         # native bf16: the faster of bf16-mixed and 32-true, measured; else 32-true (mtp.hardware)
   max_epochs: 2
   limit_val_batches: 0.2  # validation on a fifth of the val samples, its shards spread over every location (the checkpoint's choice)
   log_every_n_steps: 50

@@ -17,6 +17,7 @@ optimizer:                      # the paper: Adam 1e-4, x0.9 every 20k iteration
   _target_: torch.optim.Adam
   _partial_: true
   lr: 1.0e-4
+  fused: true                   # one fused kernel for every parameter (the same Adam; the for-loop: false)
 scheduler:                      # stepped every optimizer step
   _target_: torch.optim.lr_scheduler.StepLR
   _partial_: true
@@ -32,5 +33,6 @@ inputs: [raster, state]         # what the head sees (ablations: [state] or [ras
 history_steps: ${data.samples.history_steps}   # P, for the history input's width
 history_dropout: 0.0            # with history: share of training samples whose history is cut short
 kinematic_prior: none           # cv: modes are offsets from the constant-velocity rollout (not the paper)
-compile: false                  # torch.compile the backbone for training (CUDA; the first steps compile)
+compile: false                  # torch.compile the backbone for training (the first steps compile; on 2-core CPUs
+                                # measured slower than eager: docs/BENCHMARKS.md, "Training step")
 freeze_backbone_steps: 0        # fine-tuning (init_from=<ckpt>): backbone weights and BN statistics fixed for N steps

@@ -124,16 +124,20 @@ def accelerator_type(accelerator: str) -> str:
     return "cpu" if accelerator == "cpu" else accelerator
 
 
-def trainer_precision(precision, accelerator="auto") -> str:
+def trainer_precision(precision, accelerator="auto", probe=None) -> str:
     """Lightning's ``precision`` for ``trainer.precision``: ``auto`` is ``bf16-mixed`` where the
-    accelerator computes bf16 natively, else ``32-true``; other values pass through (a bf16 one on a
-    CPU without native bf16 with a warning)."""
+    accelerator computes bf16 natively, else ``32-true`` — on a CPU with native bf16, what ``probe()``
+    answers where one is given (the faster of the two for the run's model, measured:
+    :func:`mtp.run.precision.measured_cpu_precision`); other values pass through (a bf16 one on a CPU
+    without native bf16 with a warning)."""
     precision = str(precision)
     if precision not in TRAINER_PRECISIONS:
         raise ValueError(f"trainer.precision must be one of {', '.join(TRAINER_PRECISIONS)}, got '{precision}'")
     device = accelerator_type(accelerator)
     if precision == "auto":
-        return "bf16-mixed" if bf16_native(device) else "32-true"
+        if not bf16_native(device):
+            return "32-true"
+        return probe() if probe is not None and device == "cpu" else "bf16-mixed"
     if precision.startswith("bf16") and device == "cpu" and not cpu_bf16_native():
         _warn_emulated("trainer.precision", precision)
     return precision

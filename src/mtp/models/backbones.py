@@ -98,9 +98,36 @@ def _divisible(v: float, divisor: int = 8) -> int:
     return new + divisor if new < 0.9 * v else new
 
 
+# Measured on CPUs with native bf16 (docs/BENCHMARKS.md, "Training step"): under bf16 autocast, oneDNN's
+# backward of a *strided* depthwise convolution is 3-8x slower than in fp32 (the first one of
+# MobileNet-v2 0.5 at 128 px: 18 -> 6 ms a step), while every other convolution is faster in bf16. Such
+# convolutions therefore run in fp32 under CPU autocast (their output cast back to the autocast dtype);
+# elsewhere — fp32, CUDA — they run as they are. False: as autocast decides (for A/B runs).
+FP32_STRIDED_DEPTHWISE_ON_CPU = True
+
+
+def _autocast_dtype(device_type: str) -> torch.dtype | None:
+    """The autocast dtype on ``device_type`` where autocast is on there, else None."""
+    return torch.get_autocast_dtype(device_type) if torch.is_autocast_enabled(device_type) else None
+
+
+class StridedDepthwiseConv2d(nn.Conv2d):
+    """A depthwise convolution with stride > 1: an ``nn.Conv2d`` (the same weights and state-dict
+    keys) that runs in fp32 under CPU autocast (:data:`FP32_STRIDED_DEPTHWISE_ON_CPU`)."""
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        dtype = _autocast_dtype("cpu") if FP32_STRIDED_DEPTHWISE_ON_CPU and x.device.type == "cpu" else None
+        if dtype is None or dtype == torch.float32:
+            return super().forward(x)
+        with torch.autocast("cpu", enabled=False):
+            return super().forward(x.float()).to(dtype)
+
+
 def _conv_bn(cin, cout, kernel, stride, groups=1, act=True):
-    layers = [nn.Conv2d(cin, cout, kernel, stride, kernel // 2, groups=groups, bias=False), nn.BatchNorm2d(cout)]
-    return nn.Sequential(*layers, nn.ReLU6(inplace=True)) if act else nn.Sequential(*layers)
+    conv = StridedDepthwiseConv2d if groups > 1 and groups == cin and stride > 1 else nn.Conv2d
+    layers = [conv(cin, cout, kernel, stride, kernel // 2, groups=groups, bias=False), nn.BatchNorm2d(cout)]
+    # Not in place: autograd clones the input of an in-place ReLU6 after batch norm (10 % of a CPU step, measured)
+    return nn.Sequential(*layers, nn.ReLU6()) if act else nn.Sequential(*layers)
 
 
 class InvertedResidual(nn.Module):

@@ -30,6 +30,7 @@ from mtp.data.lanes import LaneConfig
 from mtp.data.precompute import ensure, parse_slice
 from mtp.data.validate import ValidatedSource, ValidationConfig
 from mtp.hardware import trainer_precision
+from mtp.run.precision import measured_cpu_precision
 from mtp.models.baselines import BASELINES, create_baseline
 from mtp.models.lane_following import LaneFollowingModel
 from mtp.run.checkpoints import (CheckpointMismatch, check_targets, check_tensors, check_weights, config_differences,
@@ -309,9 +310,12 @@ def build_datamodule(cfg: DictConfig, shards, **overrides) -> MTPDataModule:
 
 def build_trainer(cfg: DictConfig, **overrides) -> L.Trainer:
     """Lightning's Trainer of ``cfg.trainer`` with ``cfg.logger`` and ``cfg.callbacks``;
-    ``trainer.precision: auto`` resolved for this machine (:func:`mtp.hardware.trainer_precision`)."""
-    overrides.setdefault("precision", trainer_precision(cfg.trainer.get("precision", "32-true"),
-                                                        cfg.trainer.get("accelerator", "auto")))
+    ``trainer.precision: auto`` resolved for this machine (:func:`mtp.hardware.trainer_precision`; on a CPU
+    with native bf16 the faster for this model, measured once: :mod:`mtp.run.precision`)."""
+    if "precision" not in overrides:
+        overrides["precision"] = trainer_precision(cfg.trainer.get("precision", "32-true"),
+                                                   cfg.trainer.get("accelerator", "auto"),
+                                                   probe=lambda: measured_cpu_precision(cfg, build_model))
     run_dir = Path(str(cfg.paths.get("run_dir", ".")))   # a resumed run continues its tracker runs
     loggers = [instantiate(c, **resume_kwargs(c, run_dir)) for c in (cfg.get("logger") or {}).values()]
     callbacks = [instantiate(c) for c in (cfg.get("callbacks") or {}).values()]
