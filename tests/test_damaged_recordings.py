@@ -376,3 +376,31 @@ def test_an_av2_map_without_lanes_is_refused(tmp_path, av2_dir):
     bad.write_text("[1, 2]")
     with pytest.raises(AV2FormatError, match=r"an AV2 map is a JSON object, this file holds a list"):
         av2_map(bad)
+
+
+def test_a_recording_that_starts_late_costs_what_its_rows_hold(tmp_path):
+    """Frames and timestamps shifted by a million (consistent, so nothing is left out): the windows are
+    only those whose sample steps hold its rows (on the grid from frame 1: the unshifted nine, shifted, and
+    the one before them whose last steps reach frame 1,000,001), not ten thousand; the recording's arrays
+    span its rows' 900 frames; every shifted window holds the unshifted one's tracks."""
+    shift = 1_000_000
+    root = _copy(tmp_path / "b", locs=(FT,))
+    for kind in ("vehicle", "pedestrian"):
+        path = root / "recorded_trackfiles" / FT / f"{kind}_tracks_000.csv"
+        header, rows = track_rows(path)
+        out = []
+        for r in rows:
+            f = r.split(",")
+            f[1], f[2] = str(int(f[1]) + shift), str(int(f[2]) + 100 * shift)
+            out.append(",".join(f))
+        write_rows(path, header, out)
+    late, plain = InteractionSource(root), InteractionSource(_copy(tmp_path / "a", locs=(FT,)))
+    assert late.accounting()["rows_left_out"] == {}
+    ids = late.scene_ids()
+    assert sorted(ids) == sorted(f"{FT}_000@{k:04d}" for k in range(shift // 100 - 1, shift // 100 + 9))
+    rec = late._recording(FT, "000")
+    assert rec.first_frame == shift + 1 and rec.pos.shape[1] == 900                 # 900 frames held, not 10^6
+    for k, sid in enumerate(plain.scene_ids()):
+        a, b = plain.load(sid).tracks, late.load(f"{FT}_000@{shift // 100 + k:04d}").tracks
+        assert a.ids == b.ids and np.array_equal(a.valid, b.valid)
+        assert np.array_equal(np.nan_to_num(a.position), np.nan_to_num(b.position))

@@ -288,7 +288,7 @@ class Recording:
         is_ped, tid, atype, key = is_ped[keep], tid[keep], atype[keep], key[keep]
         frame = col["frame_id"].astype(np.int64)
         # frames first_frame..num_frames (1-based) are held: the arrays span what the rows span, no more
-        self.first_frame = int(frame.min(initial=1))
+        self.first_frame = int(frame.min()) if len(frame) else 1
         frame = frame - (self.first_frame - 1)
         ids, inverse = np.unique(key, return_inverse=True)
         order = np.argsort([k.startswith("p:") for k in ids], kind="stable")   # vehicles first
