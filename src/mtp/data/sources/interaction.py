@@ -34,8 +34,13 @@ track ids are unique within a file only. To the :class:`~mtp.data.scene.Scene` c
   it as they are; duplicated ``(track_id, frame_id)`` rows refuse the scene (or drop the track),
   counted; frames missing inside a track stay invalid and are counted
   (``dropped_elements.tracks["frame_id: frames missing inside a track"]``), as are rows whose
-  ``timestamp_ms`` is not ``100 × frame_id``. A location whose map is missing or unreadable, or a
-  track file that cannot be read, is listed in :meth:`skipped` with the reason.
+  ``timestamp_ms`` is not ``100 × frame_id``. A location whose map is missing, unreadable or damaged
+  (:mod:`mtp.data.sources.lanelet2_map`) has every window listed in :meth:`skipped` with the reason.
+- **Bounded by the rows, every recording accounted for** (:func:`place_rows`, :meth:`accounting`):
+  rows out of place (a corrupt ``frame_id``) are left out and counted per recording; windows only
+  where vehicle rows are; a track file that cannot be read, is empty, holds only its header or is
+  shorter than one window is listed per recording (``accounting()["skipped"]``, the manifest's
+  ``source``), and ``data.max_failed_fraction`` counts those in recordings.
 
 License: INTERACTION's terms (non-commercial research; no redistribution): read it from a folder of
 your own, never commit it.
@@ -83,10 +88,6 @@ def _lanelet2() -> None:
     except ImportError:
         raise ValueError("data=interaction reads lanelet2 maps with the lanelet2 package: "
                          "pip install -e '.[interaction]'") from None
-
-
-def _xy(linestring) -> np.ndarray:
-    return np.array([[p.x, p.y] for p in linestring], np.float64).reshape(-1, 2)
 
 
 def _crossings(edges: list[np.ndarray]) -> list[np.ndarray]:
