@@ -139,3 +139,16 @@ def test_training_records_the_precision_it_ran(tmp_path, shared_data_dir, cpu_bf
     result = train(train_cfg(tmp_path, shared_data_dir, "trainer.max_steps=1", "trainer.limit_val_batches=1",
                              "logger=none", "trainer.precision=auto"))
     assert result["hardware"]["precision"] == "32-true" and result["hardware"]["device"] == "cpu"
+
+
+def test_ranks_of_one_run_never_time_the_model_apart(tmp_path, cpu_bf16, monkeypatch):
+    """Several processes of one run (trainer.devices > 1) must train in one precision: they take the
+    flags' answer (bf16 where native) instead of each timing the model."""
+    from mtp.run import precision
+    from mtp.run.builders import build_trainer
+
+    cpu_bf16(True)
+    monkeypatch.delenv("MTP_CPU_PRECISION", raising=False)
+    monkeypatch.setattr(precision, "_measure", lambda *a, **k: pytest.fail("a rank timed the model"))
+    cfg = compose("train", ["experiment=cpu_small", "trainer.devices=2", f"paths.run_dir={tmp_path}", "logger=none"])
+    assert build_trainer(cfg).precision == "bf16-mixed"

@@ -30,11 +30,12 @@ from mtp.data.lanes import LaneConfig
 from mtp.data.precompute import ensure, parse_slice
 from mtp.data.validate import ValidatedSource, ValidationConfig
 from mtp.hardware import trainer_precision
-from mtp.run.precision import measured_cpu_precision
 from mtp.models.baselines import BASELINES, create_baseline
 from mtp.models.lane_following import LaneFollowingModel
 from mtp.run.checkpoints import (CheckpointMismatch, check_targets, check_tensors, check_weights, config_differences,
                                  load_checkpoint, read_checkpoint)
+from mtp.run.distributed import externally_launched_world, trainer_devices
+from mtp.run.precision import measured_cpu_precision
 from mtp.run.trackers import resume_kwargs
 
 from mtp.run.configs import MIX_SAMPLES, dataset_spec, is_mix, mix_weights, plain, source_runs  # noqa: F401
@@ -313,9 +314,13 @@ def build_trainer(cfg: DictConfig, **overrides) -> L.Trainer:
     ``trainer.precision: auto`` resolved for this machine (:func:`mtp.hardware.trainer_precision`; on a CPU
     with native bf16 the faster for this model, measured once: :mod:`mtp.run.precision`)."""
     if "precision" not in overrides:
+        # one process alone times the model; ranks of one run must agree, so several take the flags' answer
+        devices = trainer_devices(cfg.trainer)
+        alone = devices == 1 and int(cfg.trainer.get("num_nodes", 1) or 1) == 1 and externally_launched_world() <= 1
         overrides["precision"] = trainer_precision(cfg.trainer.get("precision", "32-true"),
                                                    cfg.trainer.get("accelerator", "auto"),
-                                                   probe=lambda: measured_cpu_precision(cfg, build_model))
+                                                   probe=(lambda: measured_cpu_precision(cfg, build_model)) if alone
+                                                   else None)
     run_dir = Path(str(cfg.paths.get("run_dir", ".")))   # a resumed run continues its tracker runs
     loggers = [instantiate(c, **resume_kwargs(c, run_dir)) for c in (cfg.get("logger") or {}).values()]
     callbacks = [instantiate(c) for c in (cfg.get("callbacks") or {}).values()]

@@ -67,6 +67,11 @@ def is_launch_leader(env=None) -> bool:
     return all(int(env.get(k, "0") or 0) == 0 for k in RANK_VARS)
 
 
+def trainer_devices(trainer) -> int | None:
+    """``trainer.devices`` as a number where it is one (None: ``auto`` and device strings Lightning parses)."""
+    return _int_devices(trainer.get("devices", 1))
+
+
 def _int_devices(devices) -> int | None:
     if isinstance(devices, int):
         return devices

@@ -10,7 +10,9 @@ is cached per CPU model, core count, torch version and model (``$XDG_CACHE_HOME/
 default ``~/.cache``), so it is measured once (about 5 s) and every later run reads it. Where bf16 is
 emulated fp32 is taken without measuring (bf16 is several times slower there: :mod:`mtp.hardware`).
 
-``MTP_CPU_PRECISION=32-true|bf16-mixed`` answers without measuring (tests; a machine you know).
+``MTP_CPU_PRECISION=32-true|bf16-mixed`` answers without measuring (tests; a machine you know). A run of
+several processes (``trainer.devices`` or ``num_nodes`` > 1, torchrun) does not measure: its ranks must
+agree, so they take the flags' answer (bf16 where native).
 Nothing of the measurement reaches the run: the random generators are restored after it.
 """
 from __future__ import annotations
