@@ -17,7 +17,7 @@ from pathlib import Path
 # 201 -> 39 s and test_mix.py 192 -> 70 s of worker time; test_overfit.py alone, one process, 46.8 -> 39.5 s).
 # Set before anything imports torch; a value the user exported wins.
 os.environ.setdefault("OMP_NUM_THREADS", "1")
-# precision: auto's measurement (mtp.run.precision) is cached per session here, never in the user's home
+# precision: auto's measurement (mtp.run.precision) is cached per test run here, never in the user's home
 os.environ["XDG_CACHE_HOME"] = __import__("tempfile").mkdtemp(prefix="mtp-test-cache-")
 __import__("atexit").register(__import__("shutil").rmtree, os.environ["XDG_CACHE_HOME"], True)
 
