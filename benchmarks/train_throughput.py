@@ -15,7 +15,8 @@ input pipeline starves the model (1.0 = never).
 backward, Adam step: a plain loop, Lightning's per-step work measured apart), its operators' own time by
 kind — 1×1 convolutions, depthwise convolutions (strided and not), the stem, batch norm, activations,
 dtype casts, the head's matrix products, the optimizer, everything else — forward and backward apart;
-the step's FLOPs (three times the forward's, counted by ``torch.utils.flop_counter``) and the GFLOP/s it reaches against this machine's fp32
+the step's FLOPs (three times the forward's, counted by ``torch.utils.flop_counter``) and the GFLOP/s it
+reaches against this machine's fp32
 and bf16 GEMM rates measured in the same run; and what Lightning's loop adds per step.
 
 ``--levers``: each lever against the configuration as it was before the levers (in-place ReLU6, strided
@@ -193,11 +194,13 @@ def profile(overrides, batches, steps: int, bf16: bool, before: bool = False) ->
             continue
         ms = e.self_cpu_time_total / 1000 / steps
         total += ms
-        kind = _kind(e.key, e.input_shapes) or ("optimizer" if e.key.startswith("aten::_fused_adam") else "other operators")
+        kind = _kind(e.key, e.input_shapes) or ("optimizer" if e.key.startswith("aten::_fused_adam")
+                                                else "other operators")
         kinds[kind] = kinds.get(kind, 0.0) + ms
     b = len(batches[0]["state"])
     fp32, bf16_rate = gemm_rate(torch.float32), gemm_rate(torch.bfloat16)
-    print(f"\nprofile{' (before the levers)' if before else ''}: {'bf16-mixed' if bf16 else '32-true'}, batch {b}, {steps} steps; {wall * 1000:.1f} ms a step "
+    print(f"\nprofile{' (before the levers)' if before else ''}: {'bf16-mixed' if bf16 else '32-true'}, batch {b}, "
+          f"{steps} steps; {wall * 1000:.1f} ms a step "
           f"({b / wall:.0f} samples/s unprofiled), operators {total:.1f} ms a step under the profiler")
     print("| kind | ms a step | share |\n|---|---:|---:|")
     for k, v in sorted(kinds.items(), key=lambda kv: -kv[1]):
@@ -239,7 +242,8 @@ def levers(overrides, steps: int, warmup: int, repeats: int) -> None:
             with strided_depthwise_fp32(arm["dw"]):
                 rates[name].append(fit(cfg, InMemory(batches), steps, warmup, arm["precision"], arm["relu6"]))
     ref = {p: statistics.median(rates[f"{p}: as before the levers"]) for p in ("fp32", "bf16")}
-    print(f"\nlevers, in memory, batch {len(batches[0]['state'])}, median of {repeats} alternated runs of {steps} steps "
+    print(f"\nlevers, in memory, batch {len(batches[0]['state'])}, median of {repeats} alternated runs of {steps} "
+          f"steps "
           f"(CPU {describe_cpu()}; {' '.join(overrides)}):")
     print("| configuration | samples/s | runs | against the same precision before | against fp32 before |")
     print("|---|---:|---|---:|---:|")

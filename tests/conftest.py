@@ -18,8 +18,8 @@ from pathlib import Path
 # Set before anything imports torch; a value the user exported wins.
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 # precision: auto's measurement (mtp.run.precision) is cached per test run here, never in the user's home
-os.environ["XDG_CACHE_HOME"] = __import__("tempfile").mkdtemp(prefix="mtp-test-cache-")
-__import__("atexit").register(__import__("shutil").rmtree, os.environ["XDG_CACHE_HOME"], True)
+os.environ["MTP_CACHE_DIR"] = __import__("tempfile").mkdtemp(prefix="mtp-test-cache-")
+__import__("atexit").register(__import__("shutil").rmtree, os.environ["MTP_CACHE_DIR"], True)
 
 import pytest  # noqa: E402
 

@@ -39,7 +39,8 @@ MAP_DAMAGE = {
                                          r"line 2201: lanelet 30000 has 0 'left' members \(expected exactly one way\)"),
     "a lanelet with two left bounds": (
         lambda t: t.replace('<member type="way" ref="10035" role="left" />',
-                            '<member type="way" ref="10035" role="left" /><member type="way" ref="10003" role="left" />'),
+                            '<member type="way" ref="10035" role="left" />'
+                            '<member type="way" ref="10003" role="left" />'),
         r"line 2201: lanelet 30000 has 2 'left' members"),
     "a lanelet bound that is a node": (
         lambda t: t.replace('<member type="way" ref="10035" role="left" />',
@@ -209,7 +210,8 @@ def test_recordings_that_yield_nothing_are_listed_and_counted_in_recordings(tmp_
     folder = root / "recorded_trackfiles"
     header, rows = track_rows(folder / EP0 / "vehicle_tracks_000.csv")
     (folder / EP0 / "vehicle_tracks_001.csv").write_text(header + "\n")
-    write_rows(folder / OF / "vehicle_tracks_001.csv", header, [r for r in track_rows(folder / OF / "vehicle_tracks_000.csv")[1]
+    of_rows = track_rows(folder / OF / "vehicle_tracks_000.csv")[1]
+    write_rows(folder / OF / "vehicle_tracks_001.csv", header, [r for r in of_rows
                                                             if int(r.split(",")[1]) <= 50])
     (folder / OF / "vehicle_tracks_002.csv").write_text("")
     (folder / "DR_USA_Intersection_GL").mkdir()
@@ -230,8 +232,8 @@ def test_recordings_that_yield_nothing_are_listed_and_counted_in_recordings(tmp_
     assert any("location DR_USA_Intersection_GL yields no scene" in r.getMessage() for r in caplog.records)
     assert len(src.scene_ids()) == 27 and not src.skipped()
     manifest = {"skipped_scenes": {}, "scenes": {"found": 27}, "source": acc}
-    with pytest.raises(DatasetErrors, match=r"4 of 7 recordings were skipped \(more than "
-                                            r"data.max_failed_fraction=0.05\).*\(all in manifest.json: source.skipped\)"):
+    with pytest.raises(DatasetErrors, match=r"4 of 7 recordings were skipped \(more than data.max_failed_fraction="
+                                            r"0.05\).*\(all in manifest.json: source.skipped\)"):
         check_failures(manifest, tmp_path, False, 0.05)
     check_failures(manifest, tmp_path, False, 0.6)
     for r in acc["recordings"].values():                                  # rows made + rows left out = rows held
@@ -324,7 +326,8 @@ def test_a_single_value_where_a_list_belongs_is_a_one_item_list(tmp_path):
     assert list(cfg.data.source.locations) == [FT] and list(cfg.model.inputs) == ["state"]
     assert list(cfg.model.head.hidden) == [64]
     assert InteractionSource(ROOT, locations=FT).locations == (FT,)             # and in Python
-    cfg = compose("train", ["data=mix", "data.sources.synthetic.samples.actor_types=vehicle", f"paths.run_dir={tmp_path}"])
+    cfg = compose("train", ["data=mix", "data.sources.synthetic.samples.actor_types=vehicle",
+                            f"paths.run_dir={tmp_path}"])
     precheck(cfg)
     assert list(cfg.data.sources.synthetic.samples.actor_types) == ["vehicle"]
     for key, value, says in (("raster.actor_position", "0.5", r"raster.actor_position: expected a list of 2 values"),

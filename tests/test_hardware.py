@@ -94,7 +94,7 @@ def test_auto_measures_once_takes_the_faster_and_caches_it(tmp_path, cpu_bf16, m
 
     cpu_bf16(True)
     monkeypatch.delenv("MTP_CPU_PRECISION", raising=False)
-    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "cache"))
+    monkeypatch.setenv("MTP_CACHE_DIR", str(tmp_path / "cache"))
     cfg = compose("train", ["debug=tiny", f"paths.run_dir={tmp_path}"])
     torch.manual_seed(7)
     expected = torch.rand(3)
@@ -102,7 +102,7 @@ def test_auto_measures_once_takes_the_faster_and_caches_it(tmp_path, cpu_bf16, m
     with caplog.at_level(logging.INFO, logger="mtp.run.precision"):
         choice = precision.measured_cpu_precision(cfg, build_model, steps=1, repeats=1)
     assert torch.equal(torch.rand(3), expected)                      # the run's generators untouched
-    saved = json.loads((tmp_path / "cache" / "mtp" / "cpu_precision.json").read_text())
+    saved = json.loads((tmp_path / "cache" / "cpu_precision.json").read_text())
     (entry,) = saved.values()
     rates = entry["samples_per_s"]
     assert entry["choice"] == choice == ("bf16-mixed" if rates["bf16-mixed"] > 1.03 * rates["32-true"] else "32-true")

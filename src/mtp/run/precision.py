@@ -2,13 +2,14 @@
 
 Native bf16 arithmetic does not make every model faster in bf16: before the strided depthwise
 convolutions ran in fp32 (:data:`mtp.models.backbones.FP32_STRIDED_DEPTHWISE_ON_CPU`), the CPU preset
-trained 0.98x as fast in bf16-mixed as in fp32 on an AMD EPYC with AVX-512 BF16, and flags alone picked
+trained 0.89x as fast in bf16-mixed as in fp32 on an AMD EPYC with AVX-512 BF16, and flags alone picked
 bf16 (docs/BENCHMARKS.md, "Training step"). So where bf16 is native, ``auto`` times a few training steps of
 the run's own model (its backbone, raster size, memory layout, optimizer and batch size, on random
-rasters) in each precision, alternated, and takes the faster; fp32 where they are within 3 %. The answer
-is cached per CPU model, core count, torch version and model (``$XDG_CACHE_HOME/mtp/cpu_precision.json``,
-default ``~/.cache``), so it is measured once (about 5 s) and every later run reads it. Where bf16 is
-emulated fp32 is taken without measuring (bf16 is several times slower there: :mod:`mtp.hardware`).
+rasters) in each precision, alternated, and takes the faster; fp32 where they are within 3 %. The
+answer is cached per CPU model, core count, torch version and model (``$MTP_CACHE_DIR/cpu_precision.json``,
+else ``$XDG_CACHE_HOME/mtp/``, default ``~/.cache/mtp/``), so it is measured once (about 3 s) and every
+later run reads it. Where bf16 is emulated fp32 is taken without measuring (bf16 is several times slower
+there: :mod:`mtp.hardware`).
 
 ``MTP_CPU_PRECISION=32-true|bf16-mixed`` answers without measuring (tests; a machine you know). A run of
 several processes (``trainer.devices`` or ``num_nodes`` > 1, torchrun) does not measure: its ranks must
@@ -38,6 +39,9 @@ MARGIN = 1.03          # bf16 must be this much faster to be chosen (within nois
 
 
 def cache_file() -> Path:
+    """``$MTP_CACHE_DIR/cpu_precision.json``, else ``$XDG_CACHE_HOME/mtp/…``, else ``~/.cache/mtp/…``."""
+    if os.environ.get("MTP_CACHE_DIR"):
+        return Path(os.environ["MTP_CACHE_DIR"]) / "cpu_precision.json"
     return Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "mtp" / "cpu_precision.json"
 
 

@@ -10,7 +10,8 @@ not even the file's name. So:
    take: an element without a whole-number ``id``, a node without finite ``lat`` / ``lon`` within
    ±90 / ±180°, an id defined twice, a way with no node or an ``<nd>`` whose ``ref`` the file does
    not hold, a relation member whose ``type`` is not node / way / relation or whose ``ref`` the file
-   does not hold, a ``<tag>`` without ``k`` / ``v``, a relation without a ``type`` tag, a lanelet (``type=lanelet``) without exactly one
+   does not hold, a ``<tag>`` without ``k`` / ``v``, a relation without a ``type`` tag, a lanelet
+   (``type=lanelet``) without exactly one
    ``left`` and one ``right`` way, a ``regulatory_element`` member of a lanelet that is not a
    regulatory element, a ``multipolygon`` without an ``outer`` way.
 2. :func:`read_lanelet2` then loads the checked file in a child process (``python -m
@@ -218,7 +219,8 @@ def _child(path: str) -> dict:
     lanelets = [{"id": int(ll.id), "centre": xy(ll.centerline), "left": xy(ll.leftBound), "right": xy(ll.rightBound),
                  "succ": [int(s.id) for s in graph.following(ll) if not s.inverted()],
                  "pred": [int(s.id) for s in graph.previous(ll) if not s.inverted()]} for ll in lmap.laneletLayer]
-    lines = [{"type": attr(ls, "type"), "subtype": attr(ls, "subtype"), "points": xy(ls)} for ls in lmap.lineStringLayer]
+    lines = [{"type": attr(ls, "type"), "subtype": attr(ls, "subtype"), "points": xy(ls)}
+             for ls in lmap.lineStringLayer]
     areas = [{"subtype": attr(a, "subtype"), "outer": [xy(b) for b in a.outerBound]} for a in lmap.areaLayer]
     return {"lanelets": lanelets, "lines": lines, "areas": areas, "errors": [str(e) for e in errors[:3]],
             "num_errors": len(errors)}
