@@ -487,10 +487,9 @@ class InteractionSource(SceneSource):
         entry["rows_kept"] = int(keep.sum())
         if left_out:
             entry["rows_left_out"] = left_out
-            where = path if first < vehicle_rows else ped
-            at = first if first < vehicle_rows else first - vehicle_rows
-            log.warning("%s", _first_left_out(where, {c: v[vehicle_rows:] if first >= vehicle_rows else v
-                                                      for c, v in cols.items()}, at, left_out))
+            part = 0 if first < vehicle_rows else 1                  # the vehicle file, or the pedestrian one
+            log.warning("%s", _first_left_out(ped if part else path, parts[part], first - part * vehicle_rows,
+                                              left_out))
         frames = cols["frame_id"][keep & ~kinds].astype(np.int64)
         last = int(frames.max(initial=0))
         P, H, C = self.history_steps, self.horizon, self.scene_steps
