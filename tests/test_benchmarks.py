@@ -12,7 +12,8 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 
 
-RESEARCH = ("one_second", "domain_gap", "keyframe_noise", "transfer_diagnosis", "learning_curves", "raster_statistics")
+RESEARCH = ("one_second", "domain_gap", "keyframe_noise", "transfer_diagnosis", "learning_curves", "raster_statistics",
+            "layer_ablation")
 TABLES = {"real_transfer": "transfer", "interaction_table": "interaction", "lolo_table": "lolo",
           "interpret_table": "interpret"}
 
@@ -518,3 +519,25 @@ def test_raster_statistics_layer_shares_by_hand():
     assert out["along"][0] == out["against"][0] == pytest.approx(1 / 3) and out["crossing"][0] == pytest.approx(1 / 3)
     empty = s.layer_shares(np.zeros((1, 3, 4, 4), np.uint8))
     assert np.isnan(empty["along"][0]) and empty["lane"][0] == 0
+
+
+def test_layer_ablation_table_by_hand():
+    """research/layer_ablation.py: two runs, full @6s 4 and 5 m, without lanes 6 and 5 m: mean 5.5 ± 0.707, the
+    ratio the mean of each run's own (1.5 and 1.0 -> 1.25), not 5.5 / 4.5; a run without its full row gives no
+    ratio; a bad --on is one line."""
+    s = _script("layer_ablation")
+    recs = [{"run": "s0", "on": "ia", "ablation": "full", "at_6s": 4.0, "mode_ece": 0.01, "samples": 10},
+            {"run": "s1", "on": "ia", "ablation": "full", "at_6s": 5.0, "mode_ece": 0.03, "samples": 10},
+            {"run": "s0", "on": "ia", "ablation": "lanes", "at_6s": 6.0, "mode_ece": 0.05, "samples": 10},
+            {"run": "s1", "on": "ia", "ablation": "lanes", "at_6s": 5.0, "mode_ece": 0.07, "samples": 10},
+            {"run": "s2", "on": "av2", "ablation": "actors", "at_6s": 3.0, "mode_ece": None, "samples": 9}]
+    table, summary = s.ablation_table(recs, ["lanes", "actors"])
+    lanes = summary["ia"]["lanes"]
+    assert lanes["at_6s"] == 5.5 and lanes["at_6s_std"] == pytest.approx(0.7071, abs=1e-4)
+    assert lanes["ratio"] == pytest.approx(1.25) and lanes["mode_ece"] == pytest.approx(0.06)
+    assert summary["ia"]["full"]["ratio"] == 1.0 and summary["av2"]["actors"]["ratio"] is None
+    assert "| ia | lanes | 2 | 10 | 5.50 ± 0.71 | 1.25 | 0.060 |" in table
+    assert "| av2 | actors | 1 | 9 | 3.00 | – | – |" in table
+    assert s.parse_on("av2=data=av2 split=all") == ("av2", ["data=av2", "split=all"])
+    with pytest.raises(SystemExit, match="expected NAME="):
+        s.parse_on("data=")

@@ -46,6 +46,18 @@ def test_same_checkpoint_same_metrics(tmp_path, shared_data_dir, tiny_ckpt):
     assert a["metrics"] == pytest.approx(b["metrics"], rel=1e-5)
 
 
+def test_ablation_scores_the_same_model_on_rasters_without_the_layers(tmp_path, shared_data_dir, tiny_ckpt):
+    full = evaluate(eval_cfg(tmp_path / "full", shared_data_dir, f"ckpt_path={tiny_ckpt}"))
+    evaluate(eval_cfg(tmp_path / "cut", shared_data_dir, f"ckpt_path={tiny_ckpt}", "ablate=[lanes,drivable]"))
+    m = json.loads((tmp_path / "cut" / "metrics.json").read_text())
+    assert m["model"]["dropped_layers"] == ["drivable", "lanes"]
+    assert m["config"]["raster"]["drop_layers"] == ["drivable", "lanes"]
+    assert json.loads((tmp_path / "full" / "metrics.json").read_text())["model"]["dropped_layers"] == []
+    assert m["samples"] == full["samples"] and m["metrics"]["ade"] != pytest.approx(full["metrics"]["ade"], rel=1e-6)
+    with pytest.raises(ValueError, match=r"raster.drop_layers: unknown layer\(s\) map"):
+        evaluate(eval_cfg(tmp_path / "bad", shared_data_dir, f"ckpt_path={tiny_ckpt}", "ablate=[map]"))
+
+
 @pytest.mark.parametrize("baseline,label", [("ukf", "UKF"), ("cv", "CV")])
 def test_baselines_run_through_the_same_path(tmp_path, shared_data_dir, baseline, label):
     out = evaluate(eval_cfg(tmp_path / "b", shared_data_dir, f"baseline={baseline}", *DEBUG))

@@ -59,6 +59,18 @@ def test_loader_settings_do_not_change_the_dataset(tmp_path):
     assert dataset_spec(a).hash() == dataset_spec(b).hash() != dataset_spec(c).hash()
 
 
+def test_dropped_layers_are_another_dataset_and_none_dropped_is_the_one_before(tmp_path):
+    from omegaconf import open_dict
+
+    a = compose("precompute", debug_overrides(tmp_path))
+    before = a.copy()
+    with open_dict(before):
+        del before.raster["drop_layers"]                   # the raster config as it was before the option
+    c = compose("precompute", debug_overrides(tmp_path, **{"raster.drop_layers": "[lanes]"}))
+    assert dataset_spec(a).hash() == dataset_spec(before).hash() != dataset_spec(c).hash()
+    assert dataset_spec(c).raster.drop_layers == ("lanes",)
+
+
 def test_manifest_of_another_config_is_refused(tmp_path):
     out = tmp_path / "fixed"
     a = compose("precompute", debug_overrides(tmp_path, **{"data.store.dir": out, "data.source.num_scenes": 2}))

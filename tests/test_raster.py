@@ -1,7 +1,8 @@
 import numpy as np
 import pytest
 
-from mtp.data.raster import ACTOR_RGB, TARGET_RGB, RasterConfig, RenderContext, SceneRasterizer, lane_palette
+from mtp.data.raster import (ACTOR_RGB, DRIVABLE_RGB, LAYERS, TARGET_RGB, RasterConfig, RenderContext,
+                             SceneRasterizer, lane_palette)
 from mtp.data.samples import SampleConfig, cut_samples
 from mtp.data.scene import VEHICLE, LaneSegment, Scene, Tracks, VectorMap
 from mtp.geometry import transform_points
@@ -60,6 +61,41 @@ def test_lanes_coloured_by_relative_direction_and_history_fades():
     old = np.round(transform_points(ctx.raster_from_actor, np.array([[12.0 - 4.5 - 1.9, 0.0]]))[0]).astype(int)
     assert tuple(img[cur[1], cur[0]]) == ACTOR_RGB
     assert 0 < img[old[1], old[0]].sum() < img[cur[1], cur[0]].sum()
+
+
+def _colours(img) -> set:
+    return {tuple(int(c) for c in px) for px in img.reshape(-1, 3)}
+
+
+def test_dropped_layers_leave_exactly_their_pixels_out():
+    scene = _two_lane_scene()
+    pal = {tuple(int(c) for c in rgb) for rgb in lane_palette()}
+    fade = {tuple(int(round(c * f)) for c in ACTOR_RGB) for f in (np.arange(9) + 1) / 10}   # the older boxes
+    full = SceneRasterizer(scene, RasterConfig(size=300, resolution=0.2)).render(0, 10)
+    assert DRIVABLE_RGB in _colours(full) and ACTOR_RGB in _colours(full) and len(pal & _colours(full)) == 2
+    assert fade & _colours(full)
+
+    def drawn(*layers):
+        return SceneRasterizer(scene, RasterConfig(size=300, resolution=0.2, drop_layers=layers)).render(0, 10)
+
+    assert DRIVABLE_RGB not in _colours(drawn("drivable"))
+    assert not pal & _colours(drawn("lanes"))
+    one = pal & _colours(drawn("lane_direction"))         # both lanes drawn, in the along-heading colour
+    assert one == {tuple(int(c) for c in lane_palette()[len(lane_palette()) // 2])}
+    assert (drawn("lane_direction").any(-1) == full.any(-1)).all()          # the same pixels, other colours
+    no_actors = _colours(drawn("actors"))
+    assert ACTOR_RGB not in no_actors and not fade & no_actors and TARGET_RGB in no_actors
+    no_history = _colours(drawn("history"))
+    assert ACTOR_RGB in no_history and not fade & no_history
+    assert TARGET_RGB not in _colours(drawn("target"))
+    # nothing dropped is the paper's raster, pixel for pixel; dropping everything leaves nothing
+    assert np.array_equal(drawn(), full)
+    assert not drawn(*LAYERS).any()
+
+
+def test_unknown_layer_is_one_line_naming_the_field():
+    with pytest.raises(ValueError, match=r"raster.drop_layers: unknown layer\(s\) road; expected any of drivable"):
+        RasterConfig(drop_layers=("road",))
 
 
 def test_synthetic_and_av2_scenes_render(synthetic_scene, av2_dir):

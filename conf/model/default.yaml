@@ -32,6 +32,9 @@ inputs: [raster, state]         # what the head sees (ablations: [state] or [ras
                                 # history adds the past positions' departure from constant velocity
 history_steps: ${data.samples.history_steps}   # P, for the history input's width
 history_dropout: 0.0            # with history: share of training samples whose history is cut short
+mirror: 0.0                     # share of training samples mirrored about the actor's heading (left <-> right,
+                                # lane colours and futures with them: mtp.data.augment); not in the paper
+actor_column: ${raster.actor_position[0]}   # where the mirror's axis lies (the actor's column, share of the width)
 kinematic_prior: none           # cv: modes are offsets from the constant-velocity rollout (not the paper)
 compile: false                  # torch.compile the backbone for training (the first steps compile; on 2-core CPUs
                                 # measured slower than eager: docs/BENCHMARKS.md, "Training step")

@@ -11,3 +11,4 @@ channels: 3
 followed_lane: none
 followed_lane_width_m: 2.0
 traffic_lights: false   # lanes in their traffic signal's colour at t (sources with signals: WOMD); not in the paper
+drop_layers: []        # layers left out (mtp.data.raster.LAYERS), e.g. [lanes]; eval.py ablate=[…] sets it at test time

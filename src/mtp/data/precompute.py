@@ -70,7 +70,8 @@ class DatasetSpec:
     def from_config(cls, data: dict, raster: dict) -> "DatasetSpec":
         """From the plain (resolved) ``data`` and ``raster`` config nodes."""
         samples = dict(data["samples"], actor_types=tuple(data["samples"]["actor_types"]))
-        raster = dict(raster, actor_position=tuple(raster["actor_position"]))
+        raster = dict(raster, actor_position=tuple(raster["actor_position"]),
+                      drop_layers=tuple(raster.get("drop_layers") or ()))
         max_scenes = data.get("max_scenes")
         if max_scenes is not None and int(max_scenes) < 1:
             raise ValueError(f"data.max_scenes must be >= 1 or null, got {max_scenes}")
@@ -91,6 +92,8 @@ class DatasetSpec:
         d = asdict(self)
         if not d["raster"].get("traffic_lights"):      # off: the rasters (and hashes) of before the option
             d["raster"].pop("traffic_lights", None)
+        if not d["raster"].get("drop_layers"):         # every layer: the rasters (and hashes) of before the option
+            d["raster"].pop("drop_layers", None)
         for key in PROTOCOL_OPTIONS:                   # off: the samples (and hashes) of before the options
             if not d["samples"].get(key):
                 d["samples"].pop(key, None)

@@ -13,7 +13,8 @@ lane path to follow (``followed_lane``: light pink over the RGB layers, or its o
 other actors' boxes with their history fading out, and the target actor (with its history) in
 its own colour. With ``traffic_lights`` (off by default; the paper has no such layer) the lanes a
 signal controls are drawn over the lane layer in the signal's colour at t (sources with signal
-states: WOMD).
+states: WOMD). ``drop_layers`` leaves any of :data:`LAYERS` out, for test-time ablations (``eval.py
+ablate=[…]``); none is left out by default.
 Drawing uses OpenCV with ``SHIFT`` fractional bits, i.e. sub-pixel vertex positions.
 """
 from __future__ import annotations
@@ -34,6 +35,10 @@ ACTOR_RGB = (255, 190, 0)
 TARGET_RGB = (255, 255, 255)
 FOLLOWED_LANE_RGB = (255, 182, 193)  # light pink, as in the paper's lane-following figure
 FOLLOWED_LANE_MODES = ("none", "overlay", "channel")
+# Layers a raster can be drawn without (``raster.drop_layers``; none dropped is the paper's raster): test-time
+# ablations of what a model leans on. ``lane_direction`` draws every lane in the colour of a lane along the
+# actor's heading (the lanes stay, their direction goes); ``history`` draws every actor at t only (no fading past).
+LAYERS = ("drivable", "crosswalks", "lanes", "lane_direction", "lights", "actors", "history", "target")
 LIGHT_RGB = {LIGHT_STOP: (255, 0, 0), LIGHT_CAUTION: (255, 215, 0), LIGHT_GO: (0, 230, 0)}
 LANE_HUE_BINS = 36  # relative lane direction quantised to 10 degrees
 LANE_CELL_M = 8.0   # grid cell (m) of the per-cell lane and area candidate lists
@@ -126,8 +131,13 @@ class RasterConfig:
     followed_lane: str = "none"       # none | overlay | channel (lane-following rasters)
     followed_lane_width_m: float = 2.0
     traffic_lights: bool = False      # draw each controlled lane in its signal's colour at t (not in the paper)
+    drop_layers: tuple = ()           # layers left out (LAYERS), for test-time ablations; () = every layer
 
     def __post_init__(self):
+        unknown = [name for name in self.drop_layers if name not in LAYERS]
+        if unknown:
+            raise ValueError(f"raster.drop_layers: unknown layer(s) {', '.join(map(str, unknown))}; "
+                             f"expected any of {', '.join(LAYERS)}")
         if self.followed_lane not in FOLLOWED_LANE_MODES:
             raise ValueError(f"raster.followed_lane must be one of {'|'.join(FOLLOWED_LANE_MODES)}, "
                              f"got '{self.followed_lane}'")
@@ -268,6 +278,9 @@ class SceneRasterizer:
         px, seg_heading = px[keep], seg_heading[keep]
         if not len(px):
             return
+        if "lane_direction" in self.cfg.drop_layers:         # every lane in the colour of one along the heading
+            cv2.polylines(img, px, False, self.palette[LANE_HUE_BINS // 2], self.cfg.lane_thickness, self.line, SHIFT)
+            return
         rel = wrap_angle(seg_heading - heading)
         # Segments are sorted by world heading, so the relative heading rises from one index w
         # round to w - 1: rotating by w sorts by colour bin without a sort.
@@ -289,6 +302,8 @@ class SceneRasterizer:
     def _actor_layers(self, img, M, track: int, t: int):
         F, stride = self.cfg.history_frames, self.cfg.history_stride
         first = max(F - 1 - t // stride, 0)          # history frames before the scene starts are skipped
+        if "history" in self.cfg.drop_layers:        # the boxes at t only, at full brightness
+            first = F - 1
         window = slice(t - stride * (F - 1 - first), t + 1, stride)    # the drawn steps, oldest first
         # Cull by the position at t, in pixels, with a margin no history box can exceed.
         uv = cv2.transform(self.nearby_pos[t].reshape(-1, 1, 2), M[:2]).reshape(-1, 2)
@@ -296,7 +311,7 @@ class SceneRasterizer:
         inside = ((uv > -m) & (uv < S + m)).all(axis=1)
         inside[track] = False
         others = np.flatnonzero(inside)
-        if len(others):
+        if len(others) and "actors" not in self.cfg.drop_layers:
             px = self._to_px(M, self.corners[window, others])    # (F', n, 4, 2)
             valid = self.valid_tn[window, others]                # (F', n)
             every, some = valid.all(axis=1), valid.any(axis=1)
@@ -305,6 +320,8 @@ class SceneRasterizer:
                     self._fill(img, px[k], self.actor_colors[first + k])
                 elif some[k]:
                     self._fill(img, px[k][valid[k]], self.actor_colors[first + k])
+        if "target" in self.cfg.drop_layers:
+            return
         px = self._to_px(M, self.corners[window, track])         # (F', 4, 2)
         for k in np.flatnonzero(self.valid_tn[window, track]):
             self._fill(img, px[k:k + 1], self.target_colors[first + k])
@@ -342,10 +359,15 @@ class SceneRasterizer:
         # OpenCV draws on contiguous images only: RGB goes to its own buffer when there is a 4th channel.
         img = np.zeros((S, S, 3), np.uint8) if self.cfg.channels > 3 else full
         img[...] = 0
-        self._area_layer(img, M, centre, self.drivable, DRIVABLE_RGB)
-        self._area_layer(img, M, centre, self.crosswalks, CROSSWALK_RGB)
-        self._lane_layer(img, M, centre, heading)
-        self._light_layer(img, M, t)
+        drop = self.cfg.drop_layers
+        if "drivable" not in drop:
+            self._area_layer(img, M, centre, self.drivable, DRIVABLE_RGB)
+        if "crosswalks" not in drop:
+            self._area_layer(img, M, centre, self.crosswalks, CROSSWALK_RGB)
+        if "lanes" not in drop:
+            self._lane_layer(img, M, centre, heading)
+        if "lights" not in drop:
+            self._light_layer(img, M, t)
         if mode == "overlay":
             self._followed_lane_layer(img, M, lane_path, FOLLOWED_LANE_RGB)
         self._actor_layers(img, M, track, t)

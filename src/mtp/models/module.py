@@ -15,6 +15,7 @@ from torch import nn
 from torchmetrics import MetricCollection
 
 from mtp import metrics as M
+from mtp.data.augment import mirror_batch
 from mtp.geometry import constant_velocity
 from mtp.metrics.sources import PerSourceMetrics, rows
 from mtp.models.backbones import backbone_name, min_input_size, pooled_width
@@ -149,7 +150,7 @@ class TrajectoryPredictor(L.LightningModule):
                  raster_size: int = 300, state_scale=(1.0, 1.0, 1.0), channels_last: bool = False,
                  compile: bool = False, kinematic_prior: str = "none", inputs=("raster", "state"),
                  freeze_backbone_steps: int = 0, history_steps: int = 10, history_dropout: float = 0.0,
-                 run_config: dict | None = None):
+                 mirror: float = 0.0, actor_column: float = 0.5, run_config: dict | None = None):
         super().__init__()
         self.save_hyperparameters(ignore=["backbone", "head", "loss", "optimizer", "scheduler", "metrics",
                                           "run_config"])
@@ -170,6 +171,10 @@ class TrajectoryPredictor(L.LightningModule):
         if not 0.0 <= float(history_dropout) <= 1.0:
             raise ValueError(f"model.history_dropout must be in [0, 1], got {history_dropout}")
         self.history_dropout = float(history_dropout)
+        if not 0.0 <= float(mirror) <= 1.0:
+            raise ValueError(f"model.mirror must be in [0, 1] (the share of training samples mirrored), got {mirror}")
+        self.mirror = float(mirror)
+        self.mirror_column = int(round(float(actor_column) * raster_size))     # the actor's pixel column u0
         self.head = head(in_features=pooled_width(backbone) if "raster" in self.inputs else 0,
                          state_dim=(len(state_scale) if "state" in self.inputs else 0)
                          + (3 * int(history_steps) if "history" in self.inputs else 0),
@@ -245,6 +250,9 @@ class TrajectoryPredictor(L.LightningModule):
             self._backbone_frozen = frozen
 
     def training_step(self, batch, batch_idx):
+        if self.mirror > 0:     # the same draw for a step whatever came before it: a resumed run mirrors alike
+            g = torch.Generator().manual_seed((torch.initial_seed() + 7919 * self.global_step) % 2**63)
+            batch = mirror_batch(batch, self.mirror, self.mirror_column, g)
         if self.extra_inputs and self.history_dropout > 0:
             batch = cut_batch_history(batch, self.history_dropout)
         _, out = self._step(batch)

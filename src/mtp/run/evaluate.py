@@ -54,9 +54,14 @@ def evaluate_checkpoint(ckpt_path, cfg: DictConfig, out_dir: Path, data: DictCon
     ckpt, saved = load_checkpoint(ckpt_path, cfg.get("trusted_targets") or ())
     model = model_from_checkpoint(ckpt, saved, str(ckpt_path))
     run = checkpoint_run(saved, cfg, data, shards)
+    ablate = [str(name) for name in (cfg.get("ablate") or ())]
+    if ablate:      # a test-time ablation: the same model on rasters drawn without these layers
+        with open_dict(run):
+            run.raster.drop_layers = sorted(set(ablate) | set(run.raster.get("drop_layers") or ()))
     info = {"kind": "checkpoint", "target": saved.model._target_, "modes": int(saved.modes),
             "loss": saved.loss._target_, "label": str(saved.get("label") or "model"),
-            "global_step": ckpt.get("global_step"), "checkpoint": str(Path(ckpt_path).resolve())}
+            "global_step": ckpt.get("global_step"), "checkpoint": str(Path(ckpt_path).resolve()),
+            "dropped_layers": list(run.raster.get("drop_layers") or ())}
     lane_following = saved.raster.get("followed_lane", "none") != "none"
     if lane_following:
         model, run, lf_info = _lane_following(model, saved, run, cfg)
