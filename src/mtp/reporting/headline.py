@@ -27,6 +27,7 @@ from pathlib import Path
 from mtp.cli import REPO_ROOT
 from mtp.data.store import atomic_write_text
 from mtp.reporting.findings import mean_std
+from mtp.reporting.report import fill_blocks
 
 RESULTS = REPO_ROOT / "docs" / "RESULTS.md"
 BEGIN, END = "<!-- headline -->", "<!-- /headline -->"
@@ -172,15 +173,13 @@ def table_text(text: str, heading: str) -> str:
     return "\n".join(rows)
 
 
-def quoted(text: str, root: Path) -> str:
+def quoted(text: str, root: Path, where="") -> str:
     """``text`` with every ``<!-- quote:NAME -->`` … ``<!-- /quote:NAME -->`` block (``QUOTED``) holding its
     result file's table as that file has it now."""
-    for name, (file, heading) in QUOTED.items():
-        begin, end = f"<!-- quote:{name} -->", f"<!-- /quote:{name} -->"
-        if begin in text and end in text:
-            a, b = text.index(begin), text.index(end) + len(end)
-            text = text[:a] + f"{begin}\n{table_text((root / file).read_text(), heading)}\n{end}" + text[b:]
-    return text
+    names = set(re.findall(r"<!-- quote:([\w-]+) -->", text))
+    tables = {name: table_text((root / file).read_text(), heading) for name, (file, heading) in QUOTED.items()
+              if name in names}
+    return fill_blocks(text, "quote", {**dict.fromkeys(QUOTED, ""), **tables}, where, pad="\n")[0]
 
 
 def block(path: Path, root: Path) -> str:
@@ -194,7 +193,7 @@ def refresh(path: Path, root: Path, check: bool) -> bool:
     if BEGIN not in text or END not in text:
         raise SystemExit(f"error: {path}: no {BEGIN} ... {END} block to write the headline table into")
     a, b = text.index(BEGIN), text.index(END) + len(END)
-    new = quoted(text[:a] + block(path, root) + text[b:], root)
+    new = quoted(text[:a] + block(path, root) + text[b:], root, path)
     if new == text:
         return True
     if not check:

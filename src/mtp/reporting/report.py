@@ -45,6 +45,27 @@ def latex(head, cells, caption: str) -> str:
 SECTIONS = ("summary", "table1", "table2", "findings")   # what --into can splice into a document
 
 
+def fill_blocks(text: str, kind: str, sections: dict[str, str], where, pad: str = "\n\n") -> tuple[str, list[str]]:
+    """``text`` with the body of every ``<!-- KIND:NAME -->`` … ``<!-- /KIND:NAME -->`` block replaced by
+    ``sections[NAME]`` (between ``pad``s), and the names replaced. A block without its end or an unknown NAME
+    is a one-line ``ValueError`` naming ``where`` and the marker."""
+    begin = re.compile(rf"<!-- {kind}:([\w-]+) -->")
+    out, pos, done = [], 0, []
+    for m in begin.finditer(text):
+        if m.start() < pos:
+            continue                                    # a begin marker inside a replaced block
+        name = m.group(1)
+        if name not in sections:
+            raise ValueError(f"{where}: <!-- {kind}:{name} --> names no {kind} section (one of {', '.join(sections)})")
+        end = text.find(f"<!-- /{kind}:{name} -->", m.end())
+        if end < 0:
+            raise ValueError(f"{where}: <!-- {kind}:{name} --> has no <!-- /{kind}:{name} --> after it")
+        out += [text[pos:m.end()], pad, sections[name].strip("\n"), pad]
+        pos = end
+        done.append(name)
+    return "".join(out) + text[pos:], done
+
+
 def splice(target: Path, sections: dict[str, str], write: bool = True) -> list[str]:
     """Replace the body of every ``<!-- report:NAME -->`` … ``<!-- /report:NAME -->`` block of the
     Markdown file ``target`` with ``sections[NAME]`` (the report's text, unedited), atomically.
@@ -53,26 +74,12 @@ def splice(target: Path, sections: dict[str, str], write: bool = True) -> list[s
     target = Path(target)
     if not target.is_file():
         raise FileNotFoundError(f"{target}: no such file to splice the report into")
-    text = target.read_text()
-    begin = re.compile(r"<!-- report:([\w-]+) -->")
-    out, pos, done = [], 0, []
-    for m in begin.finditer(text):
-        if m.start() < pos:
-            continue                                    # a begin marker inside a replaced block
-        name = m.group(1)
-        if name not in sections:
-            raise ValueError(f"{target}: <!-- report:{name} --> names no report section (one of {', '.join(sections)})")
-        end = text.find(f"<!-- /report:{name} -->", m.end())
-        if end < 0:
-            raise ValueError(f"{target}: <!-- report:{name} --> has no <!-- /report:{name} --> after it")
-        out += [text[pos:m.end()], "\n\n", sections[name].strip("\n"), "\n\n"]
-        pos = end
-        done.append(name)
+    new, done = fill_blocks(target.read_text(), "report", sections, target)
     if not done:
         raise ValueError(f"{target}: no <!-- report:NAME --> ... <!-- /report:NAME --> block to fill "
                          f"(NAME one of {', '.join(sections)})")
     if write:
-        atomic_write_text(target, "".join(out) + text[pos:])
+        atomic_write_text(target, new)
     return done
 
 
