@@ -28,6 +28,7 @@ sys.path.insert(0, str(ROOT / "src"))
 
 from mtp.data.raster import LAYERS  # noqa: E402
 from mtp.data.store import atomic_write_text  # noqa: E402
+from mtp.hardware import describe_cpu  # noqa: E402
 
 DEFAULT_ABLATIONS = ("drivable", "crosswalks", "lanes", "lane_direction", "actors", "history", "target")
 
@@ -85,6 +86,25 @@ def ablation_table(records: list[dict], ablations: list[str]) -> tuple[str, dict
     return "\n".join(lines) + "\n", summary
 
 
+def portable(arg: str) -> str:
+    """An override with any absolute path outside the repository shown as ``<dir>`` (docs name no machine's paths)."""
+    key, sep, value = arg.partition("=")
+    if sep and value.startswith("/") and not Path(value).resolve().is_relative_to(ROOT):
+        return f"{key}=<dir>"
+    return arg
+
+
+def made_by(ckpts: list[Path], ons: list[str], ablations: list[str]) -> str:
+    """The command of this table, as the docs show it."""
+    parts = ["python research/layer_ablation.py"]
+    parts += [f"--ckpt <runs>/{c.parents[1].name}/checkpoints/{c.name}" for c in ckpts]
+    for text in ons:
+        name, over = parse_on(text)
+        parts.append(f'--on "{name}={" ".join(portable(o) for o in over)}"')
+    parts.append("--ablate " + " ".join(ablations))
+    return " ".join(parts)
+
+
 def main(argv=None) -> None:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--ckpt", action="append", required=True, type=Path, help="a checkpoint (repeat: seeds)")
@@ -108,8 +128,13 @@ def main(argv=None) -> None:
                         "mode_ece": m["metrics"].get("mode_ece")})
         print(f"[{k}/{len(todo)}] {run} {name} without {ablation}: @6s {records[-1]['at_6s']:.3f} m", flush=True)
     table, summary = ablation_table(records, args.ablate)
+    command = made_by(args.ckpt, args.on, args.ablate)
+    table = (f"# Raster layers left out at test time\n\nMade by `{command}` on {describe_cpu()}. The selected mode's "
+             "error at the last step; × every layer: the mean of each checkpoint's ratio to its own score on the "
+             f"full raster.\n\n{table}")
     args.out.mkdir(parents=True, exist_ok=True)
-    atomic_write_text(args.out / "results.json", json.dumps({"records": records, "summary": summary}, indent=1))
+    atomic_write_text(args.out / "results.json", json.dumps({"command": command, "records": records,
+                                                             "summary": summary}, indent=1))
     atomic_write_text(args.out / "table.md", table)
     print(table)
 

@@ -21,3 +21,5 @@ data:
     max_candidates: 6
     min_relative_score: 0.05
     max_follow_offset_m: 1.5
+trainer:
+  max_epochs: 2           # its row of the INTERACTION table was trained 2 epochs (experiment=interaction's then)

@@ -21,3 +21,5 @@ data:
       samples:
         stride: 10        # as experiment=interaction: one sample per vehicle and second
 label: MTP-angle M=3, INTERACTION + built-in world
+trainer:
+  max_epochs: 2           # compared with experiment=interaction at 2 epochs each (the same steps)

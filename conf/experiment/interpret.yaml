@@ -34,3 +34,5 @@ data:
     require_full_history: ${protocol.samples.require_full_history}
     require_full_future: ${protocol.samples.require_full_future}
     future_state: ${protocol.samples.future_state}
+trainer:
+  max_epochs: 2           # the benchmark's table was trained 2 epochs (experiment=interaction's before it moved to 6)

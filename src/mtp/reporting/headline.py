@@ -35,6 +35,7 @@ QUOTED = {  # a block of RESULTS.md that quotes a table of a result file: (file 
     "interaction-table1": ("interaction/other-rows/table.md", "### Table I"),
     "interaction-table2": ("interaction/other-rows/table.md", "### Table II"),
     "interaction-modes": ("interaction/other-rows/table.md", "### Over the modes"),
+    "interaction-preset": ("interaction/six-epochs/table.md", "### Table I"),
     "interpret-pooled": ("interpret/table.md", "## Pooled"),
     "interpret-locations": ("interpret/table.md", "## Per location"),
 }
@@ -85,15 +86,26 @@ def builtin_row(root: Path) -> dict:
             "full": f"MTP-angle M = 3: **{angle}**; MTP-disp M = 3: {disp}; UKF {ukf}"}
 
 
+PRESET = "MTP-angle M=3, 6 epochs"   # experiment=interaction as shipped: its row in interaction/six-epochs
+
+
 def interaction_row(root: Path) -> dict:
     scope = json.loads((root / "interaction" / "other-rows" / "results.json").read_text())["scopes"]["all"]
     ukf = scope["UKF"][0]["metrics"]["at_6s"]
 
-    def at6(label):
-        xs = [r["metrics"]["at_6s"] for r in scope[label]]
+    def at6(rows, label):
+        xs = [r["metrics"]["at_6s"] for r in rows[label]]
         return _cell(xs), f"{sum(xs) / len(xs) / ukf:.2f}× the UKF", len(xs)
-    angle, ratio, n = at6("MTP-angle M=3")
-    disp, disp_ratio, _ = at6("MTP-disp M=3")
+    angle, ratio, n = at6(scope, "MTP-angle M=3")
+    disp, disp_ratio, _ = at6(scope, "MTP-disp M=3")
+    six = root / "interaction" / "six-epochs" / "results.json"
+    if six.is_file():    # the preset's own length, beside the 2-epoch rows of the other table
+        preset, preset_ratio, m = at6(json.loads(six.read_text())["scopes"]["all"], PRESET)
+        return {"question": "INTERACTION's test recordings, the paper's metric (@6s)", "seeds": f"{m}, {n}, {n}",
+                "short_seeds": str(m), "section": "interaction",
+                "short": f"MTP-angle M = 3: **{preset_ratio}** ({preset} m)",
+                "full": f"MTP-angle M = 3, 6 epochs (the preset): **{preset} m ({preset_ratio})**; at 2 epochs "
+                        f"{angle} m ({ratio}); MTP-disp M = 3, 2 epochs: {disp} m ({disp_ratio}); UKF {ukf:.2f} m"}
     return {"question": "INTERACTION's test recordings, the paper's metric (@6s)", "seeds": str(n),
             "section": "interaction", "short": f"MTP-angle M = 3: **{ratio}** ({angle} m)",
             "full": f"MTP-angle M = 3: **{angle} m ({ratio})**; MTP-disp M = 3: {disp} m ({disp_ratio}); "
