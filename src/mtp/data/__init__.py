@@ -15,4 +15,5 @@
 - :mod:`~mtp.data.precompute` renders every sample once into content-hashed, atomically written shards
   (:mod:`~mtp.data.store`) with a manifest; :mod:`~mtp.data.datamodule` streams them as batches of
   ``raster`` uint8 (B, C, S, S), ``state`` (B, 3), ``future`` (B, H, 2), ``future_valid`` (B, H), … .
+- :mod:`~mtp.data.augment` mirrors a batch about each actor's heading (training's ``model.mirror``).
 """
