@@ -56,10 +56,7 @@ def mirror_rasters(raster: torch.Tensor, u0: int) -> torch.Tensor:
     at = torch.searchsorted(codes, code).clamp_(max=len(codes) - 1)
     lane = codes[at] == code
     if lane.any():
-        colour = mirrored[at[lane]]                                                # (n, 3)
-        b, r, c = lane.nonzero(as_tuple=True)
-        for k in range(3):
-            out[b, k, r, c] = colour[:, k]
+        out[:, :3].permute(0, 2, 3, 1)[lane] = mirrored[at[lane]]                  # a view: writes into out
     return out
 
 
