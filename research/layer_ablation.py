@@ -29,6 +29,7 @@ sys.path.insert(0, str(ROOT / "src"))
 from mtp.data.raster import LAYERS  # noqa: E402
 from mtp.data.store import atomic_write_text  # noqa: E402
 from mtp.hardware import describe_cpu  # noqa: E402
+from mtp.reporting.runs import portable_arg  # noqa: E402
 
 DEFAULT_ABLATIONS = ("drivable", "crosswalks", "lanes", "lane_direction", "actors", "history", "target")
 
@@ -86,21 +87,13 @@ def ablation_table(records: list[dict], ablations: list[str]) -> tuple[str, dict
     return "\n".join(lines) + "\n", summary
 
 
-def portable(arg: str) -> str:
-    """An override with any absolute path outside the repository shown as ``<dir>`` (docs name no machine's paths)."""
-    key, sep, value = arg.partition("=")
-    if sep and value.startswith("/") and not Path(value).resolve().is_relative_to(ROOT):
-        return f"{key}=<dir>"
-    return arg
-
-
 def made_by(ckpts: list[Path], ons: list[str], ablations: list[str]) -> str:
     """The command of this table, as the docs show it."""
     parts = ["python research/layer_ablation.py"]
     parts += [f"--ckpt <runs>/{c.parents[1].name}/checkpoints/{c.name}" for c in ckpts]
     for text in ons:
         name, over = parse_on(text)
-        parts.append(f'--on "{name}={" ".join(portable(o) for o in over)}"')
+        parts.append(f'--on "{name}={" ".join(portable_arg(o) for o in over)}"')
     parts.append("--ablate " + " ".join(ablations))
     return " ".join(parts)
 

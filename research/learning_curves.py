@@ -36,7 +36,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "src"))
 
 from mtp.reporting.findings import mean_std  # noqa: E402
-from mtp.reporting.runs import run_groups, write_page  # noqa: E402
+from mtp.reporting.runs import portable_group, run_groups, write_page  # noqa: E402
 
 
 def read_curve(run: Path, metric: str, tail: int) -> dict:
@@ -90,7 +90,8 @@ def summarize(curves: list[dict], metric: str) -> list[dict]:
 
 def markdown(specs: list[str], summaries: dict[str, list[dict]], metric: str, tail: int) -> list[str]:
     lines = ["# Learning curves", "", "`python research/learning_curves.py "
-             + " ".join(f'--group "{spec}"' for spec in specs) + f" --metric {metric} --tail {tail}`", "",
+             + " ".join(f'--group "{portable_group(spec)}"' for spec in specs)
+             + f" --metric {metric} --tail {tail}`", "",
              f"Per epoch, mean ± std over the runs that reached it; train loss: the mean over the last {tail} steps "
              "before the epoch's validation; gap: val/loss − train loss; change: the mean change of "
              f"{metric} from the epoch before.", "",

@@ -404,6 +404,14 @@ def _metrics_csv(run: Path, rows: list[dict]) -> None:
         w.writerows({c: r.get(c, "") for c in cols} for r in rows)
 
 
+def test_commands_in_the_docs_name_no_machine_path():
+    from mtp.reporting.runs import portable_arg, portable_group
+    assert portable_group("MTP-angle M=3=/data/me/runs/x-seed[012]") == "MTP-angle M=3=<runs>/x-seed[012]"
+    assert portable_group("M=3=outputs/x-seed*") == "M=3=outputs/x-seed*"              # relative: as typed
+    assert portable_arg("data.root=/data/interaction") == "data.root=<dir>"
+    assert portable_arg("split=all") == "split=all" and portable_arg("--per-location") == "--per-location"
+
+
 def test_learning_curves_by_hand(tmp_path, monkeypatch, capsys):
     s = _script("learning_curves")
     # two runs of 2 epochs of 100 steps; train/loss every 25 steps; a third still in its first epoch
@@ -429,6 +437,7 @@ def test_learning_curves_by_hand(tmp_path, monkeypatch, capsys):
     s.main()
     page = (out / "curves.md").read_text()
     assert "| M=3 | 1 | 2 | 5.500 ± 0.707 | -1.000 |" in page and (out / "curves.png").stat().st_size > 1000
+    assert '--group "M=3=<runs>/run-a"' in page and str(tmp_path) not in page     # the docs name no machine path
     _metrics_csv(tmp_path / "run-c", a[:2])
     monkeypatch.setattr(sys, "argv", ["learning_curves.py", "--group", f"x={tmp_path}/run-*", "--out", str(out)])
     with pytest.raises(SystemExit, match="run-c: no validation logged yet"):

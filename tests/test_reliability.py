@@ -679,11 +679,13 @@ def test_a_rerun_checks_the_shards_before_it_vouches(tmp_path):
     ("data.store.codec=jpeg", r"data.store.codec must be one of raw, zlib, png \(all lossless\), got 'jpeg'"),
     ("model.optimizer.lr=-1", r"model.optimizer: Invalid learning rate: -1"),
     ("+model.optimizer.betas=[1.5,0.9]", r"model.optimizer: Invalid beta parameter at index 0: 1.5"),
+    ("model/scheduler=cosine +model.scheduler.step_size=2",                    # e.g. a preset's StepLR setting
+     r"model.scheduler: .*unexpected keyword argument 'step_size' .*~model.scheduler.<key>"),
 ])
 def test_store_and_optimizer_settings_are_checked_before_precompute(tmp_path, override, message):
     data = tmp_path / "data"
     with pytest.raises(ValueError, match=message):
-        train(train_cfg(tmp_path / "run", data, override, "logger=none", "trainer.max_steps=1"))
+        train(train_cfg(tmp_path / "run", data, *override.split(), "logger=none", "trainer.max_steps=1"))
     assert not data.exists()
     if "codec" in override:
         r = cli("precompute.py", *DEBUG, override, f"paths.data_dir={data}", f"hydra.run.dir={tmp_path}/h")

@@ -73,6 +73,38 @@ def test_resume_continues_steps_and_schedule(tmp_path, shared_data_dir):
     assert state["optimizer_states"][0]["param_groups"][0]["lr"] == pytest.approx(1e-4 * 0.9 ** 4)
 
 
+def test_cosine_schedule_spans_the_run_and_warns_when_resumed_longer(tmp_path, shared_data_dir):
+    """model/scheduler=cosine without T_max: the module fills the run's length, so the learning rate is
+    eta_min (0) after the last step (T_max 2 would have it back at lr, 8 at lr/2); resumed to more steps,
+    the checkpoint's schedule goes on and one line says so."""
+    import warnings
+    common = ["model/scheduler=cosine", "model.optimizer.lr=1e-3", "trainer.limit_val_batches=1", "logger=none"]
+    train(train_cfg(tmp_path / "a", shared_data_dir, "trainer.max_steps=4", *common))
+    state = torch.load(_last_ckpt(tmp_path / "a"), weights_only=False)
+    assert state["lr_schedulers"][0]["T_max"] == 4 and state["lr_schedulers"][0]["last_epoch"] == 4
+    assert state["optimizer_states"][0]["param_groups"][0]["lr"] == pytest.approx(0.0, abs=1e-12)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        train(train_cfg(tmp_path / "b", shared_data_dir, "trainer.max_steps=6",
+                        f"ckpt_path={_last_ckpt(tmp_path / 'a')}", *common))
+    said = [str(w.message) for w in caught if "model.scheduler" in str(w.message)]
+    assert len(said) == 1 and "spans 4 steps" in said[0] and "this run 6" in said[0]
+
+
+def test_with_run_length_fills_only_a_missing_length():
+    from functools import partial
+
+    from mtp.models.module import with_run_length
+    cosine = partial(torch.optim.lr_scheduler.CosineAnnealingLR, eta_min=0.0)
+    opt = torch.optim.SGD([torch.nn.Parameter(torch.zeros(1))], lr=1.0)
+    assert with_run_length(cosine, 10)(opt).T_max == 10
+    assert with_run_length(partial(cosine, T_max=3), 10)(opt).T_max == 3          # a length given is kept
+    step = partial(torch.optim.lr_scheduler.StepLR, step_size=2)
+    assert with_run_length(step, 10) is step                                       # not a whole-run schedule
+    with pytest.raises(ValueError, match="CosineAnnealingLR spans the run, but the run has 0 optimizer steps"):
+        with_run_length(cosine, 0)
+
+
 def test_a_copied_run_folder_trained_on_keeps_one_last_ckpt(tmp_path, shared_data_dir):
     """``cp -r a b`` and train b on to more epochs: b resumes from its own last.ckpt, which stays its
     latest state (Lightning, seeing a's dirpath in the checkpoint, wrote last-v1.ckpt beside a stale

@@ -1,5 +1,9 @@
 # The LightningModule, built by instantiate(cfg.model): backbone and loss come from their groups,
 # the head, optimizer and scheduler are partials the module completes.
+defaults:
+  - _self_
+  - scheduler: step             # model.scheduler, stepped every optimizer step: the paper's; model/scheduler=cosine
+
 _target_: mtp.models.module.TrajectoryPredictor
 _convert_: all                  # plain lists and dicts (checkpoints stay loadable with weights_only)
 backbone: ${backbone}
@@ -18,11 +22,6 @@ optimizer:                      # the paper: Adam 1e-4, x0.9 every 20k iteration
   _partial_: true
   lr: 1.0e-4
   fused: true                   # one fused kernel for every parameter (the same Adam; the for-loop: false)
-scheduler:                      # stepped every optimizer step
-  _target_: torch.optim.lr_scheduler.StepLR
-  _partial_: true
-  step_size: 20000
-  gamma: 0.9
 metrics: ${metrics}             # validation metrics: the evaluation's own
 raster_size: ${raster.size}
 state_scale: [1.0, 1.0, 1.0]    # the state enters the head in its own units (m/s, m/s², rad/s), as in the paper;

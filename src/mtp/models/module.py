@@ -6,6 +6,7 @@ completes (the head with the backbone's pooled width and the outputs the loss de
 """
 from __future__ import annotations
 
+import functools
 from typing import Callable
 
 import lightning as L
@@ -99,6 +100,22 @@ def predict(backbone: nn.Module, head: nn.Module, raster: torch.Tensor, state: t
         if prior_time is not None:
             out = {**out, "traj": add_cv_prior(out["traj"], state, prior_time)}
         return out
+
+
+# torch's schedulers over a whole run, and the argument that holds its length in optimizer steps
+RUN_LENGTH = {torch.optim.lr_scheduler.CosineAnnealingLR: "T_max", torch.optim.lr_scheduler.OneCycleLR: "total_steps"}
+
+
+def with_run_length(factory: Callable, steps: int) -> Callable:
+    """``factory`` (a scheduler partial) with the run's length, ``steps`` optimizer steps, filled in
+    where its scheduler spans a whole run (:data:`RUN_LENGTH`) and the config left the length out."""
+    key = RUN_LENGTH.get(getattr(factory, "func", None))
+    if key is None or key in getattr(factory, "keywords", {}):
+        return factory
+    if steps < 1:
+        raise ValueError(f"model.scheduler: {factory.func.__name__} spans the run, but the run has {steps} "
+                         f"optimizer steps (trainer.max_epochs / max_steps)")
+    return functools.partial(factory, **{key: steps})
 
 
 class TrajectoryPredictor(L.LightningModule):
@@ -296,8 +313,21 @@ class TrajectoryPredictor(L.LightningModule):
         opt = self.optimizer_factory(self.parameters())
         if self.scheduler_factory is None:
             return opt
-        # The paper: x0.9 every 20k iterations; the scheduler counts optimizer steps.
-        return {"optimizer": opt, "lr_scheduler": {"scheduler": self.scheduler_factory(opt), "interval": "step"}}
+        # The paper: x0.9 every 20k iterations; the scheduler counts optimizer steps. A schedule over the whole
+        # run (cosine) left without its length gets the run's: max_epochs x steps an epoch, or max_steps.
+        factory = with_run_length(self.scheduler_factory, int(self.trainer.estimated_stepping_batches))
+        return {"optimizer": opt, "lr_scheduler": {"scheduler": factory(opt), "interval": "step"}}
+
+    def on_train_start(self) -> None:
+        scheduler = self.lr_schedulers()
+        key = RUN_LENGTH.get(type(scheduler))
+        if key is None:
+            return
+        length, run = getattr(scheduler, key), int(self.trainer.estimated_stepping_batches)
+        if length != run:      # resumed with another max_epochs / max_steps: the checkpoint's schedule goes on
+            rank_zero_warn(f"model.scheduler: the resumed {type(scheduler).__name__} spans {length} steps (its "
+                           f"{key}, from the checkpoint), this run {run}; the learning rate follows the checkpoint's "
+                           f"schedule (a new one over the added steps: init_from=<ckpt> instead of ckpt_path)")
 
     def on_save_checkpoint(self, checkpoint: dict) -> None:
         checkpoint["mtp_config"] = self.run_config

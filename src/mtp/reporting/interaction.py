@@ -40,7 +40,7 @@ from mtp.data.store import atomic_write_text
 from mtp.evaluation.tables import _fmt, markdown, table1_cells, table2_cells
 from mtp.hardware import describe_cpu
 from mtp.reporting import findings as paper_findings
-from mtp.reporting.runs import run_groups, run_seed
+from mtp.reporting.runs import portable_group, run_groups, run_seed
 from mtp.reporting.transfer import INTERACTION_DATA as DATA
 from mtp.reporting.transfer import chosen_checkpoint, evaluate, merge_groups, read_earlier
 
@@ -240,7 +240,8 @@ def run(a: argparse.Namespace) -> str:
     cpu = describe_cpu()
     lines = ["# Table I and II on real traffic: INTERACTION test recordings\n",
              "Made by `python src/report.py interaction --root <dir> "
-             + " ".join(f'--group "{g}"' for g in a.group) + (" --per-location" if a.per_location else "")
+             + " ".join(f'--group "{portable_group(g)}"' for g in a.group)
+             + (" --per-location" if a.per_location else "")
              + "".join(f" --earlier {path}" for path in a.earlier)
              + f"` on {cpu}. Errors in metres of the paper's selected mode (p >= 0.2, the most probable else); "
                "mean ± std over the seeds of a row."

@@ -82,6 +82,21 @@ def finished(run: Path) -> bool:
         return False
 
 
+def portable_group(spec: str) -> str:
+    """A ``--group LABEL=GLOB`` as the docs show it: an absolute glob's folders as ``<runs>/<last part>``
+    (``MTP=/data/me/runs/x-seed*`` -> ``MTP=<runs>/x-seed*``); the docs name no machine's paths."""
+    label, sep, pattern = spec.rpartition("=")
+    if sep and pattern.startswith("/"):
+        return f"{label}=<runs>/{Path(pattern).name}"
+    return spec
+
+
+def portable_arg(arg: str) -> str:
+    """An override ``key=/absolute/path`` as ``key=<dir>``; anything else as it is."""
+    key, sep, value = arg.partition("=")
+    return f"{key}=<dir>" if sep and value.startswith("/") else arg
+
+
 def run_groups(specs: list[str], *, need: str | None = None, trained: bool = False) -> list[tuple[str, list[Path]]]:
     """The tables' ``--group LABEL=GLOB`` arguments: ``[(label, run folders)]`` in the order given, each label's
     folders sorted; a label given twice is one group. LABEL may hold "=" (``MTP-angle M=3=outputs/x-seed*``: the

@@ -16,6 +16,7 @@ from omegaconf import DictConfig
 
 from mtp.data.store import atomic_write_json, atomic_write_text, read_manifest
 from mtp.hardware import accelerator_type, hardware_record, trainer_precision
+from mtp.models.module import with_run_length
 from mtp.run.builders import (build_baseline, build_datamodule, build_metrics, build_model, build_trainer,
                                ensure_dataset, init_weights, instantiate, run_config)
 from mtp.run.configs import dataset_spec, mix_weights, source_runs
@@ -70,9 +71,11 @@ def check_optimizer(model: DictConfig) -> None:
         raise ValueError(f"model.optimizer: {e}") from None
     if model.get("scheduler") is not None:
         try:
-            instantiate(model.scheduler)(optimizer)
+            with_run_length(instantiate(model.scheduler), 1)(optimizer)     # the run's length is filled at fit
         except (ValueError, TypeError, ZeroDivisionError) as e:
-            raise ValueError(f"model.scheduler: {e}") from None
+            hint = (" (a setting made for another scheduler, e.g. a preset's step_size: leave it out with "
+                    "~model.scheduler.<key>)" if "unexpected keyword" in str(e) else "")
+            raise ValueError(f"model.scheduler: {e}{hint}") from None
 
 
 class RunSummary(L.Callback):
