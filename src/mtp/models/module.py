@@ -106,12 +106,14 @@ def predict(backbone: nn.Module, head: nn.Module, raster: torch.Tensor, state: t
 RUN_LENGTH = {torch.optim.lr_scheduler.CosineAnnealingLR: "T_max", torch.optim.lr_scheduler.OneCycleLR: "total_steps"}
 
 
-def with_run_length(factory: Callable, steps: int) -> Callable:
-    """``factory`` (a scheduler partial) with the run's length, ``steps`` optimizer steps, filled in
-    where its scheduler spans a whole run (:data:`RUN_LENGTH`) and the config left the length out."""
+def with_run_length(factory: Callable, steps: int | Callable[[], int]) -> Callable:
+    """``factory`` (a scheduler partial) with the run's length, ``steps`` optimizer steps (or a function
+    giving it, called only when needed), filled in where its scheduler spans a whole run
+    (:data:`RUN_LENGTH`) and the config left the length out."""
     key = RUN_LENGTH.get(getattr(factory, "func", None))
     if key is None or key in getattr(factory, "keywords", {}):
         return factory
+    steps = steps() if callable(steps) else steps
     if steps < 1:
         raise ValueError(f"model.scheduler: {factory.func.__name__} spans the run, but the run has {steps} "
                          f"optimizer steps (trainer.max_epochs / max_steps)")
@@ -315,7 +317,7 @@ class TrajectoryPredictor(L.LightningModule):
             return opt
         # The paper: x0.9 every 20k iterations; the scheduler counts optimizer steps. A schedule over the whole
         # run (cosine) left without its length gets the run's: max_epochs x steps an epoch, or max_steps.
-        factory = with_run_length(self.scheduler_factory, int(self.trainer.estimated_stepping_batches))
+        factory = with_run_length(self.scheduler_factory, lambda: int(self.trainer.estimated_stepping_batches))
         return {"optimizer": opt, "lr_scheduler": {"scheduler": factory(opt), "interval": "step"}}
 
     def on_train_start(self) -> None:
