@@ -7,6 +7,7 @@ defaults:
 
 task_name: export
 ckpt_path: ???
+mode_temperature: null   # null: the checkpoint's (model.mode_temperature; 1 before it); T > 0 divides the mode logits
 format: onnx          # onnx | torchscript
 out: ${paths.run_dir}/model.${format}
 overwrite: false

@@ -15,6 +15,7 @@ actors: null          # null: data.samples.actors (format=av2: the focal track, 
                       # or a list of track ids
 t: null               # null: the source's "now" (AV2: step 49), else every data.samples.stride steps; or a step
 min_history_steps: 1  # valid steps among the data.samples.state_window before t an actor needs
+mode_temperature: null   # null: the checkpoint's (model.mode_temperature; 1 before it); T > 0 divides the mode logits
 format: parquet       # parquet (predictions.parquet) | av2 (also submission_av2.parquet for the AV2 challenge) |
                       # interpret (also <LOCATION>_sub.csv and submission_interpret.zip for INTERACTION's benchmark:
                       # exactly the cases eval scores, of a checkpoint of experiment=interpret)

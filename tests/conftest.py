@@ -110,8 +110,10 @@ def tiny_ckpt(tmp_path_factory, shared_data_dir) -> Path:
     return run / "checkpoints" / "last.ckpt"
 
 
-def tiny_model(modes: int, horizon: int, loss, hidden=(32,), raster_size: int = 16, **head):
-    """A TrajectoryPredictor built in Python (no config): tiny_cnn backbone, Adam 1e-4."""
+def tiny_model(modes: int, horizon: int, loss, hidden=(32,), raster_size: int = 16, module: dict | None = None,
+               **head):
+    """A TrajectoryPredictor built in Python (no config): tiny_cnn backbone, Adam 1e-4; ``module``: more of
+    its arguments."""
     from functools import partial
 
     import torch
@@ -122,7 +124,8 @@ def tiny_model(modes: int, horizon: int, loss, hidden=(32,), raster_size: int = 
 
     return TrajectoryPredictor(create_backbone("tiny_cnn"),
                                partial(MultiModalHead, modes=modes, horizon=horizon, hidden=tuple(hidden), **head),
-                               loss, optimizer=partial(torch.optim.Adam, lr=1e-4), raster_size=raster_size)
+                               loss, optimizer=partial(torch.optim.Adam, lr=1e-4), raster_size=raster_size,
+                               **(module or {}))
 
 
 # Command-line runs of the entry points use the same preset.

@@ -466,9 +466,35 @@ def test_lolo_table_by_hand(tmp_path, capsys):
     cells = [c.strip() for c in row.strip("|").split("|")]
     assert cells[1:4] == ["30", "2", "7.00 ± 1.41"] and cells[4] == "10.00" and cells[5] == "—"
     assert cells[6] == "0.70 ± 0.14" and cells[8] == "0.10 ± 0.00"
-    assert cells[9] == "5.00 ± 0.00"                          # (100 * 4 + 50 * 7) / 150
+    assert cells[9:12] == ["—", "—", "—"]                     # no temperature grid in these runs
+    assert cells[12] == "5.00 ± 0.00"                         # (100 * 4 + 50 * 7) / 150
     with pytest.raises(SystemExit, match="no mtp-seed"):
         _report("lolo", str(tmp_path / "empty"), "--out", str(tmp_path / "o2"))
+
+
+def test_lolo_temperature_from_the_other_left_out_places(tmp_path):
+    """Three left-out places of one seed fitted T = 1, 2, 4 on themselves; each is scored at the median of the
+    other two (A: 3 -> its grid's nearest point 2.83; B: 2.5 -> 2.83 too (nearer than 2 in log); C: 1.5 -> 1.41)."""
+    sweep = tmp_path / "lolo"
+    grid = [2 ** (k / 2) for k in range(-2, 5)]               # 0.5 … 4, 2^(1/2) apart
+    for loc, fitted in (("A", 1.0), ("B", 2.0), ("C", 4.0)):
+        run = sweep / "mtp-seed0" / loc
+        _eval_folder(run, {loc: (10, 5.0, 0.2), "Z": (10, 4.0, 0.01)})
+        m = json.loads((run / "metrics.json").read_text())
+        m["groups"][loc]["metrics"]["mode_temperature"] = fitted
+        (run / "metrics.json").write_text(json.dumps(m))
+        ece = [round(0.01 * (i + 1) + (0.1 if loc == "B" else 0.0), 4) for i in range(len(grid))]   # a mark per point
+        (run / "groups" / loc).mkdir(parents=True)
+        (run / "groups" / loc / "metrics.json").write_text(json.dumps(
+            {"results": {"mode_calibration": {"temperature": {"grid": grid, "ece": ece, "fitted": fitted}}}}))
+    _report("lolo", str(sweep), "--out", str(tmp_path / "out"))
+    rows = {r.split("|")[1].strip(): [c.strip() for c in r.strip("|").split("|")]
+            for r in (tmp_path / "out" / "table.md").read_text().splitlines() if r.startswith("| ") and "|---" not in r}
+    assert rows["A"][9:12] == ["1.00", "3.00", "0.06"]         # 2.83 is grid point 5 (0.01 * 6)
+    assert rows["B"][9:12] == ["2.00", "2.50", "0.16"]         # 2.5 is nearer 2.83 than 2 in log: point 5 (0.06 + 0.1)
+    assert rows["C"][9:12] == ["4.00", "1.50", "0.04"]         # 1.41 is point 3
+    rec = json.loads((tmp_path / "out" / "results.json").read_text())
+    assert rec["A"]["temperature_from_the_others"] == [{"t": 3.0, "ece": 0.06}]
 
 
 def test_interpret_table_by_hand(tmp_path):

@@ -58,6 +58,22 @@ def test_ablation_scores_the_same_model_on_rasters_without_the_layers(tmp_path, 
         evaluate(eval_cfg(tmp_path / "bad", shared_data_dir, f"ckpt_path={tiny_ckpt}", "ablate=[map]"))
 
 
+def test_mode_temperature_rescales_the_scored_probabilities(tmp_path, shared_data_dir, tiny_ckpt):
+    """eval.py mode_temperature=2: the same trajectories, probabilities softmax(logits / 2); the calibration's
+    grid (2^(1/8) apart) then scores at T what the plain run scored at 2T, eight grid steps on."""
+    one = evaluate(eval_cfg(tmp_path / "one", shared_data_dir, f"ckpt_path={tiny_ckpt}", "evaluation.precision=32"))
+    two = evaluate(eval_cfg(tmp_path / "two", shared_data_dir, f"ckpt_path={tiny_ckpt}", "evaluation.precision=32",
+                            "mode_temperature=2"))
+    assert json.loads((tmp_path / "two" / "metrics.json").read_text())["model"]["mode_temperature"] == 2.0
+    assert two["metrics"]["min_ade_2"] == pytest.approx(one["metrics"]["min_ade_2"], rel=1e-6)
+    a, b = one["results"]["mode_calibration"]["temperature"], two["results"]["mode_calibration"]["temperature"]
+    assert b["grid"][:-8] == pytest.approx(a["grid"][:-8]) and a["grid"][8] == pytest.approx(2 * a["grid"][0])
+    assert b["nll"][:-8] == pytest.approx(a["nll"][8:], rel=1e-5)
+    assert one["metrics"]["mode_temperature"] == a["fitted"]
+    with pytest.raises(ValueError, match="mode_temperature must be a number > 0"):
+        evaluate(eval_cfg(tmp_path / "bad", shared_data_dir, f"ckpt_path={tiny_ckpt}", "mode_temperature=-1"))
+
+
 @pytest.mark.parametrize("baseline,label", [("ukf", "UKF"), ("cv", "CV")])
 def test_baselines_run_through_the_same_path(tmp_path, shared_data_dir, baseline, label):
     out = evaluate(eval_cfg(tmp_path / "b", shared_data_dir, f"baseline={baseline}", *DEBUG))

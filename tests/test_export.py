@@ -123,3 +123,22 @@ def test_a_model_that_sees_the_history_trains_evaluates_and_exports_with_it(tmp_
     moved = list(inputs)
     moved[2] = moved[2] + 0.5                                          # another history, another prediction
     assert np.abs(run_exported(out, "torchscript", *moved)[0] - traj).max() > 1e-3
+
+
+def test_mode_temperature_divides_the_logits_out_of_training_and_in_the_export():
+    from conftest import tiny_model
+
+    from mtp.models.losses import MTPLoss
+    from mtp.models.module import ExportedPredictor
+    torch.manual_seed(0)
+    plain = tiny_model(3, 5, MTPLoss()).eval()
+    hot = tiny_model(3, 5, MTPLoss(), module={"mode_temperature": 2.0})
+    hot.load_state_dict(plain.state_dict())
+    raster, state = torch.randint(0, 255, (4, 3, 16, 16), dtype=torch.uint8), torch.randn(4, 3)
+    base = plain(raster, state)["logits"]
+    assert torch.allclose(hot.eval()(raster, state)["logits"], base / 2.0)
+    _, probs = ExportedPredictor(hot.eval()).eval()(raster, state)
+    assert torch.allclose(probs, (base / 2.0).softmax(dim=-1), atol=1e-6)
+    assert torch.allclose(hot.train()(raster, state)["logits"], plain.train()(raster, state)["logits"])   # the loss's
+    with pytest.raises(ValueError, match="model.mode_temperature must be > 0"):
+        tiny_model(3, 5, MTPLoss(), module={"mode_temperature": 0.0})

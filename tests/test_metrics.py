@@ -201,6 +201,37 @@ def test_mode_calibration_by_hand():
     assert res["frequency"][0] is None
 
 
+def test_mode_temperature_by_hand():
+    """Two modes, logits (0, ln 3): p = 0.75 for mode 1 at T = 1, but mode 1 is the best match in 6 of 10
+    samples. The NLL of softmax(logits / T) is -(0.6 ln s + 0.4 ln(1 - s)), s = sigmoid(ln 3 / T), least
+    where s = 0.6: T* = ln 3 / ln 1.5 = 2.7095; there the ECE is 0 (bins of 0.4 and 0.6 hit 40 % / 60 %)."""
+    future = straight()
+    near, far = future, future + torch.tensor([0.0, 5.0])
+    hits = [1] * 6 + [0] * 4
+    modes = torch.stack([torch.cat([far, near]) if h else torch.cat([near, far]) for h in hits])   # (10, 2, H, 2)
+    logits = torch.tensor([[0.0, math.log(3.0)]]).expand(10, 2)
+    t_star = math.log(3.0) / math.log(1.5)
+    cal = ModeCalibration(DisplacementDistance(), bins=10, temperature_steps=201, temperature_range=(1.0, 4.0))
+    cal.update(modes[:4], logits[:4], future.expand(4, H, 2), torch.ones(4, H, dtype=torch.bool))   # two batches
+    cal.update(modes[4:], logits[4:], future.expand(6, H, 2), torch.ones(6, H, dtype=torch.bool))
+    res = cal.compute()
+    assert res["ece"] == pytest.approx(0.5 * 0.15 + 0.5 * 0.15)                  # T = 1: 0.75 vs 0.6, 0.25 vs 0.4
+    temp = res["temperature"]
+    step = (4.0 / 1.0) ** (1 / 200)
+    assert t_star / step <= temp["fitted"] <= t_star * step and not temp["at_edge"]
+    g = 57                                                                       # any grid point, by the formula
+    s = 1 / (1 + math.exp(-math.log(3.0) / temp["grid"][g]))
+    assert temp["nll"][g] == pytest.approx(-(0.6 * math.log(s) + 0.4 * math.log(1 - s)))
+    assert temp["ece_at_fitted"] == pytest.approx(0.0, abs=2e-3)
+    assert ModeCalibration.summary(res) == {"mode_ece": res["ece"], "mode_temperature": temp["fitted"],
+                                            "mode_ece_at_fitted": temp["ece_at_fitted"]}
+    cal = ModeCalibration(DisplacementDistance(), bins=10, temperature_steps=9, temperature_range=(0.25, 0.5))
+    cal.update(modes, logits, future.expand(10, H, 2), torch.ones(10, H, dtype=torch.bool))
+    assert cal.compute()["temperature"]["at_edge"]                               # the optimum lies beyond the grid
+    with pytest.raises(ValueError, match="temperature_range 0 < low <= high"):
+        ModeCalibration(temperature_steps=5, temperature_range=(0.0, 2.0))
+
+
 def test_mode_calibration_uses_the_models_distance():
     # Mode 0 ends 4 deg off the truth but far behind; mode 1 is closer in displacement but 20 deg off.
     future = straight()

@@ -34,6 +34,7 @@ history_dropout: 0.0            # with history: share of training samples whose 
 mirror: 0.0                     # share of training samples mirrored about the actor's heading (left <-> right,
                                 # lane colours and futures with them: mtp.data.augment); not in the paper
 actor_column: ${raster.actor_position[0]}   # where the mirror's axis lies (the actor's column, share of the width)
+mode_temperature: 1.0           # out of training the mode logits are divided by it (calibration; 1: the paper's)
 kinematic_prior: none           # cv: modes are offsets from the constant-velocity rollout (not the paper)
 compile: false                  # torch.compile the backbone for training (the first steps compile; on 2-core CPUs
                                 # measured slower than eager: docs/BENCHMARKS.md, "Training step")

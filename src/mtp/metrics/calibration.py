@@ -7,6 +7,11 @@ generator's true probabilities (NaN rows for real data).
 - :class:`ModeCalibration` (the paper's calibration figure): every mode's probability goes into
   one of ``bins`` equal bins on [0, 1]; a bin's *frequency* is how often its modes are the
   best-matching mode m* under the model's own distance function. ECE = Σ_b n_b/N |conf_b − freq_b|.
+  With a temperature grid it also scores softmax(logits / T) for every T of the grid (the mean
+  negative log-likelihood of m* and the ECE), streaming, so ``temperature.fitted`` — the T of least
+  NLL, the temperature scaling of Guo et al. 2017 — is what ``model.mode_temperature`` would need on
+  these data (relative to the logits scored), and ``ece_at_fitted`` the ECE it would give here (on
+  the same samples it was fitted on: fit on one place, score on another).
 - :class:`ManeuverCalibration`: each mode is classified as a left turn / straight / right turn by
   its end heading (:func:`trajectory_maneuver`), P(maneuver) is the sum of its modes'
   probabilities, and that is compared with the labelled maneuver and, on the synthetic world,
@@ -53,13 +58,26 @@ class ModeCalibration(Metric):
 
     full_state_update = False
 
-    def __init__(self, distance: torch.nn.Module | None = None, bins: int = 10, **kwargs):
+    def __init__(self, distance: torch.nn.Module | None = None, bins: int = 10, temperature_steps: int = 0,
+                 temperature_range: tuple = (0.25, 4.0), **kwargs):
         super().__init__(**kwargs)
         if bins < 1:
             raise ValueError(f"metrics.mode_calibration.bins must be >= 1, got {bins}")
         self.distance, self.bins = distance if distance is not None else DisplacementDistance(), bins
         for name in ("count", "conf_sum", "hit_sum"):
             self.add_state(name, torch.zeros(bins, dtype=torch.float64), dist_reduce_fx="sum")
+        lo, hi = (float(x) for x in temperature_range)
+        if int(temperature_steps) < 0 or (int(temperature_steps) and not 0 < lo <= hi):
+            raise ValueError("metrics.mode_calibration: temperature_steps must be >= 0 (0: no grid) and temperature_"
+                             f"range 0 < low <= high, got {temperature_steps} over {list(temperature_range)}")
+        steps = int(temperature_steps)
+        grid = torch.logspace(math.log10(lo), math.log10(hi), steps, dtype=torch.float64) if steps > 1 \
+            else torch.full((steps,), lo, dtype=torch.float64)
+        self.register_buffer("grid", grid, persistent=False)              # (G,) temperatures, geometric
+        self.add_state("t_nll", torch.zeros(steps, dtype=torch.float64), dist_reduce_fx="sum")
+        self.add_state("t_n", torch.zeros((), dtype=torch.float64), dist_reduce_fx="sum")
+        for name in ("t_count", "t_conf", "t_hit"):
+            self.add_state(name, torch.zeros(steps, bins, dtype=torch.float64), dist_reduce_fx="sum")
 
     def update(self, traj: torch.Tensor, logits: torch.Tensor, future: torch.Tensor, mask: torch.Tensor,
                mode_valid: torch.Tensor | None = None) -> None:
@@ -75,13 +93,44 @@ class ModeCalibration(Metric):
         self.count.index_add_(0, idx, weight.flatten())
         self.conf_sum.index_add_(0, idx, p)
         self.hit_sum.index_add_(0, idx, hit.flatten())
+        if len(self.grid):
+            self._update_grid(logits, best, weight, hit)
+
+    def _update_grid(self, logits: torch.Tensor, best: torch.Tensor, weight: torch.Tensor, hit: torch.Tensor) -> None:
+        """softmax(logits / T) for every T of the grid: (G, B, M), modes that do not exist at -inf."""
+        z = logits.to(torch.float64).masked_fill(weight == 0, float("-inf"))
+        logp = (z[None] / self.grid[:, None, None]).log_softmax(dim=2)                  # (G, B, M)
+        b = torch.arange(len(best), device=best.device)
+        self.t_nll += -logp[:, b, best].sum(dim=1)
+        self.t_n += len(best)
+        probs = logp.exp() * weight[None]
+        G = len(self.grid)
+        idx = (_bin(probs, self.bins) + self.bins * torch.arange(G, device=probs.device)[:, None, None]).flatten()
+        for state, values in ((self.t_count, weight[None].expand_as(probs)), (self.t_conf, probs),
+                              (self.t_hit, hit[None].expand_as(probs))):
+            state.view(-1).index_add_(0, idx, values.flatten())
 
     def compute(self) -> dict:
-        return reliability(torch.linspace(0, 1, self.bins + 1).tolist(), self.count, self.conf_sum, self.hit_sum)
+        edges = torch.linspace(0, 1, self.bins + 1).tolist()
+        out = reliability(edges, self.count, self.conf_sum, self.hit_sum)
+        if len(self.grid) and self.t_n > 0:
+            nll = (self.t_nll / self.t_n).tolist()
+            eces = [_ece(self.t_count[g], self.t_conf[g], self.t_hit[g]) for g in range(len(self.grid))]
+            k = min(range(len(nll)), key=nll.__getitem__)
+            out["temperature"] = {"grid": self.grid.tolist(), "nll": nll, "ece": eces, "fitted": float(self.grid[k]),
+                                  "nll_at_fitted": nll[k], "ece_at_fitted": eces[k],
+                                  "at_edge": k in (0, len(nll) - 1)}     # the grid may not hold the optimum
+        return out
 
     @staticmethod
     def summary(result: dict) -> dict[str, float]:
-        return {} if result["ece"] is None else {"mode_ece": result["ece"]}
+        if result["ece"] is None:
+            return {}
+        out = {"mode_ece": result["ece"]}
+        if "temperature" in result:
+            out.update(mode_temperature=result["temperature"]["fitted"],
+                       mode_ece_at_fitted=result["temperature"]["ece_at_fitted"])
+        return out
 
 
 def trajectory_maneuver(traj: torch.Tensor, threshold_deg: float = 30.0, lag: int = 5,

@@ -160,6 +160,10 @@ class TrajectoryPredictor(L.LightningModule):
             samples, half of those first seen at t) and the built-in world never does.
         freeze_backbone_steps: fine-tuning (``init_from``): the backbone's weights and its
             batch-norm statistics stay fixed for the first N optimizer steps, only the head learns.
+        mode_temperature: T > 0; out of training (evaluation, prediction, export) the mode logits are
+            divided by it, so the probabilities are softmax(logits / T): T > 1 flattens over-confident
+            modes. 1 (the default, the paper) changes nothing; a value fitted where the model is to be used
+            is what ``mode_calibration``'s temperature grid reports (:class:`mtp.metrics.ModeCalibration`).
         run_config: the resolved run config, saved in every checkpoint so ``eval.py`` can rebuild
             the exact model and raster setup.
     """
@@ -169,7 +173,8 @@ class TrajectoryPredictor(L.LightningModule):
                  raster_size: int = 300, state_scale=(1.0, 1.0, 1.0), channels_last: bool = False,
                  compile: bool = False, kinematic_prior: str = "none", inputs=("raster", "state"),
                  freeze_backbone_steps: int = 0, history_steps: int = 10, history_dropout: float = 0.0,
-                 mirror: float = 0.0, actor_column: float = 0.5, run_config: dict | None = None):
+                 mirror: float = 0.0, actor_column: float = 0.5, mode_temperature: float = 1.0,
+                 run_config: dict | None = None):
         super().__init__()
         self.save_hyperparameters(ignore=["backbone", "head", "loss", "optimizer", "scheduler", "metrics",
                                           "run_config"])
@@ -194,6 +199,10 @@ class TrajectoryPredictor(L.LightningModule):
             raise ValueError(f"model.mirror must be in [0, 1] (the share of training samples mirrored), got {mirror}")
         self.mirror = float(mirror)
         self.mirror_column = int(round(float(actor_column) * raster_size))     # the actor's pixel column u0
+        if not float(mode_temperature) > 0:
+            raise ValueError(f"model.mode_temperature must be > 0 (the mode logits are divided by it), "
+                             f"got {mode_temperature}")
+        self.mode_temperature = float(mode_temperature)
         self.head = head(in_features=pooled_width(backbone) if "raster" in self.inputs else 0,
                          state_dim=(len(state_scale) if "state" in self.inputs else 0)
                          + (3 * int(history_steps) if "history" in self.inputs else 0),
@@ -250,8 +259,11 @@ class TrajectoryPredictor(L.LightningModule):
         if self.extra_inputs and history is not None and history.shape[1] != int(self.hparams.history_steps):
             raise ValueError(f"history: {history.shape[1]} past steps, the model was trained on "
                              f"model.history_steps={self.hparams.history_steps} (data.samples.history_steps)")
-        return predict(self.backbone, self.head, raster, state, self.state_scale, self.inputs,
-                       self.prior_time if self.kinematic_prior == "cv" else None, history, history_valid)
+        out = predict(self.backbone, self.head, raster, state, self.state_scale, self.inputs,
+                      self.prior_time if self.kinematic_prior == "cv" else None, history, history_valid)
+        if not self.training and self.mode_temperature != 1.0:     # calibrated mode probabilities (eval only)
+            out = {**out, "logits": out["logits"] / self.mode_temperature}
+        return out
 
     def _step(self, batch):
         pred = self(*model_args(self, batch))
@@ -360,9 +372,10 @@ class ExportedPredictor(nn.Module):
         self.prior, self.inputs = model.kinematic_prior == "cv", model.inputs
         self.extra_inputs = tuple(model.extra_inputs)
         self.register_buffer("prior_time", model.prior_time.clone())
+        self.mode_temperature = float(getattr(model, "mode_temperature", 1.0))
 
     def forward(self, raster: torch.Tensor, state: torch.Tensor, history: torch.Tensor | None = None,
                 history_valid: torch.Tensor | None = None):
         out = predict(self.backbone, self.head, raster.float() / 255.0, state, self.state_scale, self.inputs,
                       self.prior_time if self.prior else None, history, history_valid)
-        return out["traj"], out["logits"].softmax(dim=-1)
+        return out["traj"], (out["logits"] / self.mode_temperature).softmax(dim=-1)

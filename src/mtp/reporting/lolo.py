@@ -6,12 +6,17 @@ The sweep folder holds ``mtp-seed<k>/<LOCATION>/``, ``cv-seed0/<LOCATION>/`` and
 trained without ``<LOCATION>`` whose test evaluation scored every location on its own (``groups``). Per left-out
 location, from the same run: the model's @6s and mode ECE on the location it never saw, on the six it trained on
 (their test recordings, pooled by samples), and CV's and the UKF's @6s on the same samples; the ratios to CV and
-the UKF; mean ± std over the model's seeds. Writes ``table.md`` and ``results.json`` into ``--out``.
+the UKF; mean ± std over the model's seeds. Calibration under shift: the mode temperature fitted on the new place
+(``mode_temperature``: the T of least NLL there) and the mode ECE there at the temperature the *other* left-out
+locations of the same seed fitted (their median, at the nearest point of the place's temperature grid:
+``groups/<LOCATION>/metrics.json`` ``results.mode_calibration.temperature``) — what a temperature chosen on new
+places would give on one more. Writes ``table.md`` and ``results.json`` into ``--out``.
 """
 from __future__ import annotations
 
 import argparse
 import json
+import math
 import statistics
 from pathlib import Path
 
@@ -29,8 +34,31 @@ def scores(run: Path, location: str) -> dict:
     seen = {g: v for g, v in groups.items() if g != location}
     n = sum(v["samples"] for v in seen.values())
     pooled = sum(v["metrics"]["at_6s"] * v["samples"] for v in seen.values()) / max(n, 1)
+    grid = None
+    full = run / "groups" / location / "metrics.json"
+    if full.is_file():
+        grid = ((json.loads(full.read_text()).get("results") or {}).get("mode_calibration") or {}).get("temperature")
     return {"new": new["metrics"]["at_6s"], "new_ece": new["metrics"].get("mode_ece"), "new_samples": new["samples"],
-            "seen": pooled, "seen_samples": n}
+            "new_t": new["metrics"].get("mode_temperature"), "grid": grid, "seen": pooled, "seen_samples": n}
+
+
+def ece_at(grid: dict | None, t: float | None) -> float | None:
+    """The ECE of a temperature grid (``results.mode_calibration.temperature``) at its point nearest ``t`` (in log)."""
+    if grid is None or t is None:
+        return None
+    k = min(range(len(grid["grid"])), key=lambda i: abs(math.log(grid["grid"][i] / t)))
+    return grid["ece"][k]
+
+
+def cross_fitted(runs: dict[str, dict]) -> dict[str, tuple[float | None, float | None]]:
+    """One seed's runs, {left-out location: scores}: per location, the median of the temperatures the other
+    locations fitted on themselves, and the ECE there at it."""
+    out = {}
+    for loc, sc in runs.items():
+        others = [o["new_t"] for other, o in runs.items() if other != loc and o["new_t"] is not None]
+        t = statistics.median(others) if others else None
+        out[loc] = (t, ece_at(sc["grid"], t))
+    return out
 
 
 def cell(xs: list) -> str:
@@ -54,18 +82,24 @@ def run(a: argparse.Namespace) -> str:
         raise SystemExit(f"{a.sweep}: no mtp-seed<k>/ folder (run sweeps/interaction_lolo.yaml first)")
     locations = sorted({p.name for s in seeds for p in s.iterdir() if (p / "metrics.json").is_file()})
     rows, record = [], {}
+    by_seed = {s.name: {loc: scores(s / loc, loc) for loc in locations if (s / loc / "metrics.json").is_file()}
+               for s in seeds}
+    crossed = {seed: cross_fitted(runs) for seed, runs in by_seed.items()}
     for loc in locations:
-        model = [scores(s / loc, loc) for s in seeds if (s / loc / "metrics.json").is_file()]
+        model = [by_seed[s.name][loc] for s in seeds if loc in by_seed[s.name]]
+        cross = [crossed[s.name][loc] for s in seeds if loc in by_seed[s.name]]
         base = {b: scores(a.sweep / f"{b}-seed0" / loc, loc)
                 if (a.sweep / f"{b}-seed0" / loc / "metrics.json").is_file() else None for b in ("cv", "ukf")}
         ratio = {b: [m["new"] / v["new"] for m in model] if v else [] for b, v in base.items()}
-        record[loc] = {"model": model, **base}
+        record[loc] = {"model": [{k: v for k, v in m.items() if k != "grid"} for m in model], **base,
+                       "temperature_from_the_others": [{"t": t, "ece": e} for t, e in cross]}
         rows.append([loc, f"{model[0]['new_samples']:,}", f"{len(model)}", cell([m["new"] for m in model]),
                      cell([base["cv"]["new"]] if base["cv"] else []), cell([base["ukf"]["new"]] if base["ukf"] else []),
                      cell(ratio["cv"]), cell(ratio["ukf"]), cell([m["new_ece"] for m in model]),
+                     cell([m["new_t"] for m in model]), cell([t for t, _ in cross]), cell([e for _, e in cross]),
                      cell([m["seen"] for m in model])])
     head = ["left out", "its samples", "seeds", "model @6s there", "CV @6s", "UKF @6s", "model / CV", "model / UKF",
-            "mode ECE there", "model @6s on the six it saw"]
+            "mode ECE there", "T fitted there", "T of the others", "ECE there at it", "model @6s on the six it saw"]
     text = "\n".join(["# Leave one location out: INTERACTION's training locations, one never seen per run", "",
                       "Command (`<runs>`: the folder of the run folders): `python src/report.py lolo "
                       "<runs>/sweeps/interaction_lolo`", "", markdown(head, rows), ""])

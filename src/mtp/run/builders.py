@@ -83,6 +83,19 @@ def load_model(path, trusted=()) -> tuple[torch.nn.Module, DictConfig]:
     return model_from_checkpoint(ckpt, saved, str(path)), saved
 
 
+def set_mode_temperature(model: torch.nn.Module, value) -> torch.nn.Module:
+    """``model`` with its mode logits divided by ``value`` out of training (``mode_temperature=T`` of eval,
+    predict and export; None: the checkpoint's own, ``model.mode_temperature``, 1 where it predates it)."""
+    if value is None:
+        return model
+    if not hasattr(model, "mode_temperature"):
+        raise ValueError(f"mode_temperature: {type(model).__name__} predicts no mode probabilities to rescale")
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not value > 0:
+        raise ValueError(f"mode_temperature must be a number > 0 (the mode logits are divided by it), got {value!r}")
+    model.mode_temperature = float(value)
+    return model
+
+
 def model_from_checkpoint(ckpt: dict, saved: DictConfig, source: str = "ckpt_path") -> torch.nn.Module:
     """The model of a loaded checkpoint (:func:`load_checkpoint`), in eval mode. Its backbone is
     built without pretrained weights (the checkpoint's replace them: nothing is downloaded or read).

@@ -22,7 +22,7 @@ from mtp.data.store import read_manifest
 from mtp.evaluation import evaluate_model
 from mtp.evaluation.page import write_page
 from mtp.run.builders import (build_baseline, build_datamodule, build_lane_following, build_metrics, build_source,
-                               ensure_dataset, model_from_checkpoint, run_config)
+                               ensure_dataset, model_from_checkpoint, run_config, set_mode_temperature)
 from mtp.run.checkpoint_data import checkpoint_run
 from mtp.run.checkpoints import CheckpointMismatch, load_checkpoint
 from mtp.run.configs import dataset_spec, is_mix, plain, source_runs
@@ -52,7 +52,7 @@ def evaluate_checkpoint(ckpt_path, cfg: DictConfig, out_dir: Path, data: DictCon
     precomputed folder whose raster config must match) swap the data. ``cfg`` gives
     ``evaluation``, ``metrics``, ``paths``, ``workers`` and ``overwrite``."""
     ckpt, saved = load_checkpoint(ckpt_path, cfg.get("trusted_targets") or ())
-    model = model_from_checkpoint(ckpt, saved, str(ckpt_path))
+    model = set_mode_temperature(model_from_checkpoint(ckpt, saved, str(ckpt_path)), cfg.get("mode_temperature"))
     run = checkpoint_run(saved, cfg, data, shards)
     ablate = [str(name) for name in (cfg.get("ablate") or ())]
     if ablate:      # a test-time ablation: the same model on rasters drawn without these layers
@@ -61,7 +61,8 @@ def evaluate_checkpoint(ckpt_path, cfg: DictConfig, out_dir: Path, data: DictCon
     info = {"kind": "checkpoint", "target": saved.model._target_, "modes": int(saved.modes),
             "loss": saved.loss._target_, "label": str(saved.get("label") or "model"),
             "global_step": ckpt.get("global_step"), "checkpoint": str(Path(ckpt_path).resolve()),
-            "dropped_layers": list(run.raster.get("drop_layers") or ())}
+            "dropped_layers": list(run.raster.get("drop_layers") or ()),
+            "mode_temperature": float(getattr(model, "mode_temperature", 1.0))}
     lane_following = saved.raster.get("followed_lane", "none") != "none"
     if lane_following:
         model, run, lf_info = _lane_following(model, saved, run, cfg)

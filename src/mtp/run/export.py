@@ -21,7 +21,7 @@ from omegaconf import DictConfig
 from mtp.data.samples import STATE_NAMES
 from mtp.data.store import atomic_write_text, refuse_to_replace
 from mtp.models.module import HISTORY_INPUTS, ExportedPredictor, TrajectoryPredictor
-from mtp.run.builders import load_model
+from mtp.run.builders import load_model, set_mode_temperature
 from mtp.run.configs import dataset_spec, plain
 
 log = logging.getLogger(__name__)
@@ -98,6 +98,7 @@ def export(cfg: DictConfig) -> dict:
     model, saved = load_model(cfg.ckpt_path, cfg.get("trusted_targets") or ())
     if not isinstance(model, TrajectoryPredictor):
         raise ValueError(f"ckpt_path: {cfg.ckpt_path} holds no TrajectoryPredictor")
+    set_mode_temperature(model, cfg.get("mode_temperature"))
     raster_cfg = dataset_spec(saved).raster
     wrapper = write(model, raster_cfg, str(cfg.format), out)
     info = {"format": str(cfg.format), "checkpoint": str(Path(cfg.ckpt_path).resolve()), "label": saved.get("label"),
@@ -109,7 +110,8 @@ def export(cfg: DictConfig) -> dict:
             "outputs": {"traj": {"shape": ["batch", int(saved.modes), int(saved.horizon), 2],
                                  "frame": "actor at t (origin at the box centre, +x forward, +y left), metres",
                                  "dt_s": 0.1},
-                        "probs": {"shape": ["batch", int(saved.modes)], "note": "softmax applied; rows sum to 1"}}}
+                        "probs": {"shape": ["batch", int(saved.modes)], "note": "softmax applied; rows sum to 1",
+                                  "mode_temperature": model.mode_temperature}}}
     if model.extra_inputs:
         P = _history_steps(model)
         info["inputs"].update({"history": {"dtype": "float32", "shape": ["batch", P, 2],

@@ -28,7 +28,7 @@ from mtp.data.requests import PredictionRequests, collate_requests, render_reque
 from mtp.data.store import atomic_write_bytes, atomic_write_json, refuse_to_replace
 from mtp.evaluation.loop import device_for, forward_batches
 from mtp.run.interpret import check_submission, submission_tables, write_submission
-from mtp.run.builders import build_lane_following, build_source, model_from_checkpoint
+from mtp.run.builders import build_lane_following, build_source, model_from_checkpoint, set_mode_temperature
 from mtp.run.checkpoint_data import checkpoint_run
 from mtp.run.checkpoints import load_checkpoint
 from mtp.run.configs import dataset_spec
@@ -59,12 +59,13 @@ class Predictor:
 
     @classmethod
     def from_checkpoint(cls, path, device="auto", trusted=(), lane_fallback: str = "cv", precision: str = "auto",
-                        run: DictConfig | None = None) -> "Predictor":
+                        run: DictConfig | None = None, mode_temperature: float | None = None) -> "Predictor":
         """Load ``path`` (read as data, its config allow-listed: :mod:`mtp.run.checkpoints`).
         ``lane_fallback`` (lane-following checkpoints): cv | ukf | an MTP checkpoint. ``run``: the
-        checkpoint's config with another data config (:func:`mtp.run.checkpoint_data.checkpoint_run`)."""
+        checkpoint's config with another data config (:func:`mtp.run.checkpoint_data.checkpoint_run`).
+        ``mode_temperature``: T > 0 divides the mode logits (None: the checkpoint's, ``model.mode_temperature``)."""
         ckpt, saved = load_checkpoint(path, trusted)
-        model = model_from_checkpoint(ckpt, saved, str(path))
+        model = set_mode_temperature(model_from_checkpoint(ckpt, saved, str(path)), mode_temperature)
         run = run if run is not None else saved
         lanes = None
         if saved.raster.get("followed_lane", "none") != "none":
@@ -221,7 +222,8 @@ def predict(cfg: DictConfig) -> dict:
                 run.data.samples.actor_types = list(OBJECT_TYPES)
         actors = None
     predictor = Predictor.from_checkpoint(cfg.ckpt_path, cfg.evaluation.accelerator, trusted,
-                                          cfg.evaluation.lane_fallback, cfg.evaluation.precision, run=run)
+                                          cfg.evaluation.lane_fallback, cfg.evaluation.precision, run=run,
+                                          mode_temperature=cfg.get("mode_temperature"))
     predictor.progress = bool(cfg.evaluation.progress)
     source = build_source(run.data, trusted)
     if cfg.format == "interpret":
