@@ -13,7 +13,7 @@ ROOT = Path(__file__).resolve().parents[1]
 
 
 RESEARCH = ("one_second", "domain_gap", "keyframe_noise", "transfer_diagnosis", "learning_curves", "raster_statistics",
-            "layer_ablation")
+            "layer_ablation", "mode_temperature")
 TABLES = {"real_transfer": "transfer", "interaction_table": "interaction", "lolo_table": "lolo",
           "interpret_table": "interpret"}
 
@@ -495,6 +495,47 @@ def test_lolo_temperature_from_the_other_left_out_places(tmp_path):
     assert rows["C"][9:12] == ["4.00", "1.50", "0.04"]         # 1.41 is point 3
     rec = json.loads((tmp_path / "out" / "results.json").read_text())
     assert rec["A"]["temperature_from_the_others"] == [{"t": 3.0, "ece": 0.06}]
+
+
+def _calibrated(path: Path, samples: int, fitted: float, groups: dict | None = None) -> None:
+    """An evaluation folder whose mode_calibration has a 5-point grid 0.5 … 2 (NLL least at ``fitted``)."""
+    grid = [0.5, 0.7071, 1.0, 1.4142, 2.0]
+    k = grid.index(fitted)
+    nll = [1.0 + 0.1 * abs(i - k) for i in range(5)]
+    ece = [0.05 + 0.01 * abs(i - k) for i in range(5)]
+    path.mkdir(parents=True)
+    temp = {"grid": grid, "nll": nll, "ece": ece, "fitted": fitted, "nll_at_fitted": nll[k], "ece_at_fitted": ece[k],
+            "at_edge": k in (0, 4)}
+    cal = {"ece": ece[2], "temperature": temp}
+    (path / "metrics.json").write_text(json.dumps({"samples": samples, "metrics": {"at_6s": 4.0},
+                                                   "results": {"mode_calibration": cal}}))
+    for name, (n, t) in (groups or {}).items():
+        _calibrated(path / "groups" / name, n, t)
+
+
+def test_mode_temperature_table_by_hand(tmp_path, monkeypatch):
+    s = _script("mode_temperature")
+    _calibrated(tmp_path / "a-seed0", 100, 1.0, {"L1": (60, 1.0), "L2": (40, 0.7071)})
+    _calibrated(tmp_path / "a-seed1", 100, 1.4142, {"L1": (60, 1.4142), "L2": (40, 0.7071)})
+    _calibrated(tmp_path / "b-seed0", 9, 2.0)
+    out = tmp_path / "out"
+    monkeypatch.setattr(sys, "argv", ["mode_temperature.py", "--group", f"in={tmp_path}/a-seed*", "--group",
+                                      f"shifted={tmp_path}/b-seed*", "--per-group", "--out", str(out)])
+    s.main()
+    rows = {r.split("|")[1].strip(): [c.strip() for c in r.strip("|").split("|")]
+            for r in (out / "table.md").read_text().splitlines() if r.startswith("| ") and "---" not in r}
+    # seed 0 fitted T = 1 (ECE at T = 1: 0.05), seed 1 T = 1.41 (ECE at T = 1 one step off: 0.06; NLL 1.1)
+    assert rows["in"][1:] == ["2", "100", "4.00 ± 0.00", "0.055 ± 0.007", "1.21 ± 0.29", "1.050 ± 0.071",
+                              "1.000 ± 0.000", "0.050 ± 0.000"]
+    assert rows["… L2"][5] == "0.71 ± 0.00" and rows["… L1"][2] == "60"
+    assert rows["shifted"][5] == "2.00 (1 at the grid's edge)" and rows["shifted"][4] == "0.070"
+    assert '--group "in=<runs>/a-seed*"' in (out / "table.md").read_text()
+    (tmp_path / "c").mkdir()
+    (tmp_path / "c" / "metrics.json").write_text(json.dumps({"samples": 1, "metrics": {},
+                                                             "results": {"mode_calibration": {"ece": 0.1}}}))
+    monkeypatch.setattr(sys, "argv", ["mode_temperature.py", "--group", f"x={tmp_path}/c", "--out", str(out)])
+    with pytest.raises(SystemExit, match="has no temperature grid"):
+        s.main()
 
 
 def test_interpret_table_by_hand(tmp_path):
