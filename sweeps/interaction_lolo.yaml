@@ -16,7 +16,9 @@ defaults:
   - _self_
 
 test_after_fit: true
-label: without ${data.source.unseen_locations}   # the row; the folder says which model (mtp-seed<k>, or the baseline's)
+label: without ${data.source.unseen_locations}   # the row; the folder says which model (<arm>-seed<k>, or the baseline's)
+arm: mtp        # a lever's A/B: arm=<name> with its overrides (e.g. arm=mirror model.mirror=0.5) runs into <name>-seed<k>/;
+                # python src/report.py lolo <sweep> --arm mirror --against mtp pairs it with the plain runs
 data:
   root: ${paths.datasets.interaction}
 evaluation:
@@ -25,7 +27,7 @@ evaluation:
 hydra:
   mode: MULTIRUN
   sweep:
-    dir: ${paths.output_dir}/sweeps/interaction_lolo/${mtp_or:${hydra:runtime.choices.baseline},mtp}-seed${seed}
+    dir: ${paths.output_dir}/sweeps/interaction_lolo/${mtp_or:${hydra:runtime.choices.baseline},${arm}}-seed${seed}
     subdir: ${data.source.unseen_locations}
   sweeper:
     params:

@@ -472,6 +472,25 @@ def test_lolo_table_by_hand(tmp_path, capsys):
         _report("lolo", str(tmp_path / "empty"), "--out", str(tmp_path / "o2"))
 
 
+def test_lolo_arm_against_the_plain_runs_paired_by_seed(tmp_path):
+    """A lever's arm (mirror-seed<k>/) against the preset's (mtp-seed<k>/): seed 0 6 vs 8 m, seed 1 7 vs 7 m on the
+    new place -> ratios 0.75 and 1.00; ECE 0.05 vs 0.10 and 0.08 vs 0.10 -> −0.05 and −0.02. A seed without a plain
+    run is not paired."""
+    sweep = tmp_path / "lolo"
+    for seed, (mine, plain) in enumerate([((6.0, 0.05), (8.0, 0.10)), ((7.0, 0.08), (7.0, 0.10)), ((5.0, 0.1), None)]):
+        _eval_folder(sweep / f"mirror-seed{seed}" / "A", {"A": (30, *mine), "B": (100, 4.0, 0.01)})
+        if plain:
+            _eval_folder(sweep / f"mtp-seed{seed}" / "A", {"A": (30, *plain), "B": (100, 4.0, 0.01)})
+    _report("lolo", str(sweep), "--arm", "mirror", "--against", "mtp", "--out", str(tmp_path / "out"))
+    text = (tmp_path / "out" / "table.md").read_text()
+    row = [r for r in text.splitlines() if r.startswith("| A ")][0]
+    cells = [c.strip() for c in row.strip("|").split("|")]
+    assert cells[2] == "3 (2 paired)" and cells[-2:] == ["0.88 ± 0.18", "-0.035 ± 0.021"]
+    assert "--arm mirror --against mtp" in text and "@6s there / mtp's" in text
+    with pytest.raises(SystemExit, match="no nope-seed<k>/ folder .*arm=nope"):
+        _report("lolo", str(sweep), "--arm", "nope", "--out", str(tmp_path / "o2"))
+
+
 def test_lolo_temperature_from_the_other_left_out_places(tmp_path):
     """Three left-out places of one seed fitted T = 1, 2, 4 on themselves; each is scored at the median of the
     other two (A: 3 -> its grid's nearest point 2.83; B: 2.5 -> 2.83 too (nearer than 2 in log); C: 1.5 -> 1.41)."""

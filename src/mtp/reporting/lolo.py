@@ -61,25 +61,33 @@ def cross_fitted(runs: dict[str, dict]) -> dict[str, tuple[float | None, float |
     return out
 
 
-def cell(xs: list) -> str:
+def cell(xs: list, digits: int = 2) -> str:
     xs = [x for x in xs if x is not None]
     if not xs:
         return "—"
-    return f"{xs[0]:.2f}" if len(xs) == 1 else f"{statistics.mean(xs):.2f} ± {statistics.stdev(xs):.2f}"
+    return f"{xs[0]:.{digits}f}" if len(xs) == 1 else \
+        f"{statistics.mean(xs):.{digits}f} ± {statistics.stdev(xs):.{digits}f}"
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     """``report.py lolo``'s options."""
     p.add_argument("sweep", type=Path, help="the sweep folder of sweeps/interaction_lolo.yaml")
+    p.add_argument("--arm", default="mtp", help="whose runs: <arm>-seed<k>/ (the sweep's arm=; mtp: the preset)")
+    p.add_argument("--against", default=None,
+                   help="another arm: per left-out location its runs' @6s there / the against arm's (paired by seed) "
+                        "and the difference of their mode ECE there")
     p.add_argument("--out", type=Path, default=Path("docs/results/lolo"))
 
 
 def run(a: argparse.Namespace) -> str:
     """The leave-one-location-out table of ``add_arguments``' options: writes ``table.md`` and ``results.json``,
     returns the page."""
-    seeds = sorted(p for p in a.sweep.glob("mtp-seed*") if p.is_dir())
+    arm = getattr(a, "arm", "mtp")
+    against = getattr(a, "against", None)
+    seeds = sorted(p for p in a.sweep.glob(f"{arm}-seed*") if p.is_dir())
     if not seeds:
-        raise SystemExit(f"{a.sweep}: no mtp-seed<k>/ folder (run sweeps/interaction_lolo.yaml first)")
+        raise SystemExit(f"{a.sweep}: no {arm}-seed<k>/ folder (run sweeps/interaction_lolo.yaml"
+                         + ("" if arm == "mtp" else f" arm={arm}") + " first)")
     locations = sorted({p.name for s in seeds for p in s.iterdir() if (p / "metrics.json").is_file()})
     rows, record = [], {}
     by_seed = {s.name: {loc: scores(s / loc, loc) for loc in locations if (s / loc / "metrics.json").is_file()}
@@ -98,11 +106,24 @@ def run(a: argparse.Namespace) -> str:
                      cell(ratio["cv"]), cell(ratio["ukf"]), cell([m["new_ece"] for m in model]),
                      cell([m["new_t"] for m in model]), cell([t for t, _ in cross]), cell([e for _, e in cross]),
                      cell([m["seen"] for m in model])])
+        if against:
+            pairs = [(by_seed[s.name][loc], scores(run, loc)) for s in seeds if loc in by_seed[s.name]
+                     for run in [a.sweep / s.name.replace(f"{arm}-", f"{against}-", 1) / loc]
+                     if (run / "metrics.json").is_file()]
+            record[loc]["against"] = {"arm": against, "pairs": len(pairs),
+                                      "ratio": [m["new"] / o["new"] for m, o in pairs],
+                                      "ece_change": [m["new_ece"] - o["new_ece"] for m, o in pairs
+                                                     if m["new_ece"] is not None and o["new_ece"] is not None]}
+            rows[-1][2:3] = [f"{len(model)} ({len(pairs)} paired)"]
+            rows[-1] += [cell(record[loc]["against"]["ratio"]), cell(record[loc]["against"]["ece_change"], 3)]
     head = ["left out", "its samples", "seeds", "model @6s there", "CV @6s", "UKF @6s", "model / CV", "model / UKF",
             "mode ECE there", "T fitted there", "T of the others", "ECE there at it", "model @6s on the six it saw"]
+    if against:
+        head += [f"@6s there / {against}'s", f"ECE there − {against}'s"]
     text = "\n".join(["# Leave one location out: INTERACTION's training locations, one never seen per run", "",
                       "Command (`<runs>`: the folder of the run folders): `python src/report.py lolo "
-                      "<runs>/sweeps/interaction_lolo`", "", markdown(head, rows), ""])
+                      "<runs>/sweeps/interaction_lolo" + (f" --arm {arm}" if arm != "mtp" else "")
+                      + (f" --against {against}" if against else "") + "`", "", markdown(head, rows), ""])
     a.out.mkdir(parents=True, exist_ok=True)
     atomic_write_text(a.out / "table.md", text)
     atomic_write_text(a.out / "results.json", json.dumps(record, indent=1, sort_keys=True))
