@@ -13,7 +13,6 @@ Writes ``table.md`` and ``results.json`` into ``--out``.
 """
 import argparse
 import json
-import statistics
 import sys
 from pathlib import Path
 
@@ -22,7 +21,7 @@ sys.path.insert(0, str(ROOT / "src"))
 
 from mtp.data.store import atomic_write_text  # noqa: E402
 from mtp.evaluation.tables import markdown  # noqa: E402
-from mtp.reporting.runs import portable_group, run_groups  # noqa: E402
+from mtp.reporting.runs import cell, portable_group, run_groups  # noqa: E402
 
 
 def numbers(folder: Path) -> dict:
@@ -41,21 +40,11 @@ def numbers(folder: Path) -> dict:
             "ece_t": temp["ece_at_fitted"]}
 
 
-def cell(xs: list, digits: int = 3) -> str:
-    xs = [x for x in xs if x is not None]
-    if not xs:
-        return "—"
-    if len(xs) == 1:
-        return f"{xs[0]:.{digits}f}"
-    return f"{statistics.mean(xs):.{digits}f} ± {statistics.stdev(xs):.{digits}f}"
-
-
 def row(label: str, runs: list[dict]) -> list[str]:
     edge = sum(r["at_edge"] for r in runs)
-    return [label, str(len(runs)), f"{runs[0]['samples']:,}", cell([r["at_6s"] for r in runs], 2),
-            cell([r["ece"] for r in runs]), cell([r["t"] for r in runs], 2) + (f" ({edge} at the grid's edge)" if edge
-                                                                             else ""),
-            cell([r["nll_1"] for r in runs]), cell([r["nll_t"] for r in runs]), cell([r["ece_t"] for r in runs])]
+    three = [cell([r[k] for r in runs], 3) for k in ("ece", "nll_1", "nll_t", "ece_t")]
+    t = cell([r["t"] for r in runs]) + (f" ({edge} at the grid's edge)" if edge else "")
+    return [label, str(len(runs)), f"{runs[0]['samples']:,}", cell([r["at_6s"] for r in runs]), three[0], t, *three[1:]]
 
 
 def main() -> None:

@@ -18,11 +18,11 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import statistics
 from pathlib import Path
 
 from mtp.data.store import atomic_write_text
 from mtp.evaluation.tables import markdown
+from mtp.reporting.runs import cell as runs_cell
 from mtp.reporting.runs import run_groups
 
 COLUMNS = (("interpret_min_ade_6", "minADE₆"), ("interpret_min_fde_6", "minFDE₆"), ("interpret_miss_rate_6", "MR₆"),
@@ -49,12 +49,7 @@ def scopes(res: dict) -> dict[str, dict]:
 
 
 def cell(values: list) -> str:
-    xs = [v for v in values if v is not None]
-    if not xs:
-        return "—"
-    if len(xs) == 1:
-        return f"{xs[0]:.3f}"
-    return f"{statistics.mean(xs):.3f} ± {statistics.stdev(xs):.3f}"
+    return runs_cell(values, 3)
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:

@@ -22,6 +22,7 @@ from pathlib import Path
 
 from mtp.data.store import atomic_write_text
 from mtp.evaluation.tables import markdown
+from mtp.reporting.runs import cell
 
 
 def scores(run: Path, location: str) -> dict:
@@ -59,14 +60,6 @@ def cross_fitted(runs: dict[str, dict]) -> dict[str, tuple[float | None, float |
         t = statistics.median(others) if others else None
         out[loc] = (t, ece_at(sc["grid"], t))
     return out
-
-
-def cell(xs: list, digits: int = 2) -> str:
-    xs = [x for x in xs if x is not None]
-    if not xs:
-        return "—"
-    return f"{xs[0]:.{digits}f}" if len(xs) == 1 else \
-        f"{statistics.mean(xs):.{digits}f} ± {statistics.stdev(xs):.{digits}f}"
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import glob
 import json
+import statistics
 from pathlib import Path
 
 from mtp.data.store import atomic_write_text
@@ -80,6 +81,17 @@ def finished(run: Path) -> bool:
         return bool(json.loads((Path(run) / "train_metrics.json").read_text()).get("complete"))
     except (OSError, ValueError, AttributeError):
         return False
+
+
+def cell(values: list, digits: int = 2) -> str:
+    """A table cell of one row's values (its runs' numbers; None: not measured): the value, mean ± std (sample
+    standard deviation) over several, "—" for none."""
+    xs = [v for v in values if v is not None]
+    if not xs:
+        return "—"
+    if len(xs) == 1:
+        return f"{xs[0]:.{digits}f}"
+    return f"{statistics.mean(xs):.{digits}f} ± {statistics.stdev(xs):.{digits}f}"
 
 
 def portable_group(spec: str) -> str:
