@@ -16,9 +16,9 @@ defaults:
   - _self_
 
 test_after_fit: true
-label: without ${data.source.unseen_locations}   # the row; the folder says which model (<arm>-seed<k>, or the baseline's)
-arm: mtp        # a lever's A/B: arm=<name> with its overrides (e.g. arm=mirror model.mirror=0.5) runs into <name>-seed<k>/;
-                # python src/report.py lolo <sweep> --arm mirror --against mtp pairs it with the plain runs
+label: without ${data.source.unseen_locations}   # the row; the folder says which model (<arm>-seed<k>, or a baseline)
+arm: mtp        # a lever's A/B: arm=<name> and its overrides (arm=mirror model.mirror=0.5) run into <name>-seed<k>/;
+                # python src/report.py lolo <sweep> --arm mirror --against mtp pairs them with the plain runs
 data:
   root: ${paths.datasets.interaction}
 evaluation:

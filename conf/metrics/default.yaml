@@ -18,8 +18,8 @@ metrics:
     _target_: mtp.metrics.ModeCalibration
     distance: ${oc.select:loss.distance,null}
     bins: 10
-    temperature_steps: 33         # softmax(logits / T) scored too, T on 33 geometric steps over the range
-    temperature_range: [0.25, 4.0]  # (2^(1/8) apart): mode_temperature = the T of least NLL, model.mode_temperature's value
+    temperature_steps: 33         # softmax(logits / T) scored too, for 33 T 2^(1/8) apart over the range (0: none);
+    temperature_range: [0.25, 4.0]  # mode_temperature: the T of least NLL (the value model.mode_temperature wants)
   maneuver_calibration:
     _target_: mtp.metrics.ManeuverCalibration
     bins: 10
