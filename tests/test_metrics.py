@@ -230,6 +230,14 @@ def test_mode_temperature_by_hand():
     assert cal.compute()["temperature"]["at_edge"]                               # the optimum lies beyond the grid
     with pytest.raises(ValueError, match="temperature_range 0 < low <= high"):
         ModeCalibration(temperature_steps=5, temperature_range=(0.0, 2.0))
+    # lane following: a mode that does not exist takes no probability, and a sample it would match best is not
+    # counted in the NLL (else -log 0): the same NLL as the six samples whose best match exists
+    valid = torch.tensor([[True, True]] * 6 + [[False, True]] * 4)       # the last four match mode 0 best
+    cal = ModeCalibration(DisplacementDistance(), bins=10, temperature_steps=3, temperature_range=(1.0, 4.0))
+    cal.update(modes, logits, future.expand(10, H, 2), torch.ones(10, H, dtype=torch.bool), valid)
+    six = ModeCalibration(DisplacementDistance(), bins=10, temperature_steps=3, temperature_range=(1.0, 4.0))
+    six.update(modes[:6], logits[:6], future.expand(6, H, 2), torch.ones(6, H, dtype=torch.bool))
+    assert cal.compute()["temperature"]["nll"] == pytest.approx(six.compute()["temperature"]["nll"])
 
 
 def test_mode_calibration_uses_the_models_distance():

@@ -101,8 +101,9 @@ class ModeCalibration(Metric):
         z = logits.to(torch.float64).masked_fill(weight == 0, float("-inf"))
         logp = (z[None] / self.grid[:, None, None]).log_softmax(dim=2)                  # (G, B, M)
         b = torch.arange(len(best), device=best.device)
-        self.t_nll += -logp[:, b, best].sum(dim=1)
-        self.t_n += len(best)
+        ok = weight[b, best] > 0                          # a best match among the modes that exist (lane following)
+        self.t_nll += -logp[:, b[ok], best[ok]].sum(dim=1)
+        self.t_n += ok.sum()
         probs = logp.exp() * weight[None]
         G = len(self.grid)
         idx = (_bin(probs, self.bins) + self.bins * torch.arange(G, device=probs.device)[:, None, None]).flatten()
