@@ -13,7 +13,7 @@ ROOT = Path(__file__).resolve().parents[1]
 
 
 RESEARCH = ("one_second", "domain_gap", "keyframe_noise", "transfer_diagnosis", "learning_curves", "raster_statistics",
-            "layer_ablation", "mode_temperature")
+            "layer_ablation", "mode_temperature", "speed_bands")
 TABLES = {"real_transfer": "transfer", "interaction_table": "interaction", "lolo_table": "lolo",
           "interpret_table": "interpret"}
 
@@ -554,6 +554,32 @@ def test_mode_temperature_table_by_hand(tmp_path, monkeypatch):
                                                              "results": {"mode_calibration": {"ece": 0.1}}}))
     monkeypatch.setattr(sys, "argv", ["mode_temperature.py", "--group", f"x={tmp_path}/c", "--out", str(out)])
     with pytest.raises(SystemExit, match="has no temperature grid"):
+        s.main()
+
+
+def test_speed_bands_by_hand(tmp_path, monkeypatch):
+    """Two evaluations of 4 samples: 2 slow (1 m/s: model 2 and 4 m, CV 8 m), 2 fast (15 m/s: model 10 / 14 m against
+    CV 4 m, then 12 / 16 m): slow model 3.00 ± 0.00, ratio 0.38; fast model 12.00 and 14.00 -> 13.00 ± 1.41, CV 4.00,
+    ratios 3.0 and 3.5 -> 3.25 ± 0.35. A folder without samples.parquet is not an evaluation."""
+    import numpy as np
+
+    from mtp.evaluation.records import speed_band, write_parquet
+    s = _script("speed_bands")
+    speed = np.array([1.0, 1.0, 15.0, 15.0], dtype=np.float32)
+    for k, fast in enumerate(([10.0, 14.0], [12.0, 16.0])):
+        (tmp_path / f"e{k}").mkdir()
+        err, cv = np.array([2.0, 4.0, *fast], dtype=np.float32), np.array([8.0, 8.0, 4.0, 4.0], dtype=np.float32)
+        write_parquet({"speed": speed, "speed_band": speed_band(speed), "err_end": err, "cv_fde": cv},
+                      tmp_path / f"e{k}" / "samples.parquet")
+    out = tmp_path / "out"
+    monkeypatch.setattr(sys, "argv", ["speed_bands.py", "--group", f"src={tmp_path}/e*", "--out", str(out)])
+    s.main()
+    rows = [[c.strip() for c in r.strip("|").split("|")] for r in (out / "table.md").read_text().splitlines()
+            if r.startswith("| src ")]
+    assert rows == [["src", "<3 m/s", "2", "50%", "3.00 ± 0.00", "8.00", "0.38 ± 0.00"],
+                    ["src", "≥13 m/s", "2", "50%", "13.00 ± 1.41", "4.00", "3.25 ± 0.35"]]
+    monkeypatch.setattr(sys, "argv", ["speed_bands.py", "--group", f"x={tmp_path}/out", "--out", str(out)])
+    with pytest.raises(SystemExit, match="expected LABEL=GLOB matching run folders with samples.parquet"):
         s.main()
 
 
