@@ -19,9 +19,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "src"))
 
-from mtp.data.store import atomic_write_text  # noqa: E402
-from mtp.evaluation.tables import markdown  # noqa: E402
-from mtp.reporting.runs import cell, portable_group, run_groups  # noqa: E402
+from mtp.reporting.runs import cell, portable_group, run_groups, write_table  # noqa: E402
 
 
 def numbers(folder: Path) -> dict:
@@ -73,13 +71,10 @@ def main() -> None:
             "NLL at T", "ECE at T (same samples)"]
     command = "python research/mode_temperature.py " + " ".join(f'--group "{portable_group(g)}"' for g in a.group) \
         + (" --per-group" if a.per_group else "")
-    text = "\n".join(["# Mode temperature where the model is scored", "", f"Made by `{command}`. Mean ± std over "
-                      "each row's evaluations; NLL: the mean negative log-likelihood of the best-matching mode (the "
-                      "model's own distance) under softmax(logits / T); T fitted: the T of least NLL on the 33-point "
-                      "grid 0.25–4.", "", markdown(head, rows), ""])
-    a.out.mkdir(parents=True, exist_ok=True)
-    atomic_write_text(a.out / "table.md", text)
-    atomic_write_text(a.out / "results.json", json.dumps(record, indent=1, sort_keys=True))
+    text = write_table(a.out, "Mode temperature where the model is scored", command,
+                       "Mean ± std over each row's evaluations; NLL: the mean negative log-likelihood of the "
+                       "best-matching mode (the model's own distance) under softmax(logits / T); T fitted: the T of "
+                       "least NLL on the 33-point grid 0.25–4.", head, rows, record)
     print(text)
 
 

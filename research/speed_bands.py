@@ -20,10 +20,8 @@ sys.path.insert(0, str(ROOT / "src"))
 
 import numpy as np  # noqa: E402
 
-from mtp.data.store import atomic_write_text  # noqa: E402
 from mtp.evaluation.records import SPEED_BANDS, read_parquet, speed_band  # noqa: E402
-from mtp.evaluation.tables import markdown  # noqa: E402
-from mtp.reporting.runs import cell, portable_group, run_groups  # noqa: E402
+from mtp.reporting.runs import cell, portable_group, run_groups, write_table  # noqa: E402
 
 BANDS = [str(b) for b in speed_band(np.array([0.0, *SPEED_BANDS]))]     # the band names, slowest first
 
@@ -64,12 +62,9 @@ def main() -> None:
                          f"{per[0][band]['cv']:.2f}", cell([x[band]["model"] / x[band]["cv"] for x in per])])
     head = ["scored on", "speed at t", "samples", "share", "model @6s (m)", "CV @6s (m)", "model / CV"]
     command = "python research/speed_bands.py " + " ".join(f'--group "{portable_group(g)}"' for g in a.group)
-    text = "\n".join(["# Against constant velocity, by the actor's speed", "", f"Made by `{command}`. The selected "
-                      "mode's final error, mean ± std over each row's evaluations; model / CV: the mean of each "
-                      "evaluation's ratio.", "", markdown(head, rows), ""])
-    a.out.mkdir(parents=True, exist_ok=True)
-    atomic_write_text(a.out / "table.md", text)
-    atomic_write_text(a.out / "results.json", json.dumps(record, indent=1, sort_keys=True))
+    text = write_table(a.out, "Against constant velocity, by the actor's speed", command,
+                       "The selected mode's final error, mean ± std over each row's evaluations; model / CV: the mean "
+                       "of each evaluation's ratio.", head, rows, record)
     print(text)
 
 

@@ -14,6 +14,7 @@ import statistics
 from pathlib import Path
 
 from mtp.data.store import atomic_write_text
+from mtp.evaluation.tables import markdown
 
 DEFAULT_REPORT = {"order": 100, "table2": True, "figures": 1}
 
@@ -73,6 +74,18 @@ def write_page(out_dir: Path, stem: str, lines: list[str], draw=None, caption: s
     path = out_dir / f"{stem}.md"
     atomic_write_text(path, "\n".join(lines))
     return path
+
+
+def write_table(out: Path, title: str, command: str, note: str, head: list[str], rows: list[list[str]],
+                record: dict) -> str:
+    """A study's ``<out>/table.md`` — ``# title``, "Made by `command`." and ``note``, the table of ``head`` and
+    ``rows`` — and its numbers, ``record``, as ``<out>/results.json``; returns the page."""
+    text = "\n".join([f"# {title}", "", f"Made by `{command}`. {note}", "", markdown(head, rows), ""])
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    atomic_write_text(out / "table.md", text)
+    atomic_write_text(out / "results.json", json.dumps(record, indent=1, sort_keys=True))
+    return text
 
 
 def finished(run: Path) -> bool:
