@@ -115,6 +115,20 @@ def test_auto_measures_once_takes_the_faster_and_caches_it(tmp_path, cpu_bf16, m
         assert precision.measured_cpu_precision(other, build_model) == want
 
 
+def test_the_precision_measurement_needs_no_trainer(tmp_path, monkeypatch):
+    """``auto``'s timing builds the run's model alone: with a schedule over the run's length (the cosine of
+    ``experiment=interaction``, whose length comes from the trainer) it stopped a first training on a CPU with
+    no cached answer ("not attached to a `Trainer`")."""
+    from mtp.run import precision
+    from mtp.run.builders import build_model
+
+    monkeypatch.delenv("MTP_CPU_PRECISION", raising=False)
+    monkeypatch.setenv("MTP_CACHE_DIR", str(tmp_path / "cache"))
+    cfg = compose("train", ["debug=tiny", f"paths.run_dir={tmp_path}", "model/scheduler=cosine"])
+    assert precision.measured_cpu_precision(cfg, build_model, steps=1, repeats=1) in precision.CHOICES
+    assert (tmp_path / "cache" / "cpu_precision.json").is_file()
+
+
 def test_presets_default_to_auto():
     for experiment in ("cpu_small", "paper", "lane_following"):
         assert compose("train", [f"experiment={experiment}", "paths.run_dir=x"]).trainer.precision == "auto"

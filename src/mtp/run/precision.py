@@ -95,8 +95,7 @@ def _measure(cfg: DictConfig, build_model, steps: int, repeats: int) -> dict[str
         torch.manual_seed(0)
         model = build_model(cfg)
         model.train()
-        opt = model.configure_optimizers()
-        opt = opt["optimizer"] if isinstance(opt, dict) else opt
+        opt = model.optimizer_factory(model.parameters())   # the optimizer alone: a run-length schedule needs a trainer
         batch = {"raster": torch.randint(0, 256, (B, C, S, S), dtype=torch.uint8), "state": torch.rand(B, 3) * 10,
                  "future": torch.cumsum(torch.rand(B, H, 2), 1), "future_valid": torch.ones(B, H, dtype=torch.bool),
                  "history": torch.zeros(B, P, 2), "history_valid": torch.ones(B, P, dtype=torch.bool)}
