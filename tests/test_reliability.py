@@ -1,6 +1,7 @@
 """Hostile inputs and faults, fast cases (docs/RELIABILITY.md lists the promises; the long drill is
 benchmarks/fault_drill.py): checkpoints that would run code, bad numbers in scenes, missing and
 broken files, corrupted shards, interrupted runs, config errors that must surface before any work."""
+import itertools
 import json
 import os
 import pathlib
@@ -285,6 +286,40 @@ def test_resume_mid_epoch_is_exact(tmp_path, shared_data_dir):
     a, b = (torch.load(tmp_path / d / "checkpoints" / "last.ckpt", weights_only=True) for d in ("straight", "crashed"))
     assert a["global_step"] == b["global_step"] == 9          # the last checkpoint of both (every 3 steps)
     assert all(torch.equal(a["state_dict"][k], b["state_dict"][k]) for k in a["state_dict"])
+
+
+def test_last_checkpoint_every_few_minutes_mid_epoch(tmp_path, shared_data_dir, monkeypatch):
+    """``callbacks.checkpoint.last_every_minutes``: with no validation in the epoch, a run killed at step 15
+    leaves ``last.ckpt`` at step 10 (its clock looked at every 10 steps, always due here) and resumes there to
+    the same weights as a run that never stopped; off (null), the killed run leaves none."""
+    from mtp.run import callbacks
+
+    clock = itertools.count(0, 3600)                           # an hour of wall time between looks
+    monkeypatch.setattr(callbacks, "monotonic", lambda: next(clock))
+    common = ["trainer.limit_val_batches=0", "trainer.limit_train_batches=40", "trainer.max_steps=20",
+              "logger=none", "callbacks.checkpoint.last_every_minutes=10"]
+    train(train_cfg(tmp_path / "straight", shared_data_dir, *common))
+    with pytest.raises(RuntimeError, match="simulated crash"):
+        train(train_cfg(tmp_path / "killed", shared_data_dir, *common,
+                        f"+callbacks.crash={{_target_: {__name__}.CrashAt, step: 15}}"))
+    mid = torch.load(tmp_path / "killed" / "checkpoints" / "last.ckpt", weights_only=True)
+    assert mid["global_step"] == 10 and mid["epoch"] == 0
+    train(train_cfg(tmp_path / "killed", shared_data_dir, *common))
+    a, b = (torch.load(tmp_path / d / "checkpoints" / "last.ckpt", weights_only=True) for d in ("straight", "killed"))
+    assert a["global_step"] == b["global_step"] == 20
+    assert all(torch.equal(a["state_dict"][k], b["state_dict"][k]) for k in a["state_dict"])
+    with pytest.raises(RuntimeError, match="simulated crash"):
+        train(train_cfg(tmp_path / "off", shared_data_dir, *common[:-1], "callbacks.checkpoint.last_every_minutes=null",
+                        f"+callbacks.crash={{_target_: {__name__}.CrashAt, step: 15}}"))
+    assert not (tmp_path / "off" / "checkpoints" / "last.ckpt").exists()
+
+
+@pytest.mark.parametrize("value", ["0", "-1", "true", "ten"])
+def test_last_every_minutes_must_be_positive(value):
+    from mtp.run.callbacks import ModelCheckpoint
+
+    with pytest.raises(ValueError, match=r"callbacks\.checkpoint\.last_every_minutes must be a positive number"):
+        ModelCheckpoint(last_every_minutes={"0": 0, "-1": -1, "true": True, "ten": "ten"}[value])
 
 
 def test_auto_resume_continues_the_csv_log(tmp_path, shared_data_dir):

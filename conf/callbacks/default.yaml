@@ -7,6 +7,7 @@ checkpoint:
   mode: min
   save_top_k: 1
   save_last: true
+  last_every_minutes: 10   # also mid-epoch, every 10 min of wall time (a killed run resumes from there); null: off
 lr_monitor:
   _target_: lightning.pytorch.callbacks.LearningRateMonitor
   logging_interval: step

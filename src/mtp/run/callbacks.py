@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import io
 from pathlib import Path
+from time import monotonic
 
 import lightning as L
 import torch
@@ -124,10 +125,40 @@ class ModelCheckpoint(L.pytorch.callbacks.ModelCheckpoint):
     reads the saved checkpoint paths as this folder's files of the same names: Lightning, seeing
     another ``dirpath`` in the checkpoint, would forget them, write ``last-v1.ckpt`` beside the stale
     ``last.ckpt`` (so the next resume went back to the old state) and choose the best checkpoint
-    among the new epochs only."""
+    among the new epochs only.
+
+    ``last_every_minutes``: also write ``last.ckpt`` in the middle of an epoch once that many minutes of
+    wall time have passed since the last one (checked every ``CHECK_EVERY`` steps, rank 0's clock
+    broadcast so that every DDP rank saves together; the loader resumes mid-epoch exactly), so a run
+    killed in an hour-long epoch loses minutes, not the epoch; None: at validations and epoch ends only.
+    """
 
     #: True when the run resumes from its own folder's ``last.ckpt`` (wherever the folder was then)
     own_folder: bool = False
+    #: steps between looks at the clock for ``last_every_minutes``
+    CHECK_EVERY = 10
+
+    def __init__(self, *args, last_every_minutes: float | None = None, **kwargs):
+        if last_every_minutes is not None and (isinstance(last_every_minutes, bool)
+                                               or not isinstance(last_every_minutes, (int, float))
+                                               or not last_every_minutes > 0):
+            raise ValueError(f"callbacks.checkpoint.last_every_minutes must be a positive number of minutes or null, "
+                             f"got {last_every_minutes!r}")
+        super().__init__(*args, **kwargs)
+        self.last_every_minutes = last_every_minutes
+        self._last_written = monotonic()
+
+    def on_train_start(self, trainer, pl_module) -> None:
+        super().on_train_start(trainer, pl_module)
+        self._last_written = monotonic()
+
+    def on_train_batch_end(self, trainer, pl_module, outputs, batch, batch_idx) -> None:
+        super().on_train_batch_end(trainer, pl_module, outputs, batch, batch_idx)
+        if self.last_every_minutes is None or not self.save_last or trainer.global_step % self.CHECK_EVERY:
+            return
+        due = monotonic() - self._last_written >= 60 * self.last_every_minutes
+        if trainer.strategy.broadcast(due):
+            self._write_last(trainer)
 
     def load_state_dict(self, state_dict: dict) -> None:
         saved = state_dict.get("dirpath")
@@ -150,6 +181,7 @@ class ModelCheckpoint(L.pytorch.callbacks.ModelCheckpoint):
     def _write_last(self, trainer) -> None:
         if self.save_last and not self._should_skip_saving_checkpoint(trainer):
             self._save_last_checkpoint(trainer, self._monitor_candidates(trainer))
+            self._last_written = monotonic()
 
     def on_validation_end(self, trainer, pl_module) -> None:
         super().on_validation_end(trainer, pl_module)
