@@ -27,8 +27,9 @@ evaluation:
 hydra:
   mode: MULTIRUN
   sweep:
-    dir: ${paths.output_dir}/sweeps/interaction_lolo/${mtp_or:${hydra:runtime.choices.baseline},${arm}}-seed${seed}
-    subdir: ${data.source.unseen_locations}
+    dir: ${paths.output_dir}/sweeps/interaction_lolo
+    # per job (a group's choice is known only there): <arm or baseline>-seed<k>/<left-out location>
+    subdir: ${mtp_or:${hydra:runtime.choices.baseline},${arm}}-seed${seed}/${data.source.unseen_locations}
   sweeper:
     params:
       +data.source.unseen_locations: >-

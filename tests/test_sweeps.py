@@ -69,6 +69,17 @@ def test_sweep_composes_every_job_into_its_own_folder(name):
         assert len(seeds) == len(set(seeds)), f"{name}: row {label!r} has two runs of one seed {sorted(seeds)}"
 
 
+@pytest.mark.parametrize("name", FILES)
+def test_the_sweep_folder_resolves_before_any_job(name):
+    """Hydra's sweeper reads ``hydra.sweep.dir`` once, before any job's Hydra config exists: a ``${hydra:...}``
+    there (a group's choice) stopped the launch with a traceback; what varies per job belongs in ``subdir``."""
+    from hydra.core.hydra_config import HydraConfig
+
+    cfg = compose_sweep(name, [])
+    HydraConfig.instance().cfg = None
+    assert str(cfg.hydra.sweep.dir)
+
+
 def test_resolution_sweep_differs_only_in_the_raster():
     """``resolution_small``: the two jobs are the same STP run on 20 scenes with today's state scale
     but for the raster (0.47 m/px at 128 px against the paper's 0.2 m/px at 300 px, one 60 m view)."""
