@@ -4,6 +4,7 @@ speed lever gives, side by side in one run.
     python benchmarks/train_throughput.py [--steps 40] [--warmup 5] [train.yaml overrides ...]
     python benchmarks/train_throughput.py --profile [--before] [--steps 10] experiment=interaction data.root=<dir>
     python benchmarks/train_throughput.py --levers [--repeats 3] experiment=interaction data.root=<dir>
+    python benchmarks/train_throughput.py --processes 2 [--repeats 3] experiment=interaction data.root=<dir>
 
 Default: ``trainer.precision=auto`` (the presets' default) resolved as training resolves it
 (:func:`mtp.hardware.trainer_precision`); both runs use the full Lightning loop (no validation, no logging
@@ -163,8 +164,7 @@ def profile(overrides, batches, steps: int, bf16: bool, before: bool = False) ->
         if isinstance(m, nn.ReLU6):
             m.inplace = True
     model.train()
-    opt = model.configure_optimizers()
-    opt = opt["optimizer"] if isinstance(opt, dict) else opt
+    opt = model.optimizer_factory(model.parameters())   # the optimizer alone: a run-length schedule needs a trainer
 
     def step(b):
         with torch.autocast("cpu", dtype=torch.bfloat16, enabled=bf16):
@@ -254,6 +254,92 @@ def levers(overrides, steps: int, warmup: int, repeats: int) -> None:
               f"{med / ref['fp32']:.2f}x |")
 
 
+# --- --processes ----------------------------------------------------------------------------------
+
+class Window(L.Callback):
+    """Samples of the batches that end inside [start, start + seconds] (wall clock, shared by the processes
+    of an arm), then stops the fit; ``late`` if ``warmup`` steps had not ended when the window opened."""
+
+    def __init__(self, start: float, seconds: float, warmup: int = 5):
+        self.start, self.end, self.warmup, self.samples, self.late = start, start + seconds, warmup, 0, False
+
+    def on_train_batch_end(self, trainer, module, outputs, batch, batch_idx):
+        now = time.time()
+        if self.start <= now <= self.end:
+            self.samples += len(batch["state"])
+            self.late |= trainer.global_step <= self.warmup
+        elif now > self.end:
+            self.late |= self.samples == 0
+            trainer.should_stop = True
+
+
+def process_child(overrides, kind: str, n: int, start: float, seconds: float) -> None:
+    """One arm's process: ``ddp`` (rank 0 prints the arm's global rate) or ``solo`` (one process of n)."""
+    from mtp.run.distributed import DDPStrategy
+
+    cfg = load(overrides)
+    batches = torch.load(os.environ["MTP_BENCH_BATCHES"], weights_only=True)
+    if kind == "solo":
+        torch.set_num_threads(max(1, (os.cpu_count() or 1) // n))
+    batches = [{k: v[: len(v) // n] for k, v in b.items()} for b in batches]
+    torch.manual_seed(0)
+    model = build_model(cfg)
+    window = Window(start, seconds)
+    extra = dict(strategy=DDPStrategy(find_unused_parameters=False), devices=n) if kind == "ddp" else dict(devices=1)
+    trainer = L.Trainer(accelerator="cpu", precision=trainer_precision(cfg.trainer.precision, "cpu"),
+                        max_steps=10 ** 6, limit_val_batches=0, logger=False, enable_checkpointing=False,
+                        enable_progress_bar=False, enable_model_summary=False, callbacks=[window],
+                        use_distributed_sampler=False, **extra)
+    trainer.fit(model, InMemory(batches))
+    if window.late:
+        print("LATE", flush=True)
+    elif trainer.global_rank == 0:
+        print(f"RATE {window.samples * (n if kind == 'ddp' else 1) / seconds:.1f} threads {torch.get_num_threads()}",
+              flush=True)
+
+
+def processes(overrides, n: int, repeats: int, seconds: float = 30.0, lead: float = 60.0) -> None:
+    """Alternate the arms; each is its own process(es), started ``lead`` s before its window opens."""
+    import subprocess
+    import sys
+    import tempfile
+
+    cfg = load(overrides)
+    _, batches = cached_batches(cfg)
+    tensors = [{k: v for k, v in b.items() if torch.is_tensor(v)} for b in batches]
+    b = len(tensors[0]["state"])
+    if b % n:
+        raise SystemExit(f"--processes {n}: the batch ({b}) must split evenly over the processes")
+    rates: dict[str, list[float]] = {"1 process": [], f"{n} processes, DDP (gloo)": [],
+                                     f"{n} independent processes (no gradient exchange)": []}
+    with tempfile.TemporaryDirectory() as tmp:
+        path = os.path.join(tmp, "batches.pt")
+        torch.save(tensors, path)
+        env = {**os.environ, "MTP_BENCH_BATCHES": path}
+        for _ in range(repeats):
+            for arm, (kind, count, launches) in zip(rates, [("solo", 1, 1), ("ddp", n, 1), ("solo", n, n)]):
+                start = time.time() + lead
+                cmd = [sys.executable, __file__, "--_child", kind, "--_n", str(count), "--_start", str(start),
+                       "--_seconds", str(seconds), *overrides]
+                procs = [subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
+                         for _ in range(launches)]
+                outs = [p.communicate()[0] for p in procs]
+                if any("LATE" in o for o in outs):
+                    raise SystemExit(f"--processes: the arm '{arm}' was still warming up when its window opened: "
+                                     f"raise --lead (now {lead:.0f} s)")
+                got = [float(line.split()[1]) for o in outs for line in o.splitlines() if line.startswith("RATE ")]
+                if len(got) != launches or any(p.returncode for p in procs):
+                    raise SystemExit(f"--processes: the arm '{arm}' failed (exit {[p.returncode for p in procs]})")
+                rates[arm].append(sum(got))
+    ref = statistics.median(rates["1 process"])
+    print(f"\nprocesses, in memory, global batch {b}, {seconds:.0f} s windows, median of {repeats} alternated runs "
+          f"(CPU {describe_cpu()}, {os.cpu_count()} cores; {' '.join(overrides)}):")
+    print("| arm | samples/s | runs | against 1 process |\n|---|---:|---|---:|")
+    for arm, r in rates.items():
+        med = statistics.median(r)
+        print(f"| {arm} | {med:.0f} | {', '.join(f'{x:.0f}' for x in r)} | {med / ref:.2f}x |")
+
+
 def main():
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--steps", type=int, default=40)
@@ -262,8 +348,17 @@ def main():
     p.add_argument("--profile", action="store_true")
     p.add_argument("--levers", action="store_true")
     p.add_argument("--before", action="store_true", help="with --profile: the step before the levers")
+    p.add_argument("--processes", type=int, default=0, help="N processes of one core against one of all cores")
+    p.add_argument("--seconds", type=float, default=30.0, help="with --processes: each arm's window")
+    p.add_argument("--lead", type=float, default=60.0, help="with --processes: from an arm's start to its window")
+    for hidden, kind in (("--_child", str), ("--_n", int), ("--_start", float), ("--_seconds", float)):
+        p.add_argument(hidden, type=kind, help=argparse.SUPPRESS)
     p.add_argument("overrides", nargs="*")
     a = p.parse_args()
+    if a._child:
+        return process_child(a.overrides, a._child, a._n, a._start, a._seconds)
+    if a.processes:
+        return processes(a.overrides, a.processes, a.repeats, a.seconds, a.lead)
     if a.levers:
         return levers(a.overrides, a.steps, a.warmup, a.repeats)
     cfg = load(a.overrides)
