@@ -6,6 +6,7 @@
 #   python src/train.py experiment=interaction_lf data.root=<dir> test_after_fit=true
 defaults:
   - interaction
+  - override /model/scheduler: step   # x0.9 every 2,000 steps: what its results were trained with
   - override /loss: mtp_disp
   - _self_
 modes: 1
@@ -23,3 +24,6 @@ data:
     max_follow_offset_m: 1.5
 trainer:
   max_epochs: 2           # its row of the INTERACTION table was trained 2 epochs (experiment=interaction's then)
+model:
+  scheduler:
+    step_size: 2000

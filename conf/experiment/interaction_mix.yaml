@@ -8,6 +8,7 @@
 # checkpoint is chosen by val/ade over the two trained sources' val splits.
 defaults:
   - interaction
+  - override /model/scheduler: step   # x0.9 every 2,000 steps: what its results were trained with
   - override /data: mix_all
   - _self_
 data:
@@ -23,3 +24,6 @@ data:
 label: MTP-angle M=3, INTERACTION + built-in world
 trainer:
   max_epochs: 2           # compared with experiment=interaction at 2 epochs each (the same steps)
+model:
+  scheduler:
+    step_size: 2000

@@ -10,6 +10,7 @@
 # data.root=... cut and score its samples the same way; predict.py format=interpret writes the submission.
 defaults:
   - interaction
+  - override /model/scheduler: step   # x0.9 every 2,000 steps: what its results were trained with
   - _self_
 protocol:                 # what a checkpoint applies to any data config it is evaluated or predicts on
   name: interpret
@@ -36,3 +37,6 @@ data:
     future_state: ${protocol.samples.future_state}
 trainer:
   max_epochs: 2           # the benchmark's table was trained 2 epochs (experiment=interaction's before it moved to 6)
+model:
+  scheduler:
+    step_size: 2000

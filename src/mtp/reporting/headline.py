@@ -36,6 +36,7 @@ QUOTED = {  # a block of RESULTS.md that quotes a table of a result file: (file 
     "interaction-table2": ("interaction/other-rows/table.md", "### Table II"),
     "interaction-modes": ("interaction/other-rows/table.md", "### Over the modes"),
     "interaction-preset": ("interaction/six-epochs/table.md", "### Table I"),
+    "interaction-cosine": ("interaction/cosine-five-epochs/table.md", "### Table I"),
     "interpret-pooled": ("interpret/table.md", "## Pooled"),
     "interpret-locations": ("interpret/table.md", "## Per location"),
 }
@@ -86,7 +87,8 @@ def builtin_row(root: Path) -> dict:
             "full": f"MTP-angle M = 3: **{angle}**; MTP-disp M = 3: {disp}; UKF {ukf}"}
 
 
-PRESET = "MTP-angle M=3, 6 epochs"   # experiment=interaction as shipped: its row in interaction/six-epochs
+# experiment=interaction as shipped: its table under docs/results and its row there
+PRESET_TABLE, PRESET = "interaction/cosine-five-epochs", "MTP-angle M=3, cosine 5 epochs"
 
 
 def interaction_row(root: Path) -> dict:
@@ -98,14 +100,15 @@ def interaction_row(root: Path) -> dict:
         return _cell(xs), f"{sum(xs) / len(xs) / ukf:.2f}× the UKF", len(xs)
     angle, ratio, n = at6(scope, "MTP-angle M=3")
     disp, disp_ratio, _ = at6(scope, "MTP-disp M=3")
-    six = root / "interaction" / "six-epochs" / "results.json"
-    if six.is_file():    # the preset's own length, beside the 2-epoch rows of the other table
-        preset, preset_ratio, m = at6(json.loads(six.read_text())["scopes"]["all"], PRESET)
+    shipped = root / PRESET_TABLE / "results.json"
+    if shipped.is_file():    # the preset's own length, beside the 2-epoch rows of the other table
+        preset, preset_ratio, m = at6(json.loads(shipped.read_text())["scopes"]["all"], PRESET)
         return {"question": "INTERACTION's test recordings, the paper's metric (@6s)", "seeds": f"{m}, {n}, {n}",
                 "short_seeds": str(m), "section": "interaction",
                 "short": f"MTP-angle M = 3: **{preset_ratio}** ({preset} m)",
-                "full": f"MTP-angle M = 3, 6 epochs (the preset): **{preset} m ({preset_ratio})**; at 2 epochs "
-                        f"{angle} m ({ratio}); MTP-disp M = 3, 2 epochs: {disp} m ({disp_ratio}); UKF {ukf:.2f} m"}
+                "full": f"MTP-angle M = 3, 5 epochs of a cosine (the preset): **{preset} m ({preset_ratio})**; "
+                        f"at 2 epochs {angle} m ({ratio}); MTP-disp M = 3, 2 epochs: {disp} m ({disp_ratio}); "
+                        f"UKF {ukf:.2f} m"}
     return {"question": "INTERACTION's test recordings, the paper's metric (@6s)", "seeds": str(n),
             "section": "interaction", "short": f"MTP-angle M = 3: **{ratio}** ({angle} m)",
             "full": f"MTP-angle M = 3: **{angle} m ({ratio})**; MTP-disp M = 3: {disp} m ({disp_ratio}); "
