@@ -37,6 +37,9 @@ report:         # how the run shows up in a sweep report (src/report.py)
   table2: true  # a row of Table II (per-maneuver displacement)
   figures: 1    # preference for the trajectory figures: per M the highest wins; 0 never
 workers: 2      # precompute processes, if the shards are missing
+threads: null   # CPU threads of this process (torch.set_num_threads; null: torch's default, one a core).
+                # Two sweep jobs at once on 2 cores: hydra/launcher=joblib hydra.launcher.n_jobs=2 threads=1
+                # (1.24x the samples/s of one job on both cores: docs/BENCHMARKS.md)
 overwrite: false
 ckpt_path: null # resume: path to a last.ckpt
 init_from: null # fine-tune: start from another run's weights only (fresh optimizer, schedule and step;

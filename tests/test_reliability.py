@@ -568,6 +568,7 @@ def test_resume_after_a_crash_checks_every_raster(tmp_path):
     ("raster.actor_position=[1.5,0.5]", r"raster.actor_position must be two fractions"),
     ("data.validation.on_error=ignore", "data.validation.on_error must be one of skip_scene|drop"),
     ("data.max_scenes=0", "data.max_scenes must be >= 1"),
+    ("threads=0", r"threads must be a number of CPU threads >= 1 or null"),
 ])
 def test_config_errors_come_before_any_precompute(tmp_path, override, message):
     data = tmp_path / "data"

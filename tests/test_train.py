@@ -205,12 +205,17 @@ def test_table1_sweep_runs_rows_and_a_relaunch_skips_them(tmp_path):
 def test_parallel_sweep_rows_share_one_precompute(tmp_path):
     r = cli("train.py", "-cd", "sweeps", "-cn", "table1_cpu", *DEBUG_CLI, "method=ukf,stp", "trainer.max_steps=2",
             "trainer.max_epochs=1", "trainer.limit_val_batches=1", "data.loader.num_workers=0",
-            "hydra/launcher=joblib", "hydra.launcher.n_jobs=2", f"paths.output_dir={tmp_path}",
+            "hydra/launcher=joblib", "hydra.launcher.n_jobs=2", "threads=1", f"paths.output_dir={tmp_path}",
             f"paths.data_dir={tmp_path}/data")
     assert r.returncode == 0, r.stderr[-3000:]
     logs = [p.read_text() for p in (tmp_path / "sweeps" / "table1_cpu").glob("*/train.log")]
     assert len(logs) == 2 and sum(log.count("precomputing synthetic") for log in logs) == 1
-    assert len(list((tmp_path / "sweeps" / "table1_cpu").glob("*/metrics.json"))) == 2
+    evaluations = list((tmp_path / "sweeps" / "table1_cpu").glob("*/metrics.json"))
+    assert len(evaluations) == 2
+    # each job ran on one thread (threads=1: two jobs at once on two cores), the learned row's training too
+    assert [json.loads(p.read_text())["hardware"]["threads"] for p in evaluations] == [1, 1]
+    fitted = json.loads((tmp_path / "sweeps" / "table1_cpu" / "stp" / "train_metrics.json").read_text())
+    assert fitted["hardware"]["threads"] == 1
 
 
 def test_checkpoints_from_before_a_new_setting_still_resume():

@@ -165,7 +165,8 @@ def hardware_record(device_type: str, precision: str) -> dict:
     import torch
 
     out = {"device": device_type, "precision": precision, "cpu": cpu_info()["model"], "cpu_flags": cpu_info()["flags"],
-           "cpu_bf16_native": cpu_bf16_native(), "torch": torch.__version__}
+           "cpu_bf16_native": cpu_bf16_native(), "threads": torch.get_num_threads(),
+           "torch": torch.__version__}
     if device_type == "cuda" and torch.cuda.is_available():
         out["gpu"] = torch.cuda.get_device_name()
     return out

@@ -83,6 +83,9 @@ def precheck(cfg: DictConfig) -> None:
         raise ValueError(f"modes must be an integer >= 1 (modes=1 is STP), got {cfg.modes}")
     if "horizon" in cfg and (not isinstance(cfg.horizon, int) or cfg.horizon < 1):
         raise ValueError(f"horizon must be an integer >= 1, got {cfg.horizon}")
+    threads = cfg.get("threads")
+    if threads is not None and (isinstance(threads, bool) or not isinstance(threads, int) or threads < 1):
+        raise ValueError(f"threads must be a number of CPU threads >= 1 or null (torch's default), got {threads!r}")
     trainer = cfg.get("trainer")
     if trainer is not None and str(trainer.get("precision", "32-true")) not in TRAINER_PRECISIONS:
         raise ValueError(f"trainer.precision must be one of {', '.join(TRAINER_PRECISIONS)}, "

@@ -110,7 +110,7 @@ def finished_run(run_dir: Path, cfg: DictConfig) -> dict | None:
 
 def _comparable(config: dict) -> dict:
     """A run config without what may differ between launches of the same run."""
-    return {k: v for k, v in config.items() if k not in ("paths", "ckpt_path", "workers", "overwrite")}
+    return {k: v for k, v in config.items() if k not in ("paths", "ckpt_path", "workers", "threads", "overwrite")}
 
 
 def train(cfg: DictConfig) -> dict:
@@ -120,6 +120,8 @@ def train(cfg: DictConfig) -> dict:
     ``last.ckpt``. A baseline (``baseline=ukf|cv``, e.g. ``method=ukf``) has nothing to fit and is
     evaluated on the test split."""
     check_config(cfg)
+    if cfg.get("threads") is not None:   # before anything measures (precision: auto) or trains
+        torch.set_num_threads(int(cfg.threads))
     prepare_trackers(cfg)                  # a tracking URI that cannot work: one line, before any work
     run_dir = Path(cfg.paths.run_dir)
     with run_folder_lock(run_dir):
