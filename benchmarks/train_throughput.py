@@ -21,7 +21,8 @@ reaches against this machine's fp32
 and bf16 GEMM rates measured in the same run; and what Lightning's loop adds per step.
 
 ``--levers``: each lever against the configuration as it was before the levers (in-place ReLU6, strided
-depthwise convolutions under autocast, Adam's for-loop) and all of them together, in fp32 and in bf16,
+depthwise convolutions under autocast, Adam's for-loop) and all of them together, in fp32 and (where the CPU computes
+bf16 natively, or on a GPU) in bf16,
 in memory, alternated and repeated ``--repeats`` times (the median is printed): a ratio measured side by
 side on one machine.
 """
@@ -41,7 +42,7 @@ from hydra import compose, initialize_config_dir  # noqa: E402
 from torch import nn  # noqa: E402
 from torch.utils.data import DataLoader  # noqa: E402
 
-from mtp.hardware import describe_cpu, trainer_precision  # noqa: E402
+from mtp.hardware import cpu_bf16_native, describe_cpu, trainer_precision  # noqa: E402
 from mtp.models import backbones  # noqa: E402
 from mtp.run.builders import build_datamodule, build_model, ensure_dataset  # noqa: E402
 
@@ -226,7 +227,9 @@ def levers(overrides, steps: int, warmup: int, repeats: int) -> None:
     base = load(overrides)
     _, batches = cached_batches(base)
     arms = {}
-    for precision in ("32-true", "bf16-mixed"):
+    # bf16 only where the CPU computes it: emulated, its arms would time the emulation
+    precisions = ("32-true", "bf16-mixed") if cpu_bf16_native() or torch.cuda.is_available() else ("32-true",)
+    for precision in precisions:
         p = "fp32" if precision == "32-true" else "bf16"
         before = dict(precision=precision, fused=False, relu6=True, dw=False)
         arms[f"{p}: as before the levers"] = before
@@ -241,7 +244,8 @@ def levers(overrides, steps: int, warmup: int, repeats: int) -> None:
             cfg = load([*overrides, f"model.optimizer.fused={str(arm['fused']).lower()}"])
             with strided_depthwise_fp32(arm["dw"]):
                 rates[name].append(fit(cfg, InMemory(batches), steps, warmup, arm["precision"], arm["relu6"]))
-    ref = {p: statistics.median(rates[f"{p}: as before the levers"]) for p in ("fp32", "bf16")}
+    ref = {p: statistics.median(rates[f"{p}: as before the levers"]) for p in ("fp32", "bf16")
+           if f"{p}: as before the levers" in rates}
     print(f"\nlevers, in memory, batch {len(batches[0]['state'])}, median of {repeats} alternated runs of {steps} "
           f"steps "
           f"(CPU {describe_cpu()}; {' '.join(overrides)}):")
