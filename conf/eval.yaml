@@ -19,7 +19,8 @@ checkpoint_data_max_scenes: 5000   # without data=: the most scenes the checkpoi
 trusted_targets: []
 split: test         # train | val | test | all (every split: e.g. a handful of real scenes of another source)
 mode_temperature: null   # null: the checkpoint's (model.mode_temperature; 1 before it); T > 0 divides the mode logits
-ablate: []          # raster layers the checkpoint's test rasters leave out (mtp.data.raster.LAYERS), e.g. [lanes]
+ablate: []          # raster layers the test rasters leave out (mtp.data.raster.LAYERS), e.g. [lanes], and state
+                    # fields set to 0 (state.acceleration, state.heading_rate: mtp.evaluation.ablation)
 shard_dir: null     # evaluate on this precomputed folder (its raster config must match the checkpoint's)
 horizon: 60         # baselines (a checkpoint keeps its own)
 seed: 0

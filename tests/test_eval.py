@@ -58,6 +58,36 @@ def test_ablation_scores_the_same_model_on_rasters_without_the_layers(tmp_path, 
         evaluate(eval_cfg(tmp_path / "bad", shared_data_dir, f"ckpt_path={tiny_ckpt}", "ablate=[map]"))
 
 
+def test_state_ablation_scores_the_model_with_those_state_fields_at_zero(tmp_path, shared_data_dir, tiny_ckpt):
+    """ablate=[state.acceleration,state.heading_rate]: the same rasters and weights, the state's acceleration and
+    heading rate 0 (the model's own forward on the zeroed state, by hand); speed is not offered, nor unknown fields."""
+    from mtp.evaluation.ablation import StateAblation, split_ablation
+    from mtp.run.builders import model_from_checkpoint
+    from mtp.run.checkpoints import load_checkpoint
+
+    full = evaluate(eval_cfg(tmp_path / "full", shared_data_dir, f"ckpt_path={tiny_ckpt}", "evaluation.precision=32"))
+    cut = evaluate(eval_cfg(tmp_path / "cut", shared_data_dir, f"ckpt_path={tiny_ckpt}", "evaluation.precision=32",
+                            "ablate=[state.heading_rate,state.acceleration]"))
+    m = json.loads((tmp_path / "cut" / "metrics.json").read_text())
+    assert m["model"]["ablated_state"] == ["acceleration", "heading_rate"] and m["model"]["dropped_layers"] == []
+    assert json.loads((tmp_path / "full" / "metrics.json").read_text())["model"]["ablated_state"] == []
+    assert cut["samples"] == full["samples"] and cut["metrics"]["ade"] != pytest.approx(full["metrics"]["ade"], rel=1e-6)
+    ckpt, saved = load_checkpoint(tiny_ckpt)
+    model = model_from_checkpoint(ckpt, saved, str(tiny_ckpt)).eval()
+    channels, size = next(model.backbone.parameters()).shape[1], int(saved.raster.size)   # the stem's input
+    raster = torch.randint(0, 256, (4, channels, size, size), dtype=torch.uint8, generator=torch.Generator().manual_seed(0))
+    state = torch.tensor([[5.0, 1.5, 0.3], [2.0, -2.0, -0.1], [9.0, 0.5, 0.0], [0.5, 0.0, 0.2]])
+    with torch.no_grad():
+        got = StateAblation(model, ["acceleration", "heading_rate"])(raster, state)
+        want = model(raster, state * torch.tensor([1.0, 0.0, 0.0]))
+        plain = model(raster, state)
+    assert torch.equal(got["traj"], want["traj"]) and not torch.equal(got["traj"], plain["traj"])
+    assert split_ablation(["lanes", "state.acceleration", "lanes"]) == (["lanes"], ["acceleration"])
+    for bad in ("state.speed", "state.jerk"):
+        with pytest.raises(ValueError, match=rf"ablate: unknown state field '{bad}' \(one of state.acceleration, "):
+            evaluate(eval_cfg(tmp_path / "bad", shared_data_dir, f"ckpt_path={tiny_ckpt}", f"ablate=[{bad}]"))
+
+
 def test_mode_temperature_rescales_the_scored_probabilities(tmp_path, shared_data_dir, tiny_ckpt):
     """eval.py mode_temperature=2: the same trajectories, probabilities softmax(logits / 2); the calibration's
     grid (2^(1/8) apart) then scores at T what the plain run scored at 2T, eight grid steps on."""

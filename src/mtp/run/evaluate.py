@@ -20,6 +20,7 @@ from omegaconf import DictConfig, open_dict
 from mtp.data.precompute import SPLITS, check_complete
 from mtp.data.store import read_manifest
 from mtp.evaluation import evaluate_model
+from mtp.evaluation.ablation import StateAblation, split_ablation
 from mtp.evaluation.page import write_page
 from mtp.run.builders import (build_baseline, build_datamodule, build_lane_following, build_metrics, build_source,
                                ensure_dataset, model_from_checkpoint, run_config, set_mode_temperature)
@@ -54,7 +55,7 @@ def evaluate_checkpoint(ckpt_path, cfg: DictConfig, out_dir: Path, data: DictCon
     ckpt, saved = load_checkpoint(ckpt_path, cfg.get("trusted_targets") or ())
     model = set_mode_temperature(model_from_checkpoint(ckpt, saved, str(ckpt_path)), cfg.get("mode_temperature"))
     run = checkpoint_run(saved, cfg, data, shards)
-    ablate = [str(name) for name in (cfg.get("ablate") or ())]
+    ablate, state_fields = split_ablation(cfg.get("ablate") or ())
     if ablate:      # a test-time ablation: the same model on rasters drawn without these layers
         with open_dict(run):
             run.raster.drop_layers = sorted(set(ablate) | set(run.raster.get("drop_layers") or ()))
@@ -62,8 +63,13 @@ def evaluate_checkpoint(ckpt_path, cfg: DictConfig, out_dir: Path, data: DictCon
             "loss": saved.loss._target_, "label": str(saved.get("label") or "model"),
             "global_step": ckpt.get("global_step"), "checkpoint": str(Path(ckpt_path).resolve()),
             "dropped_layers": list(run.raster.get("drop_layers") or ()),
-            "mode_temperature": float(getattr(model, "mode_temperature", 1.0))}
+            "mode_temperature": float(getattr(model, "mode_temperature", 1.0)), "ablated_state": state_fields}
     lane_following = saved.raster.get("followed_lane", "none") != "none"
+    if state_fields:   # ... and with these fields of its state input set to 0 (mtp.evaluation.ablation)
+        if lane_following:
+            raise ValueError(f"ablate: state fields ({', '.join(state_fields)}) are not left out of a lane-following "
+                             f"checkpoint's candidates; ablate its raster layers only")
+        model = StateAblation(model, state_fields)
     if lane_following:
         model, run, lf_info = _lane_following(model, saved, run, cfg)
         info.update(lf_info)
