@@ -71,11 +71,13 @@ def test_state_ablation_scores_the_model_with_those_state_fields_at_zero(tmp_pat
     m = json.loads((tmp_path / "cut" / "metrics.json").read_text())
     assert m["model"]["ablated_state"] == ["acceleration", "heading_rate"] and m["model"]["dropped_layers"] == []
     assert json.loads((tmp_path / "full" / "metrics.json").read_text())["model"]["ablated_state"] == []
-    assert cut["samples"] == full["samples"] and cut["metrics"]["ade"] != pytest.approx(full["metrics"]["ade"], rel=1e-6)
+    assert cut["samples"] == full["samples"]
+    assert cut["metrics"]["ade"] != pytest.approx(full["metrics"]["ade"], rel=1e-6)
     ckpt, saved = load_checkpoint(tiny_ckpt)
     model = model_from_checkpoint(ckpt, saved, str(tiny_ckpt)).eval()
     channels, size = next(model.backbone.parameters()).shape[1], int(saved.raster.size)   # the stem's input
-    raster = torch.randint(0, 256, (4, channels, size, size), dtype=torch.uint8, generator=torch.Generator().manual_seed(0))
+    raster = torch.randint(0, 256, (4, channels, size, size), dtype=torch.uint8,
+                           generator=torch.Generator().manual_seed(0))
     state = torch.tensor([[5.0, 1.5, 0.3], [2.0, -2.0, -0.1], [9.0, 0.5, 0.0], [0.5, 0.0, 0.2]])
     with torch.no_grad():
         got = StateAblation(model, ["acceleration", "heading_rate"])(raster, state)
