@@ -1,5 +1,6 @@
 """Hand-computed checks of what the report's tables over real data (``src/report.py <mode>``, ``mtp.reporting``)
 and the research scripts (``research/``) compute; the tables' runs themselves are made by hand."""
+import argparse
 import importlib
 import importlib.util
 import json
@@ -657,8 +658,15 @@ def test_layer_ablation_table_by_hand():
     assert lanes["at_6s"] == 5.5 and lanes["at_6s_std"] == pytest.approx(0.7071, abs=1e-4)
     assert lanes["ratio"] == pytest.approx(1.25) and lanes["mode_ece"] == pytest.approx(0.06)
     assert summary["ia"]["full"]["ratio"] == 1.0 and summary["av2"]["actors"]["ratio"] is None
-    assert "| ia | lanes | 2 | 10 | 5.50 ± 0.71 | 1.25 | 0.060 |" in table
-    assert "| av2 | actors | 1 | 9 | 3.00 | – | – |" in table
+    recs[2]["at_1s"], recs[3]["at_1s"] = 0.5, 0.7          # @1s, where the evaluation has it: their mean
+    table, summary = s.ablation_table(recs, ["lanes", "actors"])
+    assert summary["ia"]["lanes"]["at_1s"] == pytest.approx(0.6) and summary["ia"]["full"]["at_1s"] is None
+    assert "| ia | lanes | 2 | 10 | 0.60 | 5.50 ± 0.71 | 1.25 | 0.060 |" in table
+    assert "| av2 | actors | 1 | 9 | – | 3.00 | – | – |" in table
+    # state fields and joined ablations are names --ablate takes; anything else is refused naming it
+    assert s.ablation_name("state.acceleration+state.heading_rate") == "state.acceleration+state.heading_rate"
+    with pytest.raises(argparse.ArgumentTypeError, match="state.speed: not a raster layer or state field"):
+        s.ablation_name("lanes+state.speed")
     assert s.parse_on("av2=data=av2 split=all") == ("av2", ["data=av2", "split=all"])
     with pytest.raises(SystemExit, match="expected NAME="):
         s.parse_on("data=")
