@@ -1,6 +1,12 @@
 """End-to-end ``eval.py`` speed for the paper's model (MobileNet-v2, 300×300) on ~10k test samples.
 
     python benchmarks/eval_throughput.py [--scenes 80] [--precision 32 bf16] [train.py overrides for the model ...]
+    python benchmarks/eval_throughput.py --forward [--batch 32 64 256] [--repeats 3] experiment=interaction
+
+``--forward``: the evaluation's forward pass alone (``mtp.evaluation.loop.forward_batches``, fp32, in memory, random
+rasters of the model's raster config) at each ``--batch`` size, with the batch norms folded into the convolutions
+(``evaluation.fold_batch_norm``, the default) and without, the arms alternated ``--repeats`` times (medians): a
+ratio measured side by side.
 
 Trains a throw-away checkpoint for 2 steps (the weights do not change the speed), precomputes the
 synthetic world with ``--scenes`` scenes if needed (80 give ~10k test samples), then runs
@@ -24,12 +30,67 @@ def run(script: str, *args: str) -> float:
     return time.perf_counter() - start
 
 
+def forward(overrides: list[str], batches: list[int], repeats: int, samples: int) -> None:
+    """The forward-pass table of ``--forward`` (see the module docstring)."""
+    import statistics
+
+    import torch
+    from hydra import compose, initialize_config_dir
+
+    sys.path.insert(0, str(ROOT / "src"))
+    from mtp.evaluation.loop import forward_batches
+    from mtp.hardware import describe_cpu
+    from mtp.run.builders import build_model, run_config
+
+    with initialize_config_dir(config_dir=str(ROOT / "conf"), version_base="1.3"):
+        cfg = compose("train", [*overrides, "paths.run_dir=outputs/benchmarks/eval_throughput"])
+    torch.manual_seed(0)
+    model = build_model(cfg, run_config(cfg)).eval()
+    channels, size = next(model.backbone.parameters()).shape[1], int(cfg.raster.size)
+    steps = int(cfg.data.samples.history_steps)
+
+    def data(b: int) -> list[dict]:
+        g = torch.Generator().manual_seed(b)
+        return [{"raster": torch.randint(0, 256, (b, channels, size, size), dtype=torch.uint8, generator=g),
+                 "state": torch.rand(b, 3, generator=g) * 10, "history": torch.zeros(b, steps, 2),
+                 "history_valid": torch.ones(b, steps, dtype=torch.bool)} for _ in range(max(1, samples // b))]
+
+    arms = [(b, fold) for b in batches for fold in (False, True)]
+    loaders = {b: data(b) for b in batches}
+    rates: dict = {arm: [] for arm in arms}
+    cpu = torch.device("cpu")
+    for _ in range(repeats):
+        for b, fold in arms:
+            for _ in forward_batches(model, loaders[b][:1], cpu, "32", progress=False, fold_batch_norm=fold):
+                pass                                                         # warm-up
+            start = time.perf_counter()
+            n = sum(len(batch["state"]) for batch, _ in forward_batches(model, loaders[b], cpu, "32", progress=False,
+                                                                         fold_batch_norm=fold))
+            rates[(b, fold)].append(n / (time.perf_counter() - start))
+    med = {arm: statistics.median(r) for arm, r in rates.items()}
+    base = med[(max(batches), False)]
+    print(f"\nforward pass, fp32, {torch.get_num_threads()} threads, {cfg.raster.size} px, {channels} channels, "
+          f"median of {repeats} alternated runs of ~{samples} samples (CPU {describe_cpu()}; {' '.join(overrides)}):")
+    print("| batch | batch norm | samples/s | runs | against unfolded at that batch | against batch "
+          f"{max(batches)} unfolded |\n|---:|---|---:|---|---:|---:|")
+    for b, fold in arms:
+        print(f"| {b} | {'folded' if fold else 'as trained'} | {med[(b, fold)]:.0f} | "
+              f"{', '.join(f'{x:.0f}' for x in rates[(b, fold)])} | {med[(b, fold)] / med[(b, False)]:.2f}x | "
+              f"{med[(b, fold)] / base:.2f}x |")
+
+
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--forward", action="store_true", help="the forward pass alone: batch sizes x batch norm folded")
+    p.add_argument("--batch", type=int, nargs="+", default=[32, 64, 256], help="with --forward")
+    p.add_argument("--repeats", type=int, default=3, help="with --forward")
+    p.add_argument("--samples", type=int, default=1024, help="with --forward: samples a run")
     p.add_argument("--scenes", type=int, default=80)
     p.add_argument("--precision", nargs="+", default=["32", "bf16"], help="auto resolves per machine (mtp.hardware)")
     p.add_argument("overrides", nargs="*", help="train.py overrides for the model, e.g. model.channels_last=true")
     a = p.parse_args()
+    if a.forward:
+        return forward(a.overrides, a.batch, a.repeats, a.samples)
     data = [f"data.source.num_scenes={a.scenes}"]
     with tempfile.TemporaryDirectory() as tmp:
         run("train.py", *data, "trainer.max_steps=2", "trainer.limit_val_batches=1", "logger=none",

@@ -246,3 +246,51 @@ def test_strided_depthwise_convolutions_run_in_fp32_under_cpu_autocast_with_the_
     assert torch.allclose(y.float(), exact, atol=1e-2, rtol=1e-2)
     # fp32: as it was
     assert torch.equal(conv(x), torch.nn.functional.conv2d(x, conv.weight, None, 2, 1, 1, conv.groups))
+
+
+@pytest.mark.parametrize("name", ["mobilenetv2_050", "tiny_cnn"])
+def test_folding_batch_norm_is_the_same_function_and_leaves_the_model_alone(name):
+    """mtp.models.fusion.fold_batch_norm: every conv + BatchNorm2d pair of the backbone folded (none left), the
+    strided depthwise convolutions keep their class, and the copy predicts what the model does (running statistics
+    away from 0 / 1 after a few training passes); the model itself still has its batch norms and outputs."""
+    from mtp.models.backbones import StridedDepthwiseConv2d
+    from mtp.models.fusion import fold_batch_norm
+
+    torch.manual_seed(0)
+    net = create_backbone(name, in_chans=5)
+    for m in net.modules():
+        if isinstance(m, nn.BatchNorm2d):
+            m.momentum = 0.5
+    x = torch.rand(6, 5, 64, 64)
+    net.train()
+    with torch.no_grad():
+        for _ in range(3):
+            net(x + torch.randn_like(x))
+    net.eval()
+    bns = sum(isinstance(m, nn.BatchNorm2d) for m in net.modules())
+    strided = sum(isinstance(m, StridedDepthwiseConv2d) for m in net.modules())
+    folded, n = fold_batch_norm(net)
+    assert n == bns > 0 and not any(isinstance(m, nn.BatchNorm2d) for m in folded.modules())
+    assert sum(isinstance(m, StridedDepthwiseConv2d) for m in folded.modules()) == strided
+    assert sum(isinstance(m, nn.BatchNorm2d) for m in net.modules()) == bns      # the original is untouched
+    with torch.no_grad():
+        want, got = net(x), folded(x)
+        assert torch.allclose(got, want, rtol=1e-4, atol=1e-4) and not torch.equal(want, net.train()(x))
+
+
+def test_folding_leaves_batch_norms_it_cannot_fold():
+    """A batch norm after something other than a convolution, one of another channel count's place, and a
+    subclass of BatchNorm2d stay; a ReLU that does not follow a folded pair keeps its own in-place setting."""
+    from mtp.models.fusion import fold_batch_norm
+
+    class MyBN(nn.BatchNorm2d):
+        pass
+
+    model = nn.Sequential(nn.Conv2d(3, 4, 3), MyBN(4), nn.ReLU(), nn.Identity(), nn.BatchNorm2d(4), nn.ReLU(),
+                          nn.Conv2d(4, 4, 1), nn.BatchNorm2d(4), nn.ReLU6())
+    folded, n = fold_batch_norm(model)
+    assert n == 1 and isinstance(folded[1], MyBN) and isinstance(folded[4], nn.BatchNorm2d)
+    assert isinstance(folded[7], nn.Identity) and folded[8].inplace and not folded[2].inplace and not folded[5].inplace
+    x = torch.rand(2, 3, 8, 8)
+    with torch.no_grad():
+        assert torch.allclose(folded(x), model.eval()(x), atol=1e-5)

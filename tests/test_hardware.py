@@ -166,3 +166,18 @@ def test_ranks_of_one_run_never_time_the_model_apart(tmp_path, cpu_bf16, monkeyp
     monkeypatch.setattr(precision, "_measure", lambda *a, **k: pytest.fail("a rank timed the model"))
     cfg = compose("train", ["experiment=cpu_small", "trainer.devices=2", f"paths.run_dir={tmp_path}", "logger=none"])
     assert build_trainer(cfg).precision == "bf16-mixed"
+
+
+def test_the_evaluation_batch_is_small_on_a_cpu_unless_asked():
+    """evaluation.batch_size: auto is 32 on a CPU (memory-bound forward pass) and 256 on a GPU; a number is itself;
+    anything else is one line naming the key, before any work (eval.py's precheck)."""
+    from mtp.hardware import eval_batch_size
+    from mtp.run.precheck import precheck
+
+    assert eval_batch_size("auto", "cpu") == 32 and eval_batch_size("auto", "cuda") == 256
+    assert eval_batch_size(7, "cpu") == 7 and eval_batch_size(512, "cuda") == 512
+    for bad in (0, -3, "big", True, 2.5):
+        with pytest.raises(ValueError, match="evaluation.batch_size must be auto or a number of samples >= 1"):
+            eval_batch_size(bad, "cpu")
+    with pytest.raises(ValueError, match="evaluation.batch_size must be auto"):
+        precheck(compose("eval", ["evaluation.batch_size=0"]))

@@ -1,11 +1,14 @@
 # How an evaluation runs (eval.py and test_after_fit). What is evaluated: ckpt_path / baseline, split.
-batch_size: 256
+batch_size: auto    # auto: 32 on a CPU (its forward pass is memory-bound: 2.6x the samples/s of 256 there,
+                    # docs/BENCHMARKS.md "Evaluation"), 256 on a GPU | a number of samples
 num_workers: ${oc.select:data.loader.num_workers,2}
 accelerator: ${oc.select:trainer.accelerator,auto}   # auto | cpu | gpu/cuda
 precision: auto     # auto: bf16 where the device computes it natively (CUDA with bf16; a CPU with AVX-512 BF16
                     # or AMX), else 32 (mtp.hardware) | 32 | bf16: backbone under bf16 autocast, head in fp32;
                     # bf16 on a CPU without it is emulated and several times slower (docs/BENCHMARKS.md)
 channels_last: true # memory layout for the backbone at inference (the same model; faster on CPU)
+fold_batch_norm: true   # predict with batch norm folded into the convolutions (the same function up to float
+                        # rounding; faster on CPU: docs/BENCHMARKS.md, mtp.models.fusion); false: as trained
 progress: ${oc.select:trainer.enable_progress_bar,true}
 group_by: null      # a regular expression on each sample's scene id whose first group names its group: every group
                     # is also scored on its own in the same pass (groups/<group>/, metrics.json "groups"); e.g.

@@ -160,6 +160,24 @@ def eval_precision(precision, device: torch.device | str) -> str:
     return precision
 
 
+#: ``evaluation.batch_size: auto`` per device type. On a CPU the forward pass is memory-bound: batch 32 ran 2.6x the
+#: samples/s of batch 256 (MobileNet-v2 x0.5 at 128 px, 2 cores, docs/BENCHMARKS.md "Evaluation"); a GPU wants more.
+EVAL_BATCH = {"cpu": 32, "cuda": 256}
+
+
+def eval_batch_size(setting, device: torch.device | str) -> int:
+    """``evaluation.batch_size`` on ``device``: ``auto`` is :data:`EVAL_BATCH`'s (256 elsewhere); a number >= 1 is
+    itself."""
+    import torch
+
+    device_type = torch.device(device).type
+    if str(setting) == "auto":
+        return EVAL_BATCH.get(device_type, 256)
+    if isinstance(setting, bool) or not isinstance(setting, int) or setting < 1:
+        raise ValueError(f"evaluation.batch_size must be auto or a number of samples >= 1, got {setting!r}")
+    return setting
+
+
 def hardware_record(device_type: str, precision: str) -> dict:
     """What a run records of the machine beside its numbers (``metrics.json``, ``train_metrics.json``)."""
     import torch

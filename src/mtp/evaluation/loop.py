@@ -34,6 +34,7 @@ from mtp.evaluation.plots import plot_calibration
 from mtp.evaluation.records import SampleRecords, write_records
 from mtp.evaluation.tables import difficulty_table, far_horizon, interpret_table, table1, table2
 from mtp.hardware import eval_precision, hardware_record
+from mtp.models.fusion import fold_batch_norm as fold
 
 log = logging.getLogger(__name__)
 
@@ -56,14 +57,20 @@ def _to(batch: dict, device) -> dict:
 
 
 def forward_batches(model: torch.nn.Module, loader, device: torch.device, precision: str = "auto",
-                    channels_last: bool = True, progress: bool = True, desc: str = "evaluate"):
+                    channels_last: bool = True, progress: bool = True, desc: str = "evaluate",
+                    fold_batch_norm: bool = True):
     """Yield ``(batch, prediction)`` for every batch of ``loader``, the batch on ``device``.
 
     ``precision``: ``auto`` (bf16 where ``device`` computes it natively, else 32:
     :func:`mtp.hardware.eval_precision`), ``32`` or ``bf16`` (the backbone under bf16 autocast; the
     head stays fp32). ``channels_last``: memory layout of every submodule that has
-    ``set_channels_last`` (the same model; faster on CPU)."""
-    model.eval().to(device)
+    ``set_channels_last`` (the same model; faster on CPU). ``fold_batch_norm``: predict with a copy whose
+    batch norms are folded into their convolutions (:func:`mtp.models.fusion.fold_batch_norm`: the same
+    function up to float rounding; ``model`` itself is not changed)."""
+    model.eval()
+    if fold_batch_norm:
+        model, _ = fold(model)
+    model.to(device)
     if channels_last:
         for m in model.modules():
             if hasattr(m, "set_channels_last"):
@@ -121,13 +128,14 @@ class Groups:
 
 def run_inference(model: torch.nn.Module, loader, metrics: MetricCollection, device: torch.device,
                   precision: str = "auto", channels_last: bool = True, progress: bool = True,
-                  groups: Groups | None = None, records=None) -> int:
+                  groups: Groups | None = None, records=None, fold_batch_norm: bool = True) -> int:
     """Batched forward passes over ``loader`` (:func:`forward_batches`), updating ``metrics`` (and
     ``groups``' copies by each sample's scene id, and the per-sample ``records``,
     :class:`~mtp.evaluation.records.SampleRecords`); returns the number of samples."""
     metrics.to(device)
     seen, tick = 0, time.perf_counter()
-    for batch, pred in forward_batches(model, loader, device, precision, channels_last, progress):
+    for batch, pred in forward_batches(model, loader, device, precision, channels_last, progress,
+                                       fold_batch_norm=fold_batch_norm):
         inputs = M.inputs(pred, batch)
         metrics.update(**inputs)
         if records is not None:
@@ -146,8 +154,8 @@ def evaluate_model(model: torch.nn.Module, datamodule, metrics: MetricCollection
     ``tables.md`` and ``calibration.png`` into ``out_dir``; returns what ``metrics.json`` holds.
 
     ``datamodule`` may also be ``{source: datamodule}`` (a mix, :func:`evaluate_sources`).
-    ``settings``: ``accelerator``, ``precision``, ``channels_last``, ``progress`` (see
-    :func:`run_inference`). ``info``: what is evaluated — at least ``label`` (the row name) and
+    ``settings``: ``accelerator``, ``precision``, ``channels_last``, ``progress``, ``fold_batch_norm`` (see
+    :func:`forward_batches`). ``info``: what is evaluated — at least ``label`` (the row name) and
     ``modes`` — stored as ``metrics.json["model"]`` with anything else the caller adds (``config``,
     ``checkpoint``, …) at the top level."""
     if isinstance(datamodule, dict):
@@ -166,7 +174,7 @@ def evaluate_model(model: torch.nn.Module, datamodule, metrics: MetricCollection
     start = time.perf_counter()
     seen = run_inference(model, datamodule.loader(split, training=False), metrics, device, precision,
                          bool(settings.get("channels_last", True)), bool(settings.get("progress", True)), groups,
-                         records)
+                         records, bool(settings.get("fold_batch_norm", True)))
     if groups is not None:
         extra.update(group_by=groups.pattern, groups=_write_groups(
             groups, Path(out_dir), str(datamodule.shard_dir), _dataset(datamodule, split), split, info, device,
@@ -259,7 +267,8 @@ def evaluate_sources(model: torch.nn.Module, datamodules: dict, metrics: MetricC
         records = SampleRecords(_min_prob(metrics), 0.1, None, name) if report.get("samples", False) else None
         for batch, pred in forward_batches(model, dm.loader(split, training=False), device, precision,
                                            bool(settings.get("channels_last", True)),
-                                           bool(settings.get("progress", True)), desc=f"evaluate {name}"):
+                                           bool(settings.get("progress", True)), desc=f"evaluate {name}",
+                                           fold_batch_norm=bool(settings.get("fold_batch_norm", True))):
             inputs = M.inputs(pred, batch)
             mine.update(**inputs)
             metrics.update(**inputs)

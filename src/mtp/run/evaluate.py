@@ -21,7 +21,9 @@ from mtp.data.precompute import SPLITS, check_complete
 from mtp.data.store import read_manifest
 from mtp.evaluation import evaluate_model
 from mtp.evaluation.ablation import StateAblation, split_ablation
+from mtp.evaluation.loop import device_for
 from mtp.evaluation.page import write_page
+from mtp.hardware import eval_batch_size
 from mtp.run.builders import (build_baseline, build_datamodule, build_lane_following, build_metrics, build_source,
                                ensure_dataset, model_from_checkpoint, run_config, set_mode_temperature)
 from mtp.run.checkpoint_data import checkpoint_run
@@ -130,8 +132,9 @@ def _evaluate(model, run: DictConfig, info: dict, cfg: DictConfig, out_dir: Path
     if split not in (*SPLITS, "all"):
         raise ValueError(f"split must be one of {', '.join(SPLITS)} or all, got '{split}'")
     settings = cfg.evaluation
+    batch_size = eval_batch_size(settings.batch_size, device_for(str(settings.get("accelerator", "auto"))))
     with open_dict(run):
-        run.data.loader.batch_size = int(settings.batch_size)
+        run.data.loader.batch_size = batch_size
         run.data.loader.num_workers = int(settings.num_workers)
     if is_mix(run.data):      # every source on its own, and their pool (mtp.evaluation.evaluate_sources)
         if lane_following:
@@ -155,7 +158,7 @@ def _evaluate(model, run: DictConfig, info: dict, cfg: DictConfig, out_dir: Path
         base = datamodule.datasets[split]
         datamodule.datasets[split] = model.dataset(base, build_source(run.data, cfg.get("trusted_targets") or ()))
         # every sample brings up to K candidate rasters: keep the rasters per batch near batch_size
-        datamodule.eval_batch_size = max(1, int(settings.batch_size) // info["max_candidates"])
+        datamodule.eval_batch_size = max(1, batch_size // info["max_candidates"])
     metrics = build_metrics(cfg.metrics, run)
     info = {**info, "config": run_config(run)}
     how = plain(settings)

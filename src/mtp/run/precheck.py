@@ -14,7 +14,7 @@ from __future__ import annotations
 
 from omegaconf import DictConfig
 
-from mtp.hardware import EVAL_PRECISIONS, TRAINER_PRECISIONS
+from mtp.hardware import EVAL_PRECISIONS, TRAINER_PRECISIONS, eval_batch_size
 from mtp.run.configs import dataset_spec, mix_weights, source_runs
 
 # torch.optim refuses a negative value of each, in these words (kept, so the line is the same either way)
@@ -93,6 +93,8 @@ def precheck(cfg: DictConfig) -> None:
     evaluation = cfg.get("evaluation")
     if evaluation is not None and str(evaluation.get("precision", "auto")) not in EVAL_PRECISIONS:
         raise ValueError(f"evaluation.precision must be auto, 32 or bf16, got '{evaluation.precision}'")
+    if evaluation is not None and "batch_size" in evaluation:
+        eval_batch_size(evaluation.batch_size, "cpu")     # auto or a number >= 1
     if cfg.get("data") is not None and cfg.get("raster") is not None:
         if "horizon" in cfg and cfg.data.samples.horizon != cfg.horizon:
             raise ValueError(f"data.samples.horizon ({cfg.data.samples.horizon}) must equal horizon ({cfg.horizon})")

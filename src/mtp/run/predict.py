@@ -27,6 +27,8 @@ from mtp.data.scene import OBJECT_TYPES
 from mtp.data.requests import PredictionRequests, collate_requests, render_requests, request_fields, requests
 from mtp.data.store import atomic_write_bytes, atomic_write_json, refuse_to_replace
 from mtp.evaluation.loop import device_for, forward_batches
+from mtp.hardware import eval_batch_size
+from mtp.models.fusion import fold_batch_norm
 from mtp.run.interpret import check_submission, submission_tables, write_submission
 from mtp.run.builders import build_lane_following, build_source, model_from_checkpoint, set_mode_temperature
 from mtp.run.checkpoint_data import checkpoint_run
@@ -51,6 +53,7 @@ class Predictor:
     def __init__(self, model: torch.nn.Module, run: DictConfig, device="auto", precision: str = "auto",
                  channels_last: bool = True, lanes: LaneConfig | None = None):
         spec = dataset_spec(run)
+        model, _ = fold_batch_norm(model)      # once: the same function, faster (mtp.models.fusion)
         self.model, self.run, self.samples, self.raster, self.lanes = model, run, spec.samples, spec.raster, lanes
         self.device = device_for(str(device)) if not isinstance(device, torch.device) else device
         self.precision, self.channels_last = precision, channels_last
@@ -80,7 +83,7 @@ class Predictor:
         """(world traj (N, M, H, 2), probs (N, M), ids) over ``batches`` of request samples."""
         trajs, probs, meta = [], [], {"scene_id": [], "track_id": [], "t": [], "focal": []}
         for batch, pred in forward_batches(self.model, batches, self.device, self.precision, self.channels_last,
-                                           progress=self.progress, desc="predict"):
+                                           progress=self.progress, desc="predict", fold_batch_norm=False):
             p = pred["logits"].float().softmax(dim=-1).cpu().numpy().astype(np.float64)
             trajs.append(to_world(pred["traj"].float().cpu().numpy().astype(np.float64),
                                   batch["actor_pose"].cpu().numpy()))
@@ -236,7 +239,8 @@ def predict(cfg: DictConfig) -> dict:
     dataset = PredictionRequests(source, scenes, predictor.samples, predictor.raster, predictor.lanes,
                                  actors=list(actors) if actors is not None else None, t=cfg.get("t"),
                                  min_history=int(cfg.min_history_steps), as_samples=cfg.format == "interpret")
-    batch = int(cfg.evaluation.batch_size) // (predictor.lanes.max_candidates if predictor.lanes else 1)
+    batch = (eval_batch_size(cfg.evaluation.batch_size, predictor.device)
+             // (predictor.lanes.max_candidates if predictor.lanes else 1))
     workers = min(int(cfg.evaluation.num_workers), len(scenes))
     loader = torch.utils.data.DataLoader(dataset, batch_size=max(batch, 1), num_workers=workers,
                                          collate_fn=collate_requests)
