@@ -6,6 +6,11 @@
 # three held-out locations stay unread. Seven runs a seed; the baselines on the same splits with baseline=cv|ukf:
 #   python src/train.py -cd sweeps -cn interaction_lolo paths.datasets.interaction=<dir> [seed=1]
 #   python src/train.py -cd sweeps -cn interaction_lolo paths.datasets.interaction=<dir> baseline=cv
+# A screen (docs/RESULTS.md): one epoch a run (the cosine over it), two runs at once on one thread each:
+#   python src/train.py -cd sweeps -cn interaction_lolo paths.datasets.interaction=<dir> trainer.max_epochs=1 \
+#     hydra/launcher=joblib hydra.launcher.n_jobs=2 threads=1 workers=1
+# Each left-out location has its own split, so its own shards (about 1.4 GB, 5 min of one core); an arm=... of a
+# model setting reuses them.
 # The table (per left-out location: ratio to CV and the UKF, mode ECE there, error on the six it saw):
 #   python src/report.py lolo outputs/sweeps/interaction_lolo
 # and the same runs on the real sample sources they never saw (AV2, WOMD, nuScenes):

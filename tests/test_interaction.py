@@ -252,6 +252,13 @@ def test_an_unseen_location_is_all_test_and_the_others_split_as_before():
     assert InteractionSource(ROOT, unseen_locations=FT).unseen_locations == (FT,)
     with user_error(r"data.source.unseen_locations: DR_X not among the locations read \(DR_DEU"):
         InteractionSource(ROOT, unseen_locations=["DR_X"])
+    # split by scene (data.split.official=false) the source's split is not used: the location would be trained on
+    from mtp.run.precheck import precheck
+
+    over = ["data=interaction", f"data.root={ROOT}", f"+data.source.unseen_locations={FT}", "raster=debug"]
+    precheck(compose("train", over))
+    with user_error(rf"data.source.unseen_locations=\[{FT}\] needs data.split.official=true"):
+        precheck(compose("train", [*over, "data.split.official=false"]))
 
 
 def test_the_files_are_read_when_first_needed_not_when_the_source_is_built(monkeypatch):

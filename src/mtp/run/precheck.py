@@ -103,6 +103,12 @@ def precheck(cfg: DictConfig) -> None:
                 raise ValueError(f"data.loader.{key} is {cfg.data.loader[key]}")
         for run in source_runs(cfg).values():
             dataset_spec(run)
+            unseen = (run.data.get("source") or {}).get("unseen_locations")
+            if unseen and not run.data.split.get("official"):
+                names = ",".join([unseen] if isinstance(unseen, str) else [str(u) for u in unseen])
+                raise ValueError(f"data.source.unseen_locations=[{names}] needs "
+                                 f"data.split.official=true: the source puts their recordings in the test split, "
+                                 f"and a split by scene would train on them")
         mix_weights(cfg.data)
     if cfg.get("model") is not None and cfg.get("baseline") is None:
         _check_optimizer(cfg.model)
