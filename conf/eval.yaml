@@ -18,6 +18,7 @@ checkpoint_data_max_scenes: 5000   # without data=: the most scenes the checkpoi
 # modules besides mtp whose classes a checkpoint may build at its extension points, e.g. [my_pkg.] (docs/RELIABILITY.md)
 trusted_targets: []
 split: test         # train | val | test | all (every split: e.g. a handful of real scenes of another source)
+threads: null       # CPU threads of this process (torch.set_num_threads; null: torch's default, one a core)
 mode_temperature: null   # null: the checkpoint's (model.mode_temperature; 1 before it); T > 0 divides the mode logits
 ablate: []          # raster layers the test rasters leave out (mtp.data.raster.LAYERS), e.g. [lanes], and state
                     # fields set to 0 (state.acceleration, state.heading_rate: mtp.evaluation.ablation)

@@ -11,6 +11,7 @@ defaults:
 task_name: predict
 ckpt_path: ???
 split: test           # train | val | test (official folders, else the scene-id hash, as precompute) | all
+threads: null       # CPU threads of this process (torch.set_num_threads; null: torch's default, one a core)
 actors: null          # null: data.samples.actors (format=av2: the focal track, any type); focal | scored | all;
                       # or a list of track ids
 t: null               # null: the source's "now" (AV2: step 49), else every data.samples.stride steps; or a step

@@ -155,8 +155,9 @@ def test_av2_checkpoint_and_baseline_cli(tmp_path, av2_dir, tiny_ckpt):
     # no truth in real data
     assert "samples_with_truth" not in m["results"]["maneuver_calibration"]["maneuvers"]["left"]
     assert "| MTP-disp M=2 |" in r.stdout
-    r = cli("eval.py", "baseline=ukf", f"hydra.run.dir={tmp_path}/ukf", "raster=debug", *common)
+    r = cli("eval.py", "baseline=ukf", f"hydra.run.dir={tmp_path}/ukf", "raster=debug", "threads=1", *common)
     assert r.returncode == 0, r.stderr[-2000:]
     u = json.loads((tmp_path / "ukf" / "metrics.json").read_text())
     assert u["samples"] == m["samples"] and u["model"]["label"] == "UKF"
+    assert u["hardware"]["threads"] == 1                 # threads=1: the evaluation's process on one thread
     assert torch.isfinite(torch.tensor(u["metrics"]["ade"]))

@@ -166,6 +166,10 @@ def entry(config_name: str):
             record.stage(hydra_cfg.runtime.output_dir, hydra_cfg.output_subdir)
             try:
                 precheck(cfg)                 # a bad value: one line before torch and Lightning are imported
+                if cfg.get("threads") is not None:    # this process's CPU threads (train, eval, predict: threads=N)
+                    import torch
+
+                    torch.set_num_threads(int(cfg.threads))
                 with open_dict(cfg):
                     cfg.paths.run_dir = hydra_cfg.runtime.output_dir
                 _record_rank_command(hydra_cfg)
