@@ -466,7 +466,7 @@ def test_lolo_table_by_hand(tmp_path, capsys):
     row = [r for r in (tmp_path / "out" / "table.md").read_text().splitlines() if r.startswith("| A ")][0]
     cells = [c.strip() for c in row.strip("|").split("|")]
     assert cells[1:4] == ["30", "2", "7.00 ± 1.41"] and cells[4] == "10.00" and cells[5] == "—"
-    assert cells[6] == "0.70 ± 0.14" and cells[8] == "0.10 ± 0.00"
+    assert cells[6] == "0.70 ± 0.14" and cells[8] == "0.100 ± 0.000"
     assert cells[9:12] == ["—", "—", "—"]                     # no temperature grid in these runs
     assert cells[12] == "5.00 ± 0.00"                         # (100 * 4 + 50 * 7) / 150
     with pytest.raises(SystemExit, match="no mtp-seed"):
@@ -510,9 +510,9 @@ def test_lolo_temperature_from_the_other_left_out_places(tmp_path):
     _report("lolo", str(sweep), "--out", str(tmp_path / "out"))
     rows = {r.split("|")[1].strip(): [c.strip() for c in r.strip("|").split("|")]
             for r in (tmp_path / "out" / "table.md").read_text().splitlines() if r.startswith("| ") and "|---" not in r}
-    assert rows["A"][9:12] == ["1.00", "3.00", "0.06"]         # 2.83 is grid point 5 (0.01 * 6)
-    assert rows["B"][9:12] == ["2.00", "2.50", "0.16"]         # 2.5 is nearer 2.83 than 2 in log: point 5 (0.06 + 0.1)
-    assert rows["C"][9:12] == ["4.00", "1.50", "0.04"]         # 1.41 is point 3
+    assert rows["A"][9:12] == ["1.00", "3.00", "0.060"]         # 2.83 is grid point 5 (0.01 * 6)
+    assert rows["B"][9:12] == ["2.00", "2.50", "0.160"]         # 2.5 is nearer 2.83 than 2 in log: point 5 (0.06 + 0.1)
+    assert rows["C"][9:12] == ["4.00", "1.50", "0.040"]         # 1.41 is point 3
     rec = json.loads((tmp_path / "out" / "results.json").read_text())
     assert rec["A"]["temperature_from_the_others"] == [{"t": 3.0, "ece": 0.06}]
 

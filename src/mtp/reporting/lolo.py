@@ -96,8 +96,8 @@ def run(a: argparse.Namespace) -> str:
                        "temperature_from_the_others": [{"t": t, "ece": e} for t, e in cross]}
         rows.append([loc, f"{model[0]['new_samples']:,}", f"{len(model)}", cell([m["new"] for m in model]),
                      cell([base["cv"]["new"]] if base["cv"] else []), cell([base["ukf"]["new"]] if base["ukf"] else []),
-                     cell(ratio["cv"]), cell(ratio["ukf"]), cell([m["new_ece"] for m in model]),
-                     cell([m["new_t"] for m in model]), cell([t for t, _ in cross]), cell([e for _, e in cross]),
+                     cell(ratio["cv"]), cell(ratio["ukf"]), cell([m["new_ece"] for m in model], 3),
+                     cell([m["new_t"] for m in model]), cell([t for t, _ in cross]), cell([e for _, e in cross], 3),
                      cell([m["seen"] for m in model])])
         if against:
             pairs = [(by_seed[s.name][loc], scores(run, loc)) for s in seeds if loc in by_seed[s.name]
