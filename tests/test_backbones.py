@@ -1,4 +1,5 @@
 """The timm contract of backbones: registry, names, pooled width vs num_features, in_chans, kwargs."""
+import copy
 from functools import partial
 
 import pytest
@@ -249,12 +250,13 @@ def test_strided_depthwise_convolutions_run_in_fp32_under_cpu_autocast_with_the_
 
 
 @pytest.mark.parametrize("name", ["mobilenetv2_050", "tiny_cnn"])
-def test_folding_batch_norm_is_the_same_function_and_leaves_the_model_alone(name):
-    """mtp.models.fusion.fold_batch_norm: every conv + BatchNorm2d pair of the backbone folded (none left), the
-    strided depthwise convolutions keep their class, and the copy predicts what the model does (running statistics
-    away from 0 / 1 after a few training passes); the model itself still has its batch norms and outputs."""
+def test_folding_batch_norm_is_the_same_function_and_puts_the_model_back(name):
+    """mtp.models.fusion.batch_norm_folded: inside, every conv + BatchNorm2d pair of the backbone is folded (none
+    left), the strided depthwise convolutions keep their class, and it predicts what the model did (running
+    statistics away from 0 / 1 after a few training passes); after, the model's own modules are back (the same
+    objects, ReLU6 not in place) and predict as before; fold_batch_norm_ folds for good, the same function."""
     from mtp.models.backbones import StridedDepthwiseConv2d
-    from mtp.models.fusion import fold_batch_norm
+    from mtp.models.fusion import batch_norm_folded, fold_batch_norm_
 
     torch.manual_seed(0)
     net = create_backbone(name, in_chans=5)
@@ -267,30 +269,40 @@ def test_folding_batch_norm_is_the_same_function_and_leaves_the_model_alone(name
         for _ in range(3):
             net(x + torch.randn_like(x))
     net.eval()
-    bns = sum(isinstance(m, nn.BatchNorm2d) for m in net.modules())
-    strided = sum(isinstance(m, StridedDepthwiseConv2d) for m in net.modules())
-    folded, n = fold_batch_norm(net)
-    assert n == bns > 0 and not any(isinstance(m, nn.BatchNorm2d) for m in folded.modules())
-    assert sum(isinstance(m, StridedDepthwiseConv2d) for m in folded.modules()) == strided
-    assert sum(isinstance(m, nn.BatchNorm2d) for m in net.modules()) == bns      # the original is untouched
+    before = list(net.modules())
+    bns = sum(isinstance(m, nn.BatchNorm2d) for m in before)
+    strided = sum(isinstance(m, StridedDepthwiseConv2d) for m in before)
     with torch.no_grad():
-        want, got = net(x), folded(x)
-        assert torch.allclose(got, want, rtol=1e-4, atol=1e-4) and not torch.equal(want, net.train()(x))
+        want = net(x)
+        with batch_norm_folded(net) as n:
+            assert n == bns > 0 and not any(isinstance(m, nn.BatchNorm2d) for m in net.modules())
+            assert sum(isinstance(m, StridedDepthwiseConv2d) for m in net.modules()) == strided
+            got = net(x)
+        assert torch.allclose(got, want, rtol=1e-4, atol=1e-4)
+        assert list(net.modules()) == before and torch.equal(net(x), want)
+        assert not any(m.inplace for m in net.modules() if isinstance(m, nn.ReLU6))
+        assert not torch.equal(want, copy.deepcopy(net).train()(x))      # the batch norms' statistics mattered
+        assert fold_batch_norm_(net) == bns and torch.allclose(net(x), want, rtol=1e-4, atol=1e-4)
 
 
 def test_folding_leaves_batch_norms_it_cannot_fold():
-    """A batch norm after something other than a convolution, one of another channel count's place, and a
-    subclass of BatchNorm2d stay; a ReLU that does not follow a folded pair keeps its own in-place setting."""
-    from mtp.models.fusion import fold_batch_norm
+    """A batch norm after something other than a convolution and a subclass of BatchNorm2d stay; a ReLU that does
+    not follow a folded pair keeps its own in-place setting; a mistake inside the block still puts the model back."""
+    from mtp.models.fusion import batch_norm_folded
 
     class MyBN(nn.BatchNorm2d):
         pass
 
     model = nn.Sequential(nn.Conv2d(3, 4, 3), MyBN(4), nn.ReLU(), nn.Identity(), nn.BatchNorm2d(4), nn.ReLU(),
-                          nn.Conv2d(4, 4, 1), nn.BatchNorm2d(4), nn.ReLU6())
-    folded, n = fold_batch_norm(model)
-    assert n == 1 and isinstance(folded[1], MyBN) and isinstance(folded[4], nn.BatchNorm2d)
-    assert isinstance(folded[7], nn.Identity) and folded[8].inplace and not folded[2].inplace and not folded[5].inplace
+                          nn.Conv2d(4, 4, 1), nn.BatchNorm2d(4), nn.ReLU6()).eval()
     x = torch.rand(2, 3, 8, 8)
     with torch.no_grad():
-        assert torch.allclose(folded(x), model.eval()(x), atol=1e-5)
+        want = model(x)
+        with batch_norm_folded(model) as n:
+            assert n == 1 and isinstance(model[1], MyBN) and isinstance(model[4], nn.BatchNorm2d)
+            assert isinstance(model[7], nn.Identity) and model[8].inplace and not model[2].inplace
+            assert not model[5].inplace and torch.allclose(model(x), want, atol=1e-5)
+        with pytest.raises(RuntimeError, match="inside"):
+            with batch_norm_folded(model):
+                raise RuntimeError("inside")
+    assert isinstance(model[7], nn.BatchNorm2d) and not model[8].inplace

@@ -107,7 +107,7 @@ def test_the_other_entry_configs_compose(config_name, tmp_path):
         config_name, [])
     cfg = compose(config_name, [f"paths.run_dir={tmp_path}", *extra])
     if config_name == "predict":
-        assert cfg.out == str(tmp_path) and cfg.format == "parquet" and cfg.evaluation.batch_size > 0
+        assert cfg.out == str(tmp_path) and cfg.format == "parquet" and cfg.evaluation.batch_size == "auto"
     elif config_name == "visualize":
         assert cfg.out == str(tmp_path) and cfg.scene is None and cfg.gif is False
     elif "data" in cfg:

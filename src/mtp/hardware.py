@@ -167,10 +167,8 @@ EVAL_BATCH = {"cpu": 32, "cuda": 256}
 
 def eval_batch_size(setting, device: torch.device | str) -> int:
     """``evaluation.batch_size`` on ``device``: ``auto`` is :data:`EVAL_BATCH`'s (256 elsewhere); a number >= 1 is
-    itself."""
-    import torch
-
-    device_type = torch.device(device).type
+    itself. A device named by a string is read without importing torch (the config checks run before it)."""
+    device_type = device.split(":")[0] if isinstance(device, str) else device.type
     if str(setting) == "auto":
         return EVAL_BATCH.get(device_type, 256)
     if isinstance(setting, bool) or not isinstance(setting, int) or setting < 1:

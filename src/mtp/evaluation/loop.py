@@ -34,7 +34,7 @@ from mtp.evaluation.plots import plot_calibration
 from mtp.evaluation.records import SampleRecords, write_records
 from mtp.evaluation.tables import difficulty_table, far_horizon, interpret_table, table1, table2
 from mtp.hardware import eval_precision, hardware_record
-from mtp.models.fusion import fold_batch_norm as fold
+from mtp.models.fusion import batch_norm_folded
 
 log = logging.getLogger(__name__)
 
@@ -64,13 +64,10 @@ def forward_batches(model: torch.nn.Module, loader, device: torch.device, precis
     ``precision``: ``auto`` (bf16 where ``device`` computes it natively, else 32:
     :func:`mtp.hardware.eval_precision`), ``32`` or ``bf16`` (the backbone under bf16 autocast; the
     head stays fp32). ``channels_last``: memory layout of every submodule that has
-    ``set_channels_last`` (the same model; faster on CPU). ``fold_batch_norm``: predict with a copy whose
-    batch norms are folded into their convolutions (:func:`mtp.models.fusion.fold_batch_norm`: the same
-    function up to float rounding; ``model`` itself is not changed)."""
-    model.eval()
-    if fold_batch_norm:
-        model, _ = fold(model)
-    model.to(device)
+    ``set_channels_last`` (the same model; faster on CPU). ``fold_batch_norm``: predict with the batch norms
+    folded into their convolutions (:func:`mtp.models.fusion.batch_norm_folded`: the same function up to float
+    rounding; the model's own modules are back once the batches are done)."""
+    model.eval().to(device)
     if channels_last:
         for m in model.modules():
             if hasattr(m, "set_channels_last"):
@@ -79,7 +76,7 @@ def forward_batches(model: torch.nn.Module, loader, device: torch.device, precis
     autocast = (torch.autocast(device.type, dtype=torch.bfloat16) if precision == "bf16"
                 else contextlib.nullcontext())
     extra = getattr(model, "extra_inputs", ())
-    with torch.inference_mode():
+    with torch.inference_mode(), (batch_norm_folded(model) if fold_batch_norm else contextlib.nullcontext()):
         for batch in tqdm(loader, desc=desc, unit="batch", disable=not progress, dynamic_ncols=True):
             batch = _to(batch, device)
             with autocast:

@@ -28,7 +28,7 @@ from mtp.data.requests import PredictionRequests, collate_requests, render_reque
 from mtp.data.store import atomic_write_bytes, atomic_write_json, refuse_to_replace
 from mtp.evaluation.loop import device_for, forward_batches
 from mtp.hardware import eval_batch_size
-from mtp.models.fusion import fold_batch_norm
+from mtp.models.fusion import fold_batch_norm_
 from mtp.run.interpret import check_submission, submission_tables, write_submission
 from mtp.run.builders import build_lane_following, build_source, model_from_checkpoint, set_mode_temperature
 from mtp.run.checkpoint_data import checkpoint_run
@@ -53,7 +53,7 @@ class Predictor:
     def __init__(self, model: torch.nn.Module, run: DictConfig, device="auto", precision: str = "auto",
                  channels_last: bool = True, lanes: LaneConfig | None = None):
         spec = dataset_spec(run)
-        model, _ = fold_batch_norm(model)      # once: the same function, faster (mtp.models.fusion)
+        fold_batch_norm_(model)                # for good (a predictor only predicts): the same function, faster
         self.model, self.run, self.samples, self.raster, self.lanes = model, run, spec.samples, spec.raster, lanes
         self.device = device_for(str(device)) if not isinstance(device, torch.device) else device
         self.precision, self.channels_last = precision, channels_last
