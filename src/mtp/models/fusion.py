@@ -47,22 +47,8 @@ def _following_activations(swaps) -> list[nn.Module]:
     return acts
 
 
-def fold_batch_norm_(model: nn.Module) -> int:
-    """Fold ``model``'s batch norms into their convolutions for good (see :func:`_swaps`; ``model`` is put in eval
-    mode); returns how many."""
-    model.eval()
-    swaps = _swaps(model)
-    for act in _following_activations(swaps):
-        act.inplace = True
-    for seq, name, _, new in swaps:
-        seq._modules[name] = new
-    return sum(isinstance(old, nn.BatchNorm2d) for _, _, old, _ in swaps)
-
-
-@contextlib.contextmanager
-def batch_norm_folded(model: nn.Module):
-    """``with batch_norm_folded(model) as n:`` — ``model`` (in eval mode) predicts with its ``n`` batch norms folded
-    into their convolutions; afterwards its own modules and settings are back, unchanged."""
+def _fold(model: nn.Module):
+    """Fold ``model`` (put in eval mode) in place: (how many batch norms, a function that puts everything back)."""
     model.eval()
     swaps = _swaps(model)
     acts = [(act, act.inplace) for act in _following_activations(swaps)]
@@ -70,10 +56,28 @@ def batch_norm_folded(model: nn.Module):
         act.inplace = True
     for seq, name, _, new in swaps:
         seq._modules[name] = new
-    try:
-        yield sum(isinstance(old, nn.BatchNorm2d) for _, _, old, _ in swaps)
-    finally:
+
+    def undo() -> None:
         for seq, name, old, _ in swaps:
             seq._modules[name] = old
         for act, inplace in acts:
             act.inplace = inplace
+
+    return sum(isinstance(old, nn.BatchNorm2d) for _, _, old, _ in swaps), undo
+
+
+def fold_batch_norm_(model: nn.Module) -> int:
+    """Fold ``model``'s batch norms into their convolutions for good (see :func:`_swaps`; ``model`` is put in eval
+    mode); returns how many."""
+    return _fold(model)[0]
+
+
+@contextlib.contextmanager
+def batch_norm_folded(model: nn.Module):
+    """``with batch_norm_folded(model) as n:`` — ``model`` (in eval mode) predicts with its ``n`` batch norms folded
+    into their convolutions; afterwards its own modules and settings are back, unchanged."""
+    n, undo = _fold(model)
+    try:
+        yield n
+    finally:
+        undo()

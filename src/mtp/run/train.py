@@ -120,8 +120,6 @@ def train(cfg: DictConfig) -> dict:
     ``last.ckpt``. A baseline (``baseline=ukf|cv``, e.g. ``method=ukf``) has nothing to fit and is
     evaluated on the test split."""
     check_config(cfg)
-    if cfg.get("threads") is not None:   # before anything measures (precision: auto) or trains
-        torch.set_num_threads(int(cfg.threads))
     prepare_trackers(cfg)                  # a tracking URI that cannot work: one line, before any work
     run_dir = Path(cfg.paths.run_dir)
     with run_folder_lock(run_dir):
