@@ -228,7 +228,8 @@ def test_locations_scored_in_one_pass_equal_each_location_alone(tmp_path, tiny_c
     assert sorted(groups) == ["DR_DEU_Roundabout_OF", "DR_USA_Intersection_EP0", FT]
     assert sum(g["samples"] for g in groups.values()) == pooled["samples"] > 0
     for loc, g in groups.items():
-        alone = evaluate(eval_cfg(tmp_path / loc, tmp_path / "data", *data, f"data.source.locations=[{loc}]"))
+        alone = evaluate(eval_cfg(tmp_path / loc, tmp_path / "data", *data, f"data.source.locations=[{loc}]",
+                                  "evaluation.report.samples=false"))    # numbers only: no pictures drawn
         saved = json.loads((tmp_path / "all" / "groups" / loc / "metrics.json").read_text())
         assert g["samples"] == alone["samples"] == saved["samples"] == saved["dataset"]["split_samples"]
         assert g["metrics"] == pytest.approx(alone["metrics"], rel=1e-5, abs=1e-6)

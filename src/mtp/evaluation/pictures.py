@@ -183,12 +183,16 @@ def scene_figure(scene: Scene, t: int, predictions: dict | None = None, title: s
     ax.set_ylabel("y (m)")
     seconds = t * scene.dt
     ax.set_title(title or f"{scene.source} {scene.id}  t = {t} ({seconds:.1f} s)", fontsize=10)
+    # Fixed margins in inches, not tight_layout: measuring every tick label took 60 % of a picture's time
+    # (an evaluation draws one for each of its picked samples).
+    w, h = fig.get_size_inches()
+    right = 0.2 if predictions is None else 0.85                        # the colour bar's ticks and label
+    fig.subplots_adjust(left=0.75 / w, right=1 - right / w, bottom=0.5 / h, top=1 - 0.3 / h)
     if predictions is not None:
         sm = plt.cm.ScalarMappable(cmap=cmap, norm=matplotlib.colors.Normalize(0.0, 1.0))
         fig.colorbar(sm, ax=ax, fraction=0.04, pad=0.02, label="mode probability")
         if shown_gt:
             ax.legend(loc="upper right", fontsize=8)
-    fig.tight_layout()
     return fig
 
 
