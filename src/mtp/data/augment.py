@@ -38,6 +38,8 @@ def _palette_codes() -> tuple[torch.Tensor, torch.Tensor]:
 
 
 _CODES, _MIRRORED = _palette_codes()
+_LANE_MAX = int(lane_palette().max(axis=1).min())      # the same for every bin (HSV value)
+assert (lane_palette().max(axis=1) == _LANE_MAX).all()
 
 
 def mirror_rasters(raster: torch.Tensor, u0: int) -> torch.Tensor:
@@ -46,17 +48,21 @@ def mirror_rasters(raster: torch.Tensor, u0: int) -> torch.Tensor:
         raise TypeError(f"mirror_rasters: expected uint8 rasters, got {raster.dtype}")
     S = raster.shape[-1]
     out = torch.zeros_like(raster)
-    # column c -> 2 u0 - c: the source columns that land inside [0, S)
+    # column c -> 2 u0 - c: the source columns [lo, hi] that land inside [0, S), reversed
     lo, hi = max(0, 2 * u0 - (S - 1)), min(S - 1, 2 * u0)
-    src = torch.arange(lo, hi + 1, device=raster.device)
-    out[..., 2 * u0 - src] = raster[..., src]
-    rgb = out[:, :3].to(torch.int64)
-    code = rgb[:, 0] << 16 | rgb[:, 1] << 8 | rgb[:, 2]                              # (B, S, S)
-    codes, mirrored = _CODES.to(raster.device), _MIRRORED.to(raster.device)
-    at = torch.searchsorted(codes, code).clamp_(max=len(codes) - 1)
-    lane = codes[at] == code
-    if lane.any():
-        out[:, :3].permute(0, 2, 3, 1)[lane] = mirrored[at[lane]]                  # a view: writes into out
+    out[..., 2 * u0 - hi:2 * u0 - lo + 1] = raster[..., lo:hi + 1].flip(-1)
+    # Every lane colour has the palette's value as its largest channel: only those pixels are looked up.
+    pix = out[:, :3].permute(0, 2, 3, 1)                                           # (B, S, S, 3), a view
+    cand = pix.amax(-1) == _LANE_MAX
+    if cand.any():
+        rgb = pix[cand].to(torch.int64)                                            # (N, 3)
+        code = rgb[:, 0] << 16 | rgb[:, 1] << 8 | rgb[:, 2]
+        codes, mirrored = _CODES.to(raster.device), _MIRRORED.to(raster.device)
+        at = torch.searchsorted(codes, code).clamp_(max=len(codes) - 1)
+        lane = codes[at] == code
+        new = rgb.to(torch.uint8)
+        new[lane] = mirrored[at[lane]]
+        pix[cand] = new                                                            # writes into out
     return out
 
 
