@@ -22,7 +22,8 @@ defaults:
 
 test_after_fit: true
 label: without ${data.source.unseen_locations}   # the row; the folder says which model (<arm>-seed<k>, or a baseline)
-arm: mtp        # a lever's A/B: arm=<name> and its overrides (arm=mirror model.mirror=0.5) run into <name>-seed<k>/;
+arm: mtp        # a lever's A/B: arm=<name> and its overrides (arm=mirror model.mirror=0.5; arm=rotate5
+                # model.rotate_deg=5) run into <name>-seed<k>/;
                 # python src/report.py lolo <sweep> --arm mirror --against mtp pairs them with the plain runs
 data:
   root: ${paths.datasets.interaction}

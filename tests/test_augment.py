@@ -1,4 +1,5 @@
-"""mtp.data.augment: a mirrored sample is the sample of the mirrored world."""
+"""mtp.data.augment: a mirrored sample is the sample of the mirrored world; a rotated one that of the world
+rotated about its actor."""
 import dataclasses
 from functools import partial
 
@@ -7,7 +8,7 @@ import pytest
 import torch
 from conftest import tiny_model, train_cfg
 
-from mtp.data.augment import mirror_batch, mirror_rasters
+from mtp.data.augment import mirror_batch, mirror_rasters, rotate_batch, rotate_rasters, rotate_samples
 from mtp.data.raster import LANE_HUE_BINS, RasterConfig, SceneRasterizer, lane_palette
 from mtp.data.samples import SampleConfig, cut_samples
 from mtp.data.scene import LEFT, RIGHT, STRAIGHT
@@ -145,8 +146,123 @@ def test_training_step_learns_from_the_mirrored_batch_and_checks_the_share():
                             MTPLoss(), optimizer=partial(torch.optim.Adam, lr=1e-3), raster_size=16, mirror=2.0)
 
 
-def test_a_training_with_mirrored_samples_runs_and_records_its_share(tmp_path, shared_data_dir):
+def test_training_step_learns_from_the_rotated_batch_and_checks_the_bound():
+    model = tiny_model(2, 5, MTPLoss(), raster_size=16)
+    model.rotate, model.mirror_column, model.actor_row = np.radians(5.0), 8, 12
+    g = torch.Generator().manual_seed(3)
+    batch = {"raster": torch.randint(0, 255, (4, 3, 16, 16), dtype=torch.uint8, generator=g),
+             "state": torch.randn(4, 3, generator=g), "future": torch.randn(4, 5, 2, generator=g).cumsum(1),
+             "future_valid": torch.ones(4, 5, dtype=torch.bool)}
+    model.log = lambda *a, **k: None
+    with torch.no_grad():
+        loss = model.training_step(batch, 0)
+        draw = torch.Generator().manual_seed((torch.initial_seed() + 1) % 2**63)     # step 0's draw
+        want = model._step(rotate_batch(batch, np.radians(5.0), 8, 12, draw))[1]["loss"]
+        plain = model._step(batch)[1]["loss"]
+    assert torch.allclose(loss, want) and not torch.allclose(loss, plain)
+    with pytest.raises(ValueError, match=r"model.rotate_deg must be in \[0, 45\]"):
+        TrajectoryPredictor(create_backbone("tiny_cnn"), partial(MultiModalHead, modes=2, horizon=5, hidden=(8,)),
+                            MTPLoss(), optimizer=partial(torch.optim.Adam, lr=1e-3), raster_size=16, rotate_deg=-1)
+
+
+def test_a_training_with_mirrored_and_rotated_samples_runs_and_records_them(tmp_path, shared_data_dir):
     train(train_cfg(tmp_path / "r", shared_data_dir, "trainer.max_steps=3", "trainer.limit_val_batches=1",
-                    "logger=none", "model.mirror=0.5"))
+                    "logger=none", "model.mirror=0.5", "model.rotate_deg=5"))
     ckpt = torch.load(tmp_path / "r" / "checkpoints" / "last.ckpt", weights_only=True, map_location="cpu")
-    assert ckpt["hyper_parameters"]["mirror"] == 0.5 and ckpt["global_step"] == 3
+    hp = ckpt["hyper_parameters"]
+    assert hp["mirror"] == 0.5 and hp["rotate_deg"] == 5 and hp["actor_row"] == 0.75 and ckpt["global_step"] == 3
+
+
+def _rotate_about(a, centre, angle):
+    a = np.array(a, float, copy=True)
+    c, s = np.cos(angle), np.sin(angle)
+    d = a[..., :2] - centre
+    a[..., 0], a[..., 1] = centre[0] + c * d[..., 0] - s * d[..., 1], centre[1] + s * d[..., 0] + c * d[..., 1]
+    return a
+
+
+def rotated_world(scene, n, t, angle):
+    """The scene rotated by ``angle`` about actor ``n``'s position at ``t``, every heading with it but the actor's
+    own at t (the frame it is seen in): its world turned by ``angle`` in its frame."""
+    centre = scene.tracks.position[n, t].copy()
+    rot = partial(_rotate_about, centre=centre, angle=angle)
+    m = scene.map
+    lanes = {k: dataclasses.replace(ln, centerline=rot(ln.centerline), left_boundary=rot(ln.left_boundary),
+                                    right_boundary=rot(ln.right_boundary)) for k, ln in m.lanes.items()}
+    vmap = dataclasses.replace(m, lanes=lanes, drivable_areas=[rot(p) for p in m.drivable_areas],
+                               crosswalks=[rot(p) for p in m.crosswalks])
+    tr = scene.tracks
+    heading = tr.heading + angle
+    heading[n, t] = tr.heading[n, t]
+    vel = None if tr.velocity is None else _rotate_about(tr.velocity, np.zeros(2), angle)
+    tracks = dataclasses.replace(tr, position=rot(tr.position), heading=heading, velocity=vel)
+    return dataclasses.replace(scene, map=vmap, tracks=tracks, maneuver_probs=None)
+
+
+@pytest.mark.parametrize("angle_deg", [10.0, -20.0])   # whole lane-colour bins: the rotated world's own colours
+def test_rotated_raster_and_future_are_those_of_the_world_rotated_about_the_actor(av2_dir, angle_deg):
+    from mtp.data.sources.av2 import AV2Source
+
+    scene = AV2Source(av2_dir).load("0a1e6f0a-1817-4a98-b02e-db8c9327d151")
+    cfg = RasterConfig(size=128, resolution=0.46875)
+    samples = SampleConfig(future_state=True)
+    s = cut_samples(scene, samples)
+    n, t = int(s["track_index"][0]), int(s["t"][0])
+    ctx = cfg.context()
+    u0, v0 = int(round(ctx.u0)), int(round(ctx.v0))
+    a = np.radians(angle_deg)
+    world = rotated_world(scene, n, t, a)
+    got = rotate_rasters(_raster(scene, cfg, n, t), u0, v0, torch.tensor([a]))
+    want = _raster(world, cfg, n, t)
+    # nearest-pixel resampling against OpenCV's drawing of the rotated world: a drawn pixel counts as matched when
+    # the rendered rotated world has its colour within one pixel; the source pixels outside the image come back empty
+    near = torch.zeros(128, 128, dtype=torch.bool)
+    for dy in (-1, 0, 1):
+        for dx in (-1, 0, 1):
+            near |= (got[0] == torch.roll(want[0], (dy, dx), (1, 2))).all(0)
+    drawn = (got[0] > 0).any(0)
+    unrotated = _raster(scene, cfg, n, t)[0]
+    plain = torch.zeros(128, 128, dtype=torch.bool)
+    for dy in (-1, 0, 1):
+        for dx in (-1, 0, 1):
+            plain |= (unrotated == torch.roll(want[0], (dy, dx), (1, 2))).all(0)
+    assert near[drawn].float().mean() > 0.97 > plain[(unrotated > 0).any(0)].float().mean()
+    # the futures, history and future headings are those cut from the rotated world
+    r = cut_samples(world, samples)
+    k = int(np.flatnonzero((r["track_index"] == n) & (r["t"] == t))[0])
+    batch = {"raster": _raster(scene, cfg, n, t), "state": torch.from_numpy(s["state"][:1]),
+             **{key: torch.from_numpy(s[key][:1]) for key in ("future", "history", "future_heading", "future_valid")}}
+    out = rotate_samples(batch, torch.tensor([a], dtype=torch.float32), u0, v0)
+    for key in ("future", "history", "future_heading"):
+        assert np.allclose(out[key][0].numpy(), r[key][k], atol=1e-4), key
+    assert torch.equal(out["state"], batch["state"])                  # speed, acceleration, heading rate kept
+    assert torch.equal(out["raster"], got)
+
+
+def test_rotate_batch_draws_an_angle_per_sample_within_the_bound():
+    g = torch.Generator().manual_seed(0)
+    B, S, H = 64, 9, 5
+    batch = {"raster": torch.randint(0, 255, (B, 3, S, S), dtype=torch.uint8, generator=g),
+             "state": torch.randn(B, 3, generator=g), "future": torch.randn(B, H, 2, generator=g),
+             "future_heading": torch.zeros(B, H), "future_valid": torch.rand(B, H, generator=g) > 0.2}
+    out = rotate_batch(batch, np.radians(5.0), 4, 6, torch.Generator().manual_seed(1))
+    fv = batch["future_valid"]
+    angle = torch.atan2(out["future"][..., 1], out["future"][..., 0]) - torch.atan2(batch["future"][..., 1],
+                                                                                    batch["future"][..., 0])
+    angle = (angle + np.pi) % (2 * np.pi) - np.pi                     # (B, H): one angle a sample
+    assert torch.allclose(angle, angle[:, :1].expand(B, H), atol=1e-5)
+    assert angle.abs().max() <= np.radians(5.0) + 1e-6 and angle[:, 0].std() > np.radians(2.0)
+    assert torch.allclose(out["future"].norm(dim=-1), batch["future"].norm(dim=-1), atol=1e-5)
+    assert torch.allclose(out["future_heading"][fv], angle[fv], atol=1e-5) and (out["future_heading"][~fv] == 0).all()
+    # the actor's pixel stays, and an angle of 0 is the raster itself
+    assert torch.equal(out["raster"][:, :, 6, 4], batch["raster"][:, :, 6, 4])
+    assert torch.equal(rotate_rasters(batch["raster"], 4, 6, torch.zeros(B)), batch["raster"])
+    # a quarter turn: the pixel one row ahead of the actor (x forward) goes one column to its left (+y)
+    # and a lane colour nine 10-degree bins on
+    pal = torch.as_tensor(lane_palette())
+    img = torch.zeros(1, 3, 9, 9, dtype=torch.uint8)
+    img[0, :, 5, 4] = 7
+    img[0, :, 6, 2] = pal[30]                      # two columns left of the actor: ends two rows behind it
+    out = rotate_rasters(img, 4, 6, torch.tensor([np.pi / 2]))[0]
+    assert (out > 0).any(0).nonzero().tolist() == [[6, 3], [8, 4]]
+    assert out[:, 6, 3].tolist() == [7, 7, 7] and torch.equal(out[:, 8, 4], pal[(30 + 9) % LANE_HUE_BINS])

@@ -14,7 +14,7 @@ ROOT = Path(__file__).resolve().parents[1]
 
 
 RESEARCH = ("one_second", "domain_gap", "keyframe_noise", "transfer_diagnosis", "learning_curves", "raster_statistics",
-            "layer_ablation", "mode_temperature", "speed_bands")
+            "layer_ablation", "mode_temperature", "speed_bands", "heading_offset")
 TABLES = {"real_transfer": "transfer", "interaction_table": "interaction", "lolo_table": "lolo",
           "interpret_table": "interpret"}
 
@@ -358,6 +358,31 @@ def test_keyframe_noise_statistics_by_hand():
     ahead_speed = np.r_[np.full(5, 10.0), np.full(6, 12.0)]                # step 5 already 12 (ScenarioNet)
     assert k.speed_slopes(track, ahead_speed) == (1, 1, 0)
     assert k.speed_slopes(track, np.r_[np.full(6, 10.0), np.full(5, 12.0)]) == (1, 0, 1)
+
+
+def test_heading_offset_by_hand():
+    """A vehicle driving along +x at 10 m/s with its heading 3 degrees off, then 3 degrees the other way: every
+    step's offset +-3 (std 3, median |.| 3); a pedestrian and the steps below the speed are left out; a heading that
+    alternates +-1 degree step by step is 8/9 degree off its 9-step mean."""
+    from mtp.data.scene import Scene, Tracks, VectorMap
+
+    h = _script("heading_offset")
+    T = 40
+    pos = np.zeros((3, T, 2))
+    pos[:, :, 0] = np.arange(T) * 1.0                                   # 10 m/s at 10 Hz
+    pos[1, 20:, 0] = pos[1, 19, 0] + np.arange(T - 20) * 0.2            # 2 m/s from step 20: left out there
+    heading = np.radians(np.r_[np.full(20, 3.0), np.full(T - 20, -3.0)])[None].repeat(3, 0)
+    heading[2] = np.radians(np.where(np.arange(T) % 2, 1.0, -1.0))
+    tracks = Tracks(ids=["a", "b", "c"], object_type=["vehicle", "vehicle", "pedestrian"], position=pos,
+                    heading=heading, valid=np.ones((3, T), bool), size=np.ones((3, 2)), category=np.zeros(3, int))
+    scene = Scene(id="s", source="test", dt=0.1, tracks=tracks, map=VectorMap({}, [], []))
+    off, jitter = h.heading_offsets([scene])
+    assert len(off) == (T - 1) + 19 and np.allclose(np.abs(off), 3.0)  # b's steps from 19 on are at 2 m/s
+    assert h._row("x", off, jitter).split(" | ")[2:4] == ["3.00", "3.00"] and len(jitter) > 0
+    tracks.object_type[2] = "vehicle"
+    off, jitter = h.heading_offsets([scene])
+    assert np.abs(off[-(T - 1):]) == pytest.approx(np.ones(T - 1))
+    assert jitter[-(T - 9):].std() == pytest.approx(8 / 9, rel=0.02)     # +-1 about a 9-step mean of -+1/9
 
 
 def test_transfer_diagnosis_fit_by_hand():

@@ -1,4 +1,5 @@
-"""Training augmentation that keeps the physics: a sample mirrored about its actor's heading.
+"""Training augmentation that keeps the physics: a sample mirrored about its actor's heading, or its world
+rotated about the actor by a small angle.
 
 Mirroring the actor frame (x forward, y left) as ``y -> -y`` turns a sample into the one of a world seen in a
 mirror along the actor's heading: a left turn becomes a right turn, right-hand traffic left-hand traffic. What a
@@ -17,29 +18,47 @@ batch holds changes with it:
 
 A rendered raster of the mirrored world equals the mirrored raster up to the pixel rounding of the drawing
 (``tests/test_augment.py`` renders both). Mirroring is its own inverse.
+
+Rotating the world about the actor by ``a`` (rad, counter-clockwise: +x towards +y) is what a heading estimate off
+by ``-a`` gives: the sample as it would be if the frame's +x lay ``a`` to the right of where it does. Real tracks'
+headings stand a few degrees off their direction of motion (docs/results/heading_offset.md). With it:
+
+- ``raster``: every pixel offset ``(du, dv)`` from the actor's pixel ``(u0, v0)`` takes the pixel at
+  ``R(a) (du, dv)`` (``u = u0 - y / resolution``, ``v = v0 - x / resolution``: a world rotated by ``a`` in the actor
+  frame is the image rotated by ``-a``), nearest pixel, empty where it comes from outside. A lane's direction
+  relative to the heading gains ``a``: every lane colour moves ``round(a / bin width)`` bins round the palette (the
+  bins are 10 degrees: within ±5 degrees none moves; the colour is off by at most half a bin, as drawn).
+- ``future``, ``history``: ``(x, y) -> R(a) (x, y)``; ``future_heading`` gains ``a``. The state (speed,
+  acceleration, heading rate), the maneuver and the heading change stay.
 """
 from __future__ import annotations
 
 import torch
 
-from mtp.data.raster import lane_palette
+from mtp.data.raster import LANE_HUE_BINS, lane_palette
 from mtp.data.scene import LEFT, RIGHT
 
 _SIGNED_Y = ("future", "history")
+_PALETTE = torch.as_tensor(lane_palette())                                     # (bins, 3) uint8
+_CODE_OF_BIN = _PALETTE.to(torch.int64) @ torch.tensor([1 << 16, 1 << 8, 1])   # 24-bit colour codes
+_BIN_OF_CODE = torch.argsort(_CODE_OF_BIN)                                     # bin of the i-th smallest code
+_CODES = _CODE_OF_BIN[_BIN_OF_CODE]                                            # sorted
+_LANE_MAX = int(_PALETTE.amax(1).min())       # every lane colour's largest channel: the palette's HSV value
+assert bool((_PALETTE.amax(1) == _LANE_MAX).all())
 
 
-def _palette_codes() -> tuple[torch.Tensor, torch.Tensor]:
-    """Sorted 24-bit codes of the lane colours and, for each, the RGB of its mirrored bin (B, 3) uint8."""
-    pal = torch.as_tensor(lane_palette(), dtype=torch.int64)                       # (bins, 3)
-    codes = pal[:, 0] << 16 | pal[:, 1] << 8 | pal[:, 2]
-    order = torch.argsort(codes)
-    mirrored = pal.flip(0)                                                         # bin b -> bins - 1 - b
-    return codes[order], mirrored[order].to(torch.uint8)
-
-
-_CODES, _MIRRORED = _palette_codes()
-_LANE_MAX = int(lane_palette().max(axis=1).min())      # the same for every bin (HSV value)
-assert (lane_palette().max(axis=1) == _LANE_MAX).all()
+def _lane_bins(pix: torch.Tensor):
+    """Of (..., 3) uint8 pixels: a mask of the lane-coloured ones (only those whose largest channel is the
+    palette's value are looked up) and their palette bins (N,)."""
+    cand = pix.amax(-1) == _LANE_MAX
+    rgb = pix[cand].to(torch.int64)
+    code = rgb[:, 0] << 16 | rgb[:, 1] << 8 | rgb[:, 2]
+    codes = _CODES.to(pix.device)
+    at = torch.searchsorted(codes, code).clamp_(max=len(codes) - 1)
+    lane = codes[at] == code
+    mask = cand.clone()
+    mask[cand] = lane
+    return mask, _BIN_OF_CODE.to(pix.device)[at[lane]]
 
 
 def mirror_rasters(raster: torch.Tensor, u0: int) -> torch.Tensor:
@@ -51,18 +70,10 @@ def mirror_rasters(raster: torch.Tensor, u0: int) -> torch.Tensor:
     # column c -> 2 u0 - c: the source columns [lo, hi] that land inside [0, S), reversed
     lo, hi = max(0, 2 * u0 - (S - 1)), min(S - 1, 2 * u0)
     out[..., 2 * u0 - hi:2 * u0 - lo + 1] = raster[..., lo:hi + 1].flip(-1)
-    # Every lane colour has the palette's value as its largest channel: only those pixels are looked up.
     pix = out[:, :3].permute(0, 2, 3, 1)                                           # (B, S, S, 3), a view
-    cand = pix.amax(-1) == _LANE_MAX
-    if cand.any():
-        rgb = pix[cand].to(torch.int64)                                            # (N, 3)
-        code = rgb[:, 0] << 16 | rgb[:, 1] << 8 | rgb[:, 2]
-        codes, mirrored = _CODES.to(raster.device), _MIRRORED.to(raster.device)
-        at = torch.searchsorted(codes, code).clamp_(max=len(codes) - 1)
-        lane = codes[at] == code
-        new = rgb.to(torch.uint8)
-        new[lane] = mirrored[at[lane]]
-        pix[cand] = new                                                            # writes into out
+    lane, b = _lane_bins(pix)
+    if len(b):
+        pix[lane] = _PALETTE.to(raster.device)[LANE_HUE_BINS - 1 - b]               # writes into out
     return out
 
 
@@ -102,3 +113,56 @@ def mirror_batch(batch: dict, p: float, u0: int, generator: torch.Generator | No
         out["maneuver_probs"] = q
     return out
 
+
+
+def rotate_rasters(raster: torch.Tensor, u0: int, v0: int, angle: torch.Tensor) -> torch.Tensor:
+    """(B, C, S, S) uint8 rasters of the world rotated about the actor's pixel ``(u0, v0)`` by ``angle`` (B,) rad
+    (counter-clockwise in the actor frame), nearest pixel, 0 where the source pixel lies outside; lane colours
+    ``round(angle / bin width)`` bins on."""
+    B, C, S, _ = raster.shape
+    c, s = torch.cos(angle).view(B, 1, 1), torch.sin(angle).view(B, 1, 1)
+    grid = torch.arange(S, device=raster.device, dtype=torch.float32)
+    du, dv = grid.view(1, 1, S) - u0, grid.view(1, S, 1) - v0                      # (1, 1, S) columns, (1, S, 1) rows
+    us = torch.floor(u0 + 0.5 + c * du - s * dv)                                   # (B, S, S) source pixel
+    vs = torch.floor(v0 + 0.5 + s * du + c * dv)
+    inside = (us >= 0) & (us < S) & (vs >= 0) & (vs < S)
+    flat = torch.where(inside, vs * S + us, S * S).long()                          # S * S: an empty pixel appended
+    padded = torch.cat([raster.reshape(B, C, S * S), raster.new_zeros(B, C, 1)], 2)
+    out = padded.gather(2, flat.view(B, 1, S * S).expand(B, C, S * S)).view(B, C, S, S)
+    shift = torch.round(angle / (2 * torch.pi / LANE_HUE_BINS)).long()            # (B,) bins
+    if bool((shift != 0).any()):
+        pix = out[:, :3].permute(0, 2, 3, 1)                                       # a view
+        lane, b = _lane_bins(pix)
+        moved = (b + shift.view(B, 1, 1).expand(B, S, S)[lane]) % LANE_HUE_BINS
+        pix[lane] = _PALETTE.to(raster.device)[moved]
+    return out
+
+
+def rotate_batch(batch: dict, max_angle: float, u0: int, v0: int, generator: torch.Generator | None = None) -> dict:
+    """``batch`` with every sample's world rotated about its actor by an angle drawn (with ``generator``)
+    uniformly in [-max_angle, max_angle] rad (:func:`rotate_samples`)."""
+    n = len(batch["state"])
+    angle = ((torch.rand(n, generator=generator) * 2 - 1) * float(max_angle)).to(batch["state"].device)
+    return rotate_samples(batch, angle, u0, v0)
+
+
+def rotate_samples(batch: dict, angle: torch.Tensor, u0: int, v0: int) -> dict:
+    """``batch`` with sample ``b``'s world rotated about its actor by ``angle[b]`` rad (counter-clockwise in the
+    actor frame): the raster about the actor's pixel ``(u0, v0)``, futures and history, future headings."""
+    n = len(angle)
+    out = dict(batch)
+    out["raster"] = rotate_rasters(batch["raster"], u0, v0, angle)
+    c, s = torch.cos(angle), torch.sin(angle)
+    for key in _SIGNED_Y:
+        if key in batch:
+            v = batch[key]
+            shape = (n,) + (1,) * (v.dim() - 2)
+            x, y = v[..., 0], v[..., 1]
+            out[key] = torch.stack([c.view(shape) * x - s.view(shape) * y, s.view(shape) * x + c.view(shape) * y],
+                                   -1).to(v.dtype)
+    if "future_heading" in batch:                  # 0 where invalid, as the samples have it
+        h = batch["future_heading"]
+        turned = h + angle.view((n,) + (1,) * (h.dim() - 1))
+        valid = batch.get("future_valid")
+        out["future_heading"] = (turned if valid is None else torch.where(valid.bool(), turned, h)).to(h.dtype)
+    return out

@@ -7,6 +7,7 @@ completes (the head with the backbone's pooled width and the outputs the loss de
 from __future__ import annotations
 
 import functools
+import math
 from typing import Callable
 
 import lightning as L
@@ -16,7 +17,7 @@ from torch import nn
 from torchmetrics import MetricCollection
 
 from mtp import metrics as M
-from mtp.data.augment import mirror_batch
+from mtp.data.augment import mirror_batch, rotate_batch
 from mtp.geometry import constant_velocity
 from mtp.metrics.sources import PerSourceMetrics, rows
 from mtp.models.backbones import backbone_name, min_input_size, pooled_width
@@ -160,6 +161,11 @@ class TrajectoryPredictor(L.LightningModule):
             samples, half of those first seen at t) and the built-in world never does.
         freeze_backbone_steps: fine-tuning (``init_from``): the backbone's weights and its
             batch-norm statistics stay fixed for the first N optimizer steps, only the head learns.
+        rotate_deg: every training sample's world rotated about its actor by an angle uniform in
+            ±rotate_deg degrees (raster, futures and history with it: :func:`mtp.data.augment.rotate_batch`),
+            as a heading estimate that far off the direction of motion gives; 0 (the paper) rotates nothing.
+        actor_column, actor_row: the actor's place in the raster (shares of its width and height:
+            ``raster.actor_position``), the mirror's axis and the rotation's centre.
         mode_temperature: T > 0; out of training (evaluation, prediction, export) the mode logits are
             divided by it, so the probabilities are softmax(logits / T): T > 1 flattens over-confident
             modes. 1 (the default, the paper) changes nothing; a value fitted where the model is to be used
@@ -174,7 +180,7 @@ class TrajectoryPredictor(L.LightningModule):
                  compile: bool = False, kinematic_prior: str = "none", inputs=("raster", "state"),
                  freeze_backbone_steps: int = 0, history_steps: int = 10, history_dropout: float = 0.0,
                  mirror: float = 0.0, actor_column: float = 0.5, mode_temperature: float = 1.0,
-                 run_config: dict | None = None):
+                 rotate_deg: float = 0.0, actor_row: float = 0.75, run_config: dict | None = None):
         super().__init__()
         self.save_hyperparameters(ignore=["backbone", "head", "loss", "optimizer", "scheduler", "metrics",
                                           "run_config"])
@@ -199,6 +205,10 @@ class TrajectoryPredictor(L.LightningModule):
             raise ValueError(f"model.mirror must be in [0, 1] (the share of training samples mirrored), got {mirror}")
         self.mirror = float(mirror)
         self.mirror_column = int(round(float(actor_column) * raster_size))     # the actor's pixel column u0
+        if not 0.0 <= float(rotate_deg) <= 45.0:
+            raise ValueError(f"model.rotate_deg must be in [0, 45] (degrees either way), got {rotate_deg}")
+        self.rotate = math.radians(float(rotate_deg))
+        self.actor_row = int(round(float(actor_row) * raster_size))            # the actor's pixel row v0
         if not float(mode_temperature) > 0:
             raise ValueError(f"model.mode_temperature must be > 0 (the mode logits are divided by it), "
                              f"got {mode_temperature}")
@@ -284,6 +294,9 @@ class TrajectoryPredictor(L.LightningModule):
         if self.mirror > 0:     # the same draw for a step whatever came before it: a resumed run mirrors alike
             g = torch.Generator().manual_seed((torch.initial_seed() + 7919 * self.global_step) % 2**63)
             batch = mirror_batch(batch, self.mirror, self.mirror_column, g)
+        if self.rotate > 0:
+            g = torch.Generator().manual_seed((torch.initial_seed() + 7919 * self.global_step + 1) % 2**63)
+            batch = rotate_batch(batch, self.rotate, self.mirror_column, self.actor_row, g)
         if self.extra_inputs and self.history_dropout > 0:
             batch = cut_batch_history(batch, self.history_dropout)
         _, out = self._step(batch)
