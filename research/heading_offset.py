@@ -65,8 +65,8 @@ def _row(label: str, off: np.ndarray, jitter: np.ndarray) -> str:
         return f"| {label} | 0 | – | – | – | – |"
     a = np.abs(off)
     jit = f"{jitter.std():.2f}" if len(jitter) else "–"
-    return (f"| {label} | {len(off):,} | {np.sqrt(np.mean(off ** 2)):.2f} | {np.median(a):.2f} | {np.percentile(a, 95):.2f} | "
-            f"{jit} |")
+    rms = np.sqrt(np.mean(off ** 2))
+    return f"| {label} | {len(off):,} | {rms:.2f} | {np.median(a):.2f} | {np.percentile(a, 95):.2f} | {jit} |"
 
 
 def main() -> None:

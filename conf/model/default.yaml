@@ -36,7 +36,7 @@ mirror: 0.0                     # share of training samples mirrored about the a
 actor_column: ${raster.actor_position[0]}   # where the mirror's axis lies (the actor's column, share of the width)
 rotate_deg: 0.0                 # every training sample's world rotated about the actor by up to this many degrees
                                 # either way (uniform; raster, futures, history with it); real tracks' headings lie
-                                # 1.8-10 deg (rms) off their direction of motion: docs/results/heading_offset.md; not in the paper
+                                # 1.8-10 deg (rms) off their motion: docs/results/heading_offset.md; not the paper's
 actor_row: ${raster.actor_position[1]}      # the rotation's centre row (share of the height)
 mode_temperature: 1.0           # out of training the mode logits are divided by it (calibration; 1: the paper's)
 kinematic_prior: none           # cv: modes are offsets from the constant-velocity rollout (not the paper)
