@@ -25,17 +25,33 @@ def _flip(a):
     return a
 
 
+def _moved_world(scene, points, heading, vectors, swap_sides=False):
+    """The scene with every map point and position through ``points``, velocities through ``vectors`` and the
+    headings ``heading`` (N, T); a lane's left and right boundaries swapped with ``swap_sides`` (a mirror)."""
+    m = scene.map
+    left, right = ("right_boundary", "left_boundary") if swap_sides else ("left_boundary", "right_boundary")
+    lanes = {k: dataclasses.replace(ln, centerline=points(ln.centerline), left_boundary=points(getattr(ln, left)),
+                                    right_boundary=points(getattr(ln, right))) for k, ln in m.lanes.items()}
+    vmap = dataclasses.replace(m, lanes=lanes, drivable_areas=[points(p) for p in m.drivable_areas],
+                               crosswalks=[points(p) for p in m.crosswalks])
+    tr = scene.tracks
+    tracks = dataclasses.replace(tr, position=points(tr.position), heading=heading,
+                                 velocity=None if tr.velocity is None else vectors(tr.velocity))
+    return dataclasses.replace(scene, map=vmap, tracks=tracks, maneuver_probs=None)
+
+
 def mirrored_world(scene):
     """The scene reflected about the world x axis (y -> -y, headings negated): every actor's frame mirrored."""
-    m = scene.map
-    lanes = {k: dataclasses.replace(ln, centerline=_flip(ln.centerline), left_boundary=_flip(ln.right_boundary),
-                                    right_boundary=_flip(ln.left_boundary)) for k, ln in m.lanes.items()}
-    vmap = dataclasses.replace(m, lanes=lanes, drivable_areas=[_flip(p) for p in m.drivable_areas],
-                               crosswalks=[_flip(p) for p in m.crosswalks])
-    tr = scene.tracks
-    tracks = dataclasses.replace(tr, position=_flip(tr.position), heading=-tr.heading,
-                                 velocity=None if tr.velocity is None else _flip(tr.velocity))
-    return dataclasses.replace(scene, map=vmap, tracks=tracks, maneuver_probs=None)
+    return _moved_world(scene, _flip, -scene.tracks.heading, _flip, swap_sides=True)
+
+
+def _within_a_pixel(got, want):
+    """(S, S) bool: each pixel of ``got`` (C, S, S) has its colour in ``want`` at most one pixel away."""
+    near = torch.zeros(got.shape[-2:], dtype=torch.bool)
+    for dy in (-1, 0, 1):
+        for dx in (-1, 0, 1):
+            near |= (got == torch.roll(want, (dy, dx), (1, 2))).all(0)
+    return near
 
 
 def _raster(scene, cfg, n, t):
@@ -58,10 +74,7 @@ def test_mirrored_raster_is_the_raster_of_the_mirrored_world(av2_dir, size, reso
     # OpenCV's 1-px lines are not mirror-symmetric (their rounding at ties), and where lanes cross the colour drawn
     # last wins (ascending bins, which the mirror reverses): a pixel counts as matched when the rendered mirror
     # world has its colour within one pixel
-    near = torch.zeros(size, size, dtype=torch.bool)
-    for dy in (-1, 0, 1):
-        for dx in (-1, 0, 1):
-            near |= (got[0] == torch.roll(want[0], (dy, dx), (1, 2))).all(0)
+    near = _within_a_pixel(got[0], want[0])
     drawn = (got[0] > 0).any(0) & inside
     assert near[drawn].float().mean() > 0.98
     areas = (got[0] != want[0]).any(0)[:, inside].float().mean()
@@ -128,41 +141,31 @@ def test_mirror_rasters_recolours_lanes_only():
         mirror_rasters(img.float(), 2)
 
 
-def test_training_step_learns_from_the_mirrored_batch_and_checks_the_share():
+@pytest.mark.parametrize("lever", ["mirror", "rotate"])
+def test_training_step_learns_from_the_augmented_batch_and_checks_the_setting(lever):
     model = tiny_model(2, 5, MTPLoss(), raster_size=16)
-    model.mirror, model.mirror_column = 1.0, 8
-    g = torch.Generator().manual_seed(3)
-    batch = {"raster": torch.randint(0, 255, (4, 3, 16, 16), dtype=torch.uint8, generator=g),
-             "state": torch.randn(4, 3, generator=g), "future": torch.randn(4, 5, 2, generator=g).cumsum(1),
-             "future_valid": torch.ones(4, 5, dtype=torch.bool)}
-    model.log = lambda *a, **k: None
-    with torch.no_grad():
-        loss = model.training_step(batch, 0)
-        want = model._step(mirror_batch(batch, 1.0, 8))[1]["loss"]
-        plain = model._step(batch)[1]["loss"]
-    assert torch.allclose(loss, want) and not torch.allclose(loss, plain)
-    with pytest.raises(ValueError, match=r"model.mirror must be in \[0, 1\]"):
-        TrajectoryPredictor(create_backbone("tiny_cnn"), partial(MultiModalHead, modes=2, horizon=5, hidden=(8,)),
-                            MTPLoss(), optimizer=partial(torch.optim.Adam, lr=1e-3), raster_size=16, mirror=2.0)
-
-
-def test_training_step_learns_from_the_rotated_batch_and_checks_the_bound():
-    model = tiny_model(2, 5, MTPLoss(), raster_size=16)
-    model.rotate, model.mirror_column, model.actor_row = np.radians(5.0), 8, 12
-    g = torch.Generator().manual_seed(3)
-    batch = {"raster": torch.randint(0, 255, (4, 3, 16, 16), dtype=torch.uint8, generator=g),
-             "state": torch.randn(4, 3, generator=g), "future": torch.randn(4, 5, 2, generator=g).cumsum(1),
-             "future_valid": torch.ones(4, 5, dtype=torch.bool)}
-    model.log = lambda *a, **k: None
-    with torch.no_grad():
-        loss = model.training_step(batch, 0)
+    model.mirror_column, model.actor_row = 8, 12
+    if lever == "mirror":
+        model.mirror = 1.0
+        augment, match, bad = (lambda b: mirror_batch(b, 1.0, 8)), r"model.mirror must be in \[0, 1\]", {"mirror": 2.0}
+    else:
+        model.rotate = np.radians(5.0)
         draw = torch.Generator().manual_seed((torch.initial_seed() + 1) % 2**63)     # step 0's draw
-        want = model._step(rotate_batch(batch, np.radians(5.0), 8, 12, draw))[1]["loss"]
+        augment = (lambda b: rotate_batch(b, np.radians(5.0), 8, 12, draw))
+        match, bad = r"model.rotate_deg must be in \[0, 45\]", {"rotate_deg": -1}
+    g = torch.Generator().manual_seed(3)
+    batch = {"raster": torch.randint(0, 255, (4, 3, 16, 16), dtype=torch.uint8, generator=g),
+             "state": torch.randn(4, 3, generator=g), "future": torch.randn(4, 5, 2, generator=g).cumsum(1),
+             "future_valid": torch.ones(4, 5, dtype=torch.bool)}
+    model.log = lambda *a, **k: None
+    with torch.no_grad():
+        loss = model.training_step(batch, 0)
+        want = model._step(augment(batch))[1]["loss"]
         plain = model._step(batch)[1]["loss"]
     assert torch.allclose(loss, want) and not torch.allclose(loss, plain)
-    with pytest.raises(ValueError, match=r"model.rotate_deg must be in \[0, 45\]"):
+    with pytest.raises(ValueError, match=match):
         TrajectoryPredictor(create_backbone("tiny_cnn"), partial(MultiModalHead, modes=2, horizon=5, hidden=(8,)),
-                            MTPLoss(), optimizer=partial(torch.optim.Adam, lr=1e-3), raster_size=16, rotate_deg=-1)
+                            MTPLoss(), optimizer=partial(torch.optim.Adam, lr=1e-3), raster_size=16, **bad)
 
 
 def test_a_training_with_mirrored_and_rotated_samples_runs_and_records_them(tmp_path, shared_data_dir):
@@ -184,19 +187,10 @@ def _rotate_about(a, centre, angle):
 def rotated_world(scene, n, t, angle):
     """The scene rotated by ``angle`` about actor ``n``'s position at ``t``, every heading with it but the actor's
     own at t (the frame it is seen in): its world turned by ``angle`` in its frame."""
-    centre = scene.tracks.position[n, t].copy()
-    rot = partial(_rotate_about, centre=centre, angle=angle)
-    m = scene.map
-    lanes = {k: dataclasses.replace(ln, centerline=rot(ln.centerline), left_boundary=rot(ln.left_boundary),
-                                    right_boundary=rot(ln.right_boundary)) for k, ln in m.lanes.items()}
-    vmap = dataclasses.replace(m, lanes=lanes, drivable_areas=[rot(p) for p in m.drivable_areas],
-                               crosswalks=[rot(p) for p in m.crosswalks])
-    tr = scene.tracks
-    heading = tr.heading + angle
-    heading[n, t] = tr.heading[n, t]
-    vel = None if tr.velocity is None else _rotate_about(tr.velocity, np.zeros(2), angle)
-    tracks = dataclasses.replace(tr, position=rot(tr.position), heading=heading, velocity=vel)
-    return dataclasses.replace(scene, map=vmap, tracks=tracks, maneuver_probs=None)
+    heading = scene.tracks.heading + angle
+    heading[n, t] = scene.tracks.heading[n, t]
+    return _moved_world(scene, partial(_rotate_about, centre=scene.tracks.position[n, t].copy(), angle=angle),
+                        heading, partial(_rotate_about, centre=np.zeros(2), angle=angle))
 
 
 @pytest.mark.parametrize("angle_deg", [10.0, -20.0])   # whole lane-colour bins: the rotated world's own colours
@@ -216,16 +210,10 @@ def test_rotated_raster_and_future_are_those_of_the_world_rotated_about_the_acto
     want = _raster(world, cfg, n, t)
     # nearest-pixel resampling against OpenCV's drawing of the rotated world: a drawn pixel counts as matched when
     # the rendered rotated world has its colour within one pixel; the source pixels outside the image come back empty
-    near = torch.zeros(128, 128, dtype=torch.bool)
-    for dy in (-1, 0, 1):
-        for dx in (-1, 0, 1):
-            near |= (got[0] == torch.roll(want[0], (dy, dx), (1, 2))).all(0)
+    near = _within_a_pixel(got[0], want[0])
     drawn = (got[0] > 0).any(0)
     unrotated = _raster(scene, cfg, n, t)[0]
-    plain = torch.zeros(128, 128, dtype=torch.bool)
-    for dy in (-1, 0, 1):
-        for dx in (-1, 0, 1):
-            plain |= (unrotated == torch.roll(want[0], (dy, dx), (1, 2))).all(0)
+    plain = _within_a_pixel(unrotated, want[0])
     assert near[drawn].float().mean() > 0.97 > plain[(unrotated > 0).any(0)].float().mean()
     # the futures, history and future headings are those cut from the rotated world
     r = cut_samples(world, samples)
