@@ -8,7 +8,8 @@ import pytest
 
 from conftest import cli, train_cfg, user_error
 from mtp.data.scene import VEHICLE, LaneSegment, Scene, Tracks, VectorMap
-from mtp.evaluation.pictures import PROB_CMAP, figure_rgb, mode_colors, prediction_picture, scene_figure
+from mtp.evaluation.pictures import (PROB_CMAP, SceneCanvas, figure_rgb, mode_colors, prediction_picture,
+                                     scene_figure)
 from mtp.data.raster import RenderContext
 
 
@@ -52,6 +53,35 @@ def test_scene_figure_draws_modes_by_probability_and_the_ground_truth_where_they
     r, c = _pixel(fig, scene.tracks.position[0, 10])   # the predicted actor's box, dark blue
     assert np.abs(img[r, c].astype(int) - [31, 78, 156]).sum() < 40
     matplotlib.pyplot.close(fig)
+
+
+def test_a_reused_canvas_draws_each_picture_as_a_figure_of_its_own(av2_dir):
+    """SceneCanvas (the evaluation's world pictures) keeps one figure: every picture is pixel for pixel the
+    scene_figure of the same scene, whatever was drawn before it (no artist left behind, the legend only where
+    there is a ground truth)."""
+    from mtp.data.sources.av2 import AV2Source
+
+    src = AV2Source(av2_dir)
+    straight = _straight_scene()
+    real = src.load(src.scene_ids()[1])
+    fut = straight.tracks.position[0, 11:30]
+    pred = {"track_id": ["car"], "traj": np.stack([fut + [0, 3.0], fut])[None], "probs": np.array([[0.7, 0.3]])}
+    k = int(np.flatnonzero(real.tracks.valid[:, 49])[0])
+    p = real.tracks.position[k, 49]
+    ahead = p + np.stack([np.linspace(1, 30, 30), np.zeros(30)], 1)
+    far = {"track_id": [real.tracks.ids[k]], "traj": np.stack([ahead, ahead + [0, 5.0], ahead - [0, 5.0]])[None],
+           "probs": np.array([[0.5, 0.3, 0.2]])}
+    cases = [(straight, 10, pred), (real, 49, far), (straight, 29, pred), (straight, 10, pred)]   # t = 29: no truth
+    canvas = SceneCanvas(size_in=3.8)
+    try:
+        drawn = [canvas.picture(scene, t, pr) for scene, t, pr in cases]
+    finally:
+        canvas.close()
+    for (scene, t, pr), img in zip(cases, drawn):
+        fig = scene_figure(scene, t, pr, size_in=3.8)
+        assert np.array_equal(img, figure_rgb(fig)), (scene.id, t)
+        matplotlib.pyplot.close(fig)
+    assert not np.array_equal(drawn[0], drawn[2])
 
 
 def test_prediction_picture_puts_the_most_likely_mode_on_top_in_its_colour():

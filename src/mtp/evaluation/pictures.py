@@ -122,17 +122,10 @@ def scene_extent(scene: Scene, t: int, predictions: list[dict], margin_m: float 
     return mid - half, mid + half
 
 
-def scene_figure(scene: Scene, t: int, predictions: dict | None = None, title: str = "", margin_m: float = 15.0,
-                 history_steps: int = 10, size_in: float = 7.0, extent=None):
-    """A world-frame picture of ``scene`` at step ``t``: drivable area, crosswalks and lane centre
-    lines; every actor valid at t as its box with its last ``history_steps`` positions; for each
-    predicted actor (``predictions``: ``track_id`` (N,), ``traj`` (N, M, H, 2) world frame, ``probs``
-    (N, M), as :meth:`mtp.run.predict.Predictor.predict` returns them) its modes coloured by
-    probability and, where the scene has it, its ground-truth future in green. Axes in metres of the
-    source's frame. Returns the matplotlib figure (close it after use)."""
+def _draw_scene(ax, scene: Scene, t: int, predictions: dict | None, history_steps: int) -> bool:
+    """Draw ``scene`` at step ``t`` into ``ax`` (what :func:`scene_figure` shows); True when a ground truth
+    was drawn (the legend's one entry)."""
     tr = scene.tracks
-    fig, ax = plt.subplots(figsize=(size_in + 1.2, size_in), dpi=100)
-    ax.set_facecolor("white")
     m = scene.map
     if m.drivable_areas:
         ax.add_collection(PolyCollection([np.asarray(p) for p in m.drivable_areas], facecolors="0.88",
@@ -174,26 +167,76 @@ def scene_figure(scene: Scene, t: int, predictions: dict | None = None, title: s
                 xy = np.asarray(predictions["traj"][k, mode])
                 ax.plot(xy[:, 0], xy[:, 1], color=cmap(p), lw=0.8 + 2.5 * p, zorder=8 + p)
                 ax.plot(xy[-1, 0], xy[-1, 1], "o", color=cmap(p), ms=3 + 3 * p, zorder=8 + p)
+    return shown_gt
+
+
+def _frame(ax, scene: Scene, t: int, predictions: dict | None, title: str, margin_m: float, extent) -> None:
+    """The view (square, world frame, metres) and the title of a scene picture."""
     lo_xy, hi_xy = extent if extent is not None else scene_extent(
         scene, t, [] if predictions is None else [predictions], margin_m)
     ax.set_xlim(lo_xy[0], hi_xy[0])
     ax.set_ylim(lo_xy[1], hi_xy[1])
+    ax.set_title(title or f"{scene.source} {scene.id}  t = {t} ({t * scene.dt:.1f} s)", fontsize=10)
+
+
+def _figure(size_in: float, colorbar: bool):
+    """A scene picture's figure and axes: square data, metres on both axes, fixed margins in inches (not
+    tight_layout: measuring every tick label took 60 % of a picture's time), the mode-probability colour
+    bar with ``colorbar``."""
+    fig, ax = plt.subplots(figsize=(size_in + 1.2, size_in), dpi=100)
+    ax.set_facecolor("white")
     ax.set_aspect("equal")
     ax.set_xlabel("x (m)")
     ax.set_ylabel("y (m)")
-    seconds = t * scene.dt
-    ax.set_title(title or f"{scene.source} {scene.id}  t = {t} ({seconds:.1f} s)", fontsize=10)
-    # Fixed margins in inches, not tight_layout: measuring every tick label took 60 % of a picture's time
-    # (an evaluation draws one for each of its picked samples).
     w, h = fig.get_size_inches()
-    right = 0.2 if predictions is None else 0.85                        # the colour bar's ticks and label
+    right = 0.85 if colorbar else 0.2                                   # the colour bar's ticks and label
     fig.subplots_adjust(left=0.75 / w, right=1 - right / w, bottom=0.5 / h, top=1 - 0.3 / h)
-    if predictions is not None:
-        sm = plt.cm.ScalarMappable(cmap=cmap, norm=matplotlib.colors.Normalize(0.0, 1.0))
+    if colorbar:
+        sm = plt.cm.ScalarMappable(cmap=matplotlib.colormaps[PROB_CMAP], norm=matplotlib.colors.Normalize(0.0, 1.0))
         fig.colorbar(sm, ax=ax, fraction=0.04, pad=0.02, label="mode probability")
-        if shown_gt:
-            ax.legend(loc="upper right", fontsize=8)
+    return fig, ax
+
+
+def scene_figure(scene: Scene, t: int, predictions: dict | None = None, title: str = "", margin_m: float = 15.0,
+                 history_steps: int = 10, size_in: float = 7.0, extent=None):
+    """A world-frame picture of ``scene`` at step ``t``: drivable area, crosswalks and lane centre
+    lines; every actor valid at t as its box with its last ``history_steps`` positions; for each
+    predicted actor (``predictions``: ``track_id`` (N,), ``traj`` (N, M, H, 2) world frame, ``probs``
+    (N, M), as :meth:`mtp.run.predict.Predictor.predict` returns them) its modes coloured by
+    probability and, where the scene has it, its ground-truth future in green. Axes in metres of the
+    source's frame. Returns the matplotlib figure (close it after use); :class:`SceneCanvas` draws many."""
+    fig, ax = _figure(size_in, predictions is not None)
+    if _draw_scene(ax, scene, t, predictions, history_steps):
+        ax.legend(loc="upper right", fontsize=8)
+    _frame(ax, scene, t, predictions, title, margin_m, extent)
     return fig
+
+
+class SceneCanvas:
+    """One figure for many :func:`scene_figure` pictures with predictions: its axes, colour bar and ticks are
+    built once and each picture's artists removed after it (an evaluation draws one per picked sample; a
+    figure a picture spent a third of its time building itself). ``picture(...)`` takes scene_figure's
+    arguments and returns the (H, W, 3) uint8 RGB pixels."""
+
+    def __init__(self, size_in: float = 7.0):
+        self.fig, self.ax = _figure(size_in, colorbar=True)
+
+    def picture(self, scene: Scene, t: int, predictions: dict, title: str = "", margin_m: float = 15.0,
+                history_steps: int = 10, extent=None) -> np.ndarray:
+        ax = self.ax
+        try:
+            if _draw_scene(ax, scene, t, predictions, history_steps):
+                ax.legend(loc="upper right", fontsize=8)
+            _frame(ax, scene, t, predictions, title, margin_m, extent)
+            return figure_rgb(self.fig)
+        finally:
+            for artist in [*ax.collections, *ax.lines]:
+                artist.remove()
+            if ax.get_legend() is not None:
+                ax.get_legend().remove()
+
+    def close(self) -> None:
+        plt.close(self.fig)
 
 
 def figure_rgb(fig) -> np.ndarray:
