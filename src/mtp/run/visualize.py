@@ -16,7 +16,7 @@ from pathlib import Path
 import matplotlib.pyplot as plt
 from omegaconf import DictConfig
 
-from mtp.evaluation.pictures import figure_rgb, scene_extent, scene_figure, write_gif, write_png
+from mtp.evaluation.pictures import SceneCanvas, figure_rgb, scene_extent, scene_figure, write_gif, write_png
 from mtp.run.builders import build_source
 from mtp.run.checkpoint_data import checkpoint_run
 from mtp.run.checkpoints import load_checkpoint
@@ -77,12 +77,12 @@ def visualize(cfg: DictConfig) -> dict:
         if not frames:
             raise ValueError(f"gif: no step of scene {sid} has an actor to predict")
         extent = scene_extent(scene, frames[0][0], [p for _, p in frames])
-        images = []
-        for k, p in frames:
-            fig = scene_figure(scene, k, p, title=f"{scene.source} {sid}  t = {k} ({k * scene.dt:.1f} s)  {label}",
-                               extent=extent)
-            images.append(figure_rgb(fig))
-            plt.close(fig)
+        canvas = SceneCanvas()                   # one figure for every frame
+        try:
+            images = [canvas.picture(scene, k, p, title=f"{scene.source} {sid}  t = {k} ({k * scene.dt:.1f} s)  "
+                                                        f"{label}", extent=extent) for k, p in frames]
+        finally:
+            canvas.close()
         write_gif(gif, images, fps=float(cfg.gif_fps))
         files.append(str(gif))
     log.info("%d actors predicted at t=%d -> %s", len(pred["traj"]), t, ", ".join(files))
