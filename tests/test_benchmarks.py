@@ -511,8 +511,11 @@ def test_lolo_arm_against_the_plain_runs_paired_by_seed(tmp_path):
     text = (tmp_path / "out" / "table.md").read_text()
     row = [r for r in text.splitlines() if r.startswith("| A ")][0]
     cells = [c.strip() for c in row.strip("|").split("|")]
-    assert cells[2] == "3 (2 paired)" and cells[-2:] == ["0.88 ± 0.18", "-0.035 ± 0.021"]
+    assert cells[2] == "3 (2 paired)" and cells[-3:] == ["0.88 ± 0.18", "1.00 ± 0.00", "-0.035 ± 0.021"]
     assert "--arm mirror --against mtp" in text and "@6s there / mtp's" in text
+    # pooled: the geometric mean of 0.75 and 1.00 is 0.87; one of two pairs better; ECE -0.035 on average
+    assert ("2 pairs over 1 left-out places (geometric means of the @6s ratios): **0.87x where it never trained** "
+            "(better in 1 of 2), 1.00x on the places it saw (better in 0); mode ECE there -0.035 on average") in text
     with pytest.raises(SystemExit, match="no nope-seed<k>/ folder .*arm=nope"):
         _report("lolo", str(sweep), "--arm", "nope", "--out", str(tmp_path / "o2"))
 

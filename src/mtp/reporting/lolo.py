@@ -11,6 +11,11 @@ the UKF; mean ± std over the model's seeds. Calibration under shift: the mode t
 locations of the same seed fitted (their median, at the nearest point of the place's temperature grid:
 ``groups/<LOCATION>/metrics.json`` ``results.mode_calibration.temperature``) — what a temperature chosen on new
 places would give on one more. Writes ``table.md`` and ``results.json`` into ``--out``.
+
+``--arm <name> --against <other>``: a lever's runs (``<name>-seed<k>/``) paired with another arm's of the same seed
+and left-out place: per place the @6s ratio where it never trained and on the six it saw, the ECE change there,
+and under the table all pairs pooled (geometric means of the ratios, how many pairs are better; ``results.json``
+then holds ``locations`` and ``pooled``).
 """
 from __future__ import annotations
 
@@ -62,6 +67,30 @@ def cross_fitted(runs: dict[str, dict]) -> dict[str, tuple[float | None, float |
     return out
 
 
+def paired_summary(pairs: list[dict]) -> dict:
+    """Every (run, plain run) pair of an arm's comparison pooled over places and seeds: the geometric mean of the
+    @6s ratios where it never trained and where it did, how many pairs are better there, the mean ECE change."""
+    new = [r for p in pairs for r in p["ratio"]]
+    seen = [r for p in pairs for r in p["seen_ratio"]]
+    ece = [e for p in pairs for e in p["ece_change"]]
+
+    def gmean(x):
+        return math.exp(sum(map(math.log, x)) / len(x)) if x else None
+    return {"pairs": len(new), "places": sum(1 for p in pairs if p["ratio"]), "new_ratio": gmean(new),
+            "new_better": sum(r < 1 for r in new), "seen_ratio": gmean(seen), "seen_better": sum(r < 1 for r in seen),
+            "ece_change": statistics.mean(ece) if ece else None}
+
+
+def arm_summary(s: dict, arm: str, against: str) -> str:
+    """The line under an arm's table: its pooled pairs (:func:`paired_summary`) in words."""
+    if not s["pairs"]:
+        return f"No {arm} run has a {against} run of the same seed and left-out place to pair with."
+    ece = "" if s["ece_change"] is None else f"; mode ECE there {s['ece_change']:+.3f} on average"
+    return (f"{arm} against {against}, {s['pairs']} pairs over {s['places']} left-out places (geometric means of the "
+            f"@6s ratios): **{s['new_ratio']:.2f}x where it never trained** (better in {s['new_better']} of "
+            f"{s['pairs']}), {s['seen_ratio']:.2f}x on the places it saw (better in {s['seen_better']}){ece}.")
+
+
 def add_arguments(p: argparse.ArgumentParser) -> None:
     """``report.py lolo``'s options."""
     p.add_argument("sweep", type=Path, help="the sweep folder of sweeps/interaction_lolo.yaml")
@@ -105,18 +134,25 @@ def run(a: argparse.Namespace) -> str:
                      if (run / "metrics.json").is_file()]
             record[loc]["against"] = {"arm": against, "pairs": len(pairs),
                                       "ratio": [m["new"] / o["new"] for m, o in pairs],
+                                      "seen_ratio": [m["seen"] / o["seen"] for m, o in pairs],
                                       "ece_change": [m["new_ece"] - o["new_ece"] for m, o in pairs
                                                      if m["new_ece"] is not None and o["new_ece"] is not None]}
             rows[-1][2:3] = [f"{len(model)} ({len(pairs)} paired)"]
-            rows[-1] += [cell(record[loc]["against"]["ratio"]), cell(record[loc]["against"]["ece_change"], 3)]
+            rows[-1] += [cell(record[loc]["against"][k], d) for k, d in (("ratio", 2), ("seen_ratio", 2),
+                                                                          ("ece_change", 3))]
     head = ["left out", "its samples", "seeds", "model @6s there", "CV @6s", "UKF @6s", "model / CV", "model / UKF",
             "mode ECE there", "T fitted there", "T of the others", "ECE there at it", "model @6s on the six it saw"]
+    summary = []
     if against:
-        head += [f"@6s there / {against}'s", f"ECE there − {against}'s"]
+        head += [f"@6s there / {against}'s", f"@6s on the six it saw / {against}'s", f"ECE there − {against}'s"]
+        pooled = paired_summary([v["against"] for v in record.values()])
+        summary = [arm_summary(pooled, arm, against), ""]
+        record = {"locations": record, "pooled": pooled}
     text = "\n".join(["# Leave one location out: INTERACTION's training locations, one never seen per run", "",
                       "Command (`<runs>`: the folder of the run folders): `python src/report.py lolo "
                       "<runs>/sweeps/interaction_lolo" + (f" --arm {arm}" if arm != "mtp" else "")
-                      + (f" --against {against}" if against else "") + "`", "", markdown(head, rows), ""])
+                      + (f" --against {against}" if against else "") + "`", "", markdown(head, rows), "",
+                      *summary])
     a.out.mkdir(parents=True, exist_ok=True)
     atomic_write_text(a.out / "table.md", text)
     atomic_write_text(a.out / "results.json", json.dumps(record, indent=1, sort_keys=True))
