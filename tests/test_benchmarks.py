@@ -516,6 +516,13 @@ def test_lolo_arm_against_the_plain_runs_paired_by_seed(tmp_path):
     # pooled: the geometric mean of 0.75 and 1.00 is 0.87; one of two pairs better; ECE -0.035 on average
     assert ("2 pairs over 1 left-out places (geometric means of the @6s ratios): **0.87x where it never trained** "
             "(better in 1 of 2), 1.00x on the places it saw (better in 0); mode ECE there -0.035 on average") in text
+    # without --out an arm's table goes beside the preset's, not over it
+    from mtp.reporting.lolo import add_arguments, out_dir
+
+    parser = argparse.ArgumentParser()
+    add_arguments(parser)
+    assert out_dir(parser.parse_args([str(sweep), "--arm", "mirror"])) == Path("docs/results/lolo/mirror")
+    assert out_dir(parser.parse_args([str(sweep)])) == Path("docs/results/lolo")
     with pytest.raises(SystemExit, match="no nope-seed<k>/ folder .*arm=nope"):
         _report("lolo", str(sweep), "--arm", "nope", "--out", str(tmp_path / "o2"))
 

@@ -98,7 +98,17 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--against", default=None,
                    help="another arm: per left-out location its runs' @6s there / the against arm's (paired by seed) "
                         "and the difference of their mode ECE there")
-    p.add_argument("--out", type=Path, default=Path("docs/results/lolo"))
+    p.add_argument("--out", type=Path, default=None,
+                   help="default docs/results/lolo, and docs/results/lolo/<arm> for another arm (never the preset's)")
+
+
+def out_dir(a: argparse.Namespace) -> Path:
+    """Where the table goes: ``--out``, else docs/results/lolo for the preset's runs and docs/results/lolo/<arm>
+    for a lever's, so that an arm's report never writes over the preset's."""
+    if a.out is not None:
+        return a.out
+    arm = getattr(a, "arm", "mtp")
+    return Path("docs/results/lolo") if arm == "mtp" else Path("docs/results/lolo") / arm
 
 
 def run(a: argparse.Namespace) -> str:
@@ -153,7 +163,8 @@ def run(a: argparse.Namespace) -> str:
                       "<runs>/sweeps/interaction_lolo" + (f" --arm {arm}" if arm != "mtp" else "")
                       + (f" --against {against}" if against else "") + "`", "", markdown(head, rows), "",
                       *summary])
-    a.out.mkdir(parents=True, exist_ok=True)
-    atomic_write_text(a.out / "table.md", text)
-    atomic_write_text(a.out / "results.json", json.dumps(record, indent=1, sort_keys=True))
+    out = out_dir(a)
+    out.mkdir(parents=True, exist_ok=True)
+    atomic_write_text(out / "table.md", text)
+    atomic_write_text(out / "results.json", json.dumps(record, indent=1, sort_keys=True))
     return text
