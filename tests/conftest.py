@@ -93,10 +93,11 @@ def train_cfg(run_dir: Path, data_dir: Path, *overrides: str):
 
 
 def eval_cfg(run_dir: Path, data_dir: Path, *overrides: str):
-    """``eval.yaml`` with one loader process and no progress bar (add ``*DEBUG`` for a baseline)."""
+    """``eval.yaml`` with one loader process, no progress bar and no map pictures on the results page (their own
+    tests ask for them: ``evaluation.report.world=true``; add ``*DEBUG`` for a baseline)."""
     run_dir.mkdir(parents=True, exist_ok=True)
     return compose("eval", [f"paths.data_dir={data_dir}", f"paths.run_dir={run_dir}", "evaluation.num_workers=0",
-                            "evaluation.progress=false", "workers=1", *overrides])
+                            "evaluation.progress=false", "workers=1", "evaluation.report.world=false", *overrides])
 
 
 @pytest.fixture(scope="package")

@@ -229,7 +229,7 @@ def test_locations_scored_in_one_pass_equal_each_location_alone(tmp_path, tiny_c
     assert sum(g["samples"] for g in groups.values()) == pooled["samples"] > 0
     for loc, g in groups.items():
         alone = evaluate(eval_cfg(tmp_path / loc, tmp_path / "data", *data, f"data.source.locations=[{loc}]",
-                                  "evaluation.report.samples=false"))    # numbers only: no pictures drawn
+                                  "evaluation.report.samples=false"))    # numbers only: no page pictures either
         saved = json.loads((tmp_path / "all" / "groups" / loc / "metrics.json").read_text())
         assert g["samples"] == alone["samples"] == saved["samples"] == saved["dataset"]["split_samples"]
         assert g["metrics"] == pytest.approx(alone["metrics"], rel=1e-5, abs=1e-6)

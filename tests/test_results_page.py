@@ -22,7 +22,8 @@ def evaluated(tmp_path_factory, tiny_ckpt, shared_data_dir):
     from mtp.run.evaluate import evaluate
 
     root = tmp_path_factory.mktemp("page")
-    model = evaluate(eval_cfg(root / "model", shared_data_dir, f"ckpt_path={tiny_ckpt}"))
+    model = evaluate(eval_cfg(root / "model", shared_data_dir, f"ckpt_path={tiny_ckpt}",
+                              "evaluation.report.world=true"))
     cv = evaluate(eval_cfg(root / "cv", shared_data_dir, "baseline=cv", *DEBUG))
     return root, model, cv
 
