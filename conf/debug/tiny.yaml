@@ -25,5 +25,5 @@ evaluation:
   num_workers: 0
   progress: false
   report:
-    world: false      # the results page's map pictures cost ~0.17 s each: the tests' trainings skip them
+    world: false      # the results page's map pictures (0.2 s each: docs/BENCHMARKS.md): the tests' trainings skip them
 workers: 1

@@ -114,7 +114,6 @@ def mirror_batch(batch: dict, p: float, u0: int, generator: torch.Generator | No
     return out
 
 
-
 def rotate_rasters(raster: torch.Tensor, u0: int, v0: int, angle: torch.Tensor) -> torch.Tensor:
     """(B, C, S, S) uint8 rasters of the world rotated about the actor's pixel ``(u0, v0)`` by ``angle`` (B,) rad
     (counter-clockwise in the actor frame), nearest pixel, 0 where the source pixel lies outside; lane colours
