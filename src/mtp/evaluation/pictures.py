@@ -170,8 +170,12 @@ def _draw_scene(ax, scene: Scene, t: int, predictions: dict | None, history_step
     return shown_gt
 
 
-def _frame(ax, scene: Scene, t: int, predictions: dict | None, title: str, margin_m: float, extent) -> None:
-    """The view (square, world frame, metres) and the title of a scene picture."""
+def _draw(ax, scene: Scene, t: int, predictions: dict | None, title: str, margin_m: float, history_steps: int,
+          extent) -> None:
+    """A scene picture's content into ``ax``: the scene (:func:`_draw_scene`), the legend where a ground truth is
+    drawn, the view (square, world frame, metres) and the title."""
+    if _draw_scene(ax, scene, t, predictions, history_steps):
+        ax.legend(loc="upper right", fontsize=8)
     lo_xy, hi_xy = extent if extent is not None else scene_extent(
         scene, t, [] if predictions is None else [predictions], margin_m)
     ax.set_xlim(lo_xy[0], hi_xy[0])
@@ -206,9 +210,7 @@ def scene_figure(scene: Scene, t: int, predictions: dict | None = None, title: s
     probability and, where the scene has it, its ground-truth future in green. Axes in metres of the
     source's frame. Returns the matplotlib figure (close it after use); :class:`SceneCanvas` draws many."""
     fig, ax = _figure(size_in, predictions is not None)
-    if _draw_scene(ax, scene, t, predictions, history_steps):
-        ax.legend(loc="upper right", fontsize=8)
-    _frame(ax, scene, t, predictions, title, margin_m, extent)
+    _draw(ax, scene, t, predictions, title, margin_m, history_steps, extent)
     return fig
 
 
@@ -225,9 +227,7 @@ class SceneCanvas:
                 history_steps: int = 10, extent=None) -> np.ndarray:
         ax = self.ax
         try:
-            if _draw_scene(ax, scene, t, predictions, history_steps):
-                ax.legend(loc="upper right", fontsize=8)
-            _frame(ax, scene, t, predictions, title, margin_m, extent)
+            _draw(ax, scene, t, predictions, title, margin_m, history_steps, extent)
             return figure_rgb(self.fig)
         finally:
             for artist in [*ax.collections, *ax.lines]:

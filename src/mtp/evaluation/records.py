@@ -172,43 +172,37 @@ def world_pictures(table: dict, traj: np.ndarray, probs: np.ndarray, dataset, ro
     """JPEG bytes of each record position in ``rows``: its scene in the world frame at t (map, every actor,
     the modes by probability, the truth; :func:`mtp.evaluation.pictures.scene_figure`), the scene read by
     ``load_scene(scene_id)``. A scene that cannot be read gives no picture (the page says so)."""
+    import cv2
+
     from mtp.evaluation.pictures import SceneCanvas
+    from mtp.geometry import actor_from_world, transform_points
 
     out = {}
     scenes: dict = {}
     canvas = SceneCanvas(size_in=3.8)
     try:
         for r in sorted(rows, key=lambda r: (str(table["scene_id"][r]), int(r))):    # each scene read once
-            _world_picture(table, traj, probs, dataset, r, load_scene, scenes, canvas, out)
+            sample = dataset[int(table["index"][r])]
+            pose = np.asarray(sample["actor_pose"], float)
+            world = np.linalg.inv(actor_from_world(pose[:2], float(pose[2])))
+            modes = np.stack([transform_points(world, m.astype(np.float64)) for m in traj[r]])
+            sid = str(table["scene_id"][r])
+            if sid not in scenes:
+                scenes.clear()
+                try:
+                    scenes[sid] = load_scene(sid)
+                except Exception:          # noqa: BLE001 - a picture is not worth failing an evaluation for
+                    scenes[sid] = None
+            if scenes[sid] is None:
+                continue
+            rgb = canvas.picture(scenes[sid], int(table["t"][r]), {"track_id": [str(table["track_id"][r])],
+                                                                   "traj": modes[None], "probs": probs[r][None]})
+            ok, buf = cv2.imencode(".jpg", rgb[..., ::-1], [cv2.IMWRITE_JPEG_QUALITY, 85])
+            if ok:
+                out[r] = buf.tobytes()
     finally:
         canvas.close()
     return out
-
-
-def _world_picture(table, traj, probs, dataset, r, load_scene, scenes: dict, canvas, out: dict) -> None:
-    """Row ``r``'s world picture into ``out`` (its scene read into ``scenes``, the one scene kept)."""
-    import cv2
-
-    from mtp.geometry import actor_from_world, transform_points
-
-    sample = dataset[int(table["index"][r])]
-    pose = np.asarray(sample["actor_pose"], float)
-    world = np.linalg.inv(actor_from_world(pose[:2], float(pose[2])))
-    modes = np.stack([transform_points(world, m.astype(np.float64)) for m in traj[r]])
-    sid = str(table["scene_id"][r])
-    if sid not in scenes:
-        scenes.clear()
-        try:
-            scenes[sid] = load_scene(sid)
-        except Exception:          # noqa: BLE001 - a picture is not worth failing an evaluation for
-            scenes[sid] = None
-    if scenes[sid] is None:
-        return
-    rgb = canvas.picture(scenes[sid], int(table["t"][r]), {"track_id": [str(table["track_id"][r])],
-                                                           "traj": modes[None], "probs": probs[r][None]})
-    ok, buf = cv2.imencode(".jpg", rgb[..., ::-1], [cv2.IMWRITE_JPEG_QUALITY, 85])
-    if ok:
-        out[r] = buf.tobytes()
 
 
 def write_records(records: SampleRecords, dataset, raster: dict, out_dir, per_slice: int = 3, seed: int = 0,
