@@ -8,8 +8,9 @@ import pytest
 import torch
 from conftest import tiny_model, train_cfg
 
-from mtp.data.augment import mirror_batch, mirror_rasters, rotate_batch, rotate_rasters, rotate_samples
-from mtp.data.raster import LANE_HUE_BINS, RasterConfig, SceneRasterizer, lane_palette
+from mtp.data.augment import (drop_raster_layers, layer_dropout_batch, mirror_batch, mirror_rasters, rotate_batch,
+                              rotate_rasters, rotate_samples)
+from mtp.data.raster import CROSSWALK_RGB, DRIVABLE_RGB, LANE_HUE_BINS, RasterConfig, SceneRasterizer, lane_palette
 from mtp.data.samples import SampleConfig, cut_samples
 from mtp.data.scene import LEFT, RIGHT, STRAIGHT
 from mtp.models.backbones import create_backbone
@@ -141,13 +142,17 @@ def test_mirror_rasters_recolours_lanes_only():
         mirror_rasters(img.float(), 2)
 
 
-@pytest.mark.parametrize("lever", ["mirror", "rotate"])
+@pytest.mark.parametrize("lever", ["mirror", "rotate", "layer_dropout"])
 def test_training_step_learns_from_the_augmented_batch_and_checks_the_setting(lever):
     model = tiny_model(2, 5, MTPLoss(), raster_size=16)
     model.mirror_column, model.actor_row = 8, 12
     if lever == "mirror":
         model.mirror = 1.0
         augment, match, bad = (lambda b: mirror_batch(b, 1.0, 8)), r"model.mirror must be in \[0, 1\]", {"mirror": 2.0}
+    elif lever == "layer_dropout":
+        model.layer_dropout = {"drivable": 1.0}
+        augment, match, bad = (lambda b: layer_dropout_batch(b, {"drivable": 1.0})), "model.layer_dropout", \
+            {"layer_dropout": {"road": 0.5}}
     else:
         model.rotate = np.radians(5.0)
         draw = torch.Generator().manual_seed((torch.initial_seed() + 1) % 2**63)     # step 0's draw
@@ -157,6 +162,7 @@ def test_training_step_learns_from_the_augmented_batch_and_checks_the_setting(le
     batch = {"raster": torch.randint(0, 255, (4, 3, 16, 16), dtype=torch.uint8, generator=g),
              "state": torch.randn(4, 3, generator=g), "future": torch.randn(4, 5, 2, generator=g).cumsum(1),
              "future_valid": torch.ones(4, 5, dtype=torch.bool)}
+    batch["raster"][:, :, :8, :8] = torch.tensor(DRIVABLE_RGB, dtype=torch.uint8).view(3, 1, 1)   # some road
     model.log = lambda *a, **k: None
     with torch.no_grad():
         loss = model.training_step(batch, 0)
@@ -168,12 +174,14 @@ def test_training_step_learns_from_the_augmented_batch_and_checks_the_setting(le
                             MTPLoss(), optimizer=partial(torch.optim.Adam, lr=1e-3), raster_size=16, **bad)
 
 
-def test_a_training_with_mirrored_and_rotated_samples_runs_and_records_them(tmp_path, shared_data_dir):
+def test_a_training_with_mirrored_rotated_and_layer_dropped_samples_runs_and_records_them(tmp_path, shared_data_dir):
     train(train_cfg(tmp_path / "r", shared_data_dir, "trainer.max_steps=3", "trainer.limit_val_batches=1",
-                    "logger=none", "model.mirror=0.5", "model.rotate_deg=5"))
+                    "logger=none", "model.mirror=0.5", "model.rotate_deg=5",
+                    "model.layer_dropout.crosswalks=0.5"))
     ckpt = torch.load(tmp_path / "r" / "checkpoints" / "last.ckpt", weights_only=True, map_location="cpu")
     hp = ckpt["hyper_parameters"]
     assert hp["mirror"] == 0.5 and hp["rotate_deg"] == 5 and hp["actor_row"] == 0.75 and ckpt["global_step"] == 3
+    assert hp["layer_dropout"]["crosswalks"] == 0.5 and sum(hp["layer_dropout"].values()) == 0.5
 
 
 def _rotate_about(a, centre, angle):
@@ -254,3 +262,47 @@ def test_rotate_batch_draws_an_angle_per_sample_within_the_bound():
     out = rotate_rasters(img, 4, 6, torch.tensor([np.pi / 2]))[0]
     assert (out > 0).any(0).nonzero().tolist() == [[6, 3], [8, 4]]
     assert out[:, 6, 3].tolist() == [7, 7, 7] and torch.equal(out[:, 8, 4], pal[(30 + 9) % LANE_HUE_BINS])
+
+
+@pytest.mark.parametrize("layer", ["drivable", "crosswalks", "lanes", "lane_direction", "actors", "history",
+                                   "target"])
+def test_a_raster_with_a_layer_dropped_is_the_one_drawn_without_it(av2_dir, layer):
+    from mtp.data.sources.av2 import AV2Source
+
+    scene = AV2Source(av2_dir).load("0a1e6f0a-1817-4a98-b02e-db8c9327d151")
+    cfg = RasterConfig(size=128, resolution=0.46875)
+    s = cut_samples(scene, SampleConfig())
+    picks = np.linspace(0, len(s["t"]) - 1, 6).astype(int)            # six samples of the scene
+    full = torch.cat([_raster(scene, cfg, int(s["track_index"][k]), int(s["t"][k])) for k in picks])
+    without = dataclasses.replace(cfg, drop_layers=(layer,))
+    want = torch.cat([_raster(scene, without, int(s["track_index"][k]), int(s["t"][k])) for k in picks])
+    got = drop_raster_layers(full, layer)
+    changed = (want != full).any(1)                                  # (B, S, S): the pixels the layer held
+    assert changed.sum() > 20, "the scene draws the layer"
+    same = (got == want).all(1)
+    # exact for the drivable area and the lane directions; the road's colour under the other layers, which
+    # differs from the raster drawn without them where they lie off the drivable area (a third of this AV2 scene's
+    # crosswalk pixels) or over another layer (actors over lanes)
+    exact = layer in ("drivable", "lane_direction")
+    assert same[changed].float().mean() > (0.999 if exact else 0.65)
+    assert same.float().mean() > 0.98 and same.float().mean() > (full == want).all(1).float().mean()
+    assert torch.equal(full, torch.cat([_raster(scene, cfg, int(s["track_index"][k]), int(s["t"][k])) for k in picks]))
+
+
+def test_layer_dropout_batch_drops_a_share_of_the_samples_and_checks_its_input():
+    pal = torch.as_tensor(lane_palette())
+    img = torch.zeros(200, 3, 4, 4, dtype=torch.uint8)
+    img[:, :, 0, 0] = torch.tensor(CROSSWALK_RGB, dtype=torch.uint8)
+    img[:, :, 1, 1] = pal[3]
+    batch = {"raster": img, "state": torch.zeros(200, 3)}
+    out = layer_dropout_batch(batch, {"crosswalks": 0.25, "lane_direction": 1.0}, torch.Generator().manual_seed(0))
+    dropped = (out["raster"][:, :, 0, 0] == torch.tensor(DRIVABLE_RGB, dtype=torch.uint8)).all(1)
+    assert 30 < int(dropped.sum()) < 70 and torch.equal(img, batch["raster"])       # the input is left alone
+    assert (out["raster"][:, :, 1, 1] == pal[LANE_HUE_BINS // 2]).all()
+    assert layer_dropout_batch(batch, {"crosswalks": 0.0})["raster"] is img
+    with pytest.raises(ValueError, match="unknown layer 'road'"):
+        drop_raster_layers(img, "road")
+    with pytest.raises(ValueError, match=r"model.layer_dropout: expected layer: share .* got \{'crosswalks': 1.5\}"):
+        TrajectoryPredictor(create_backbone("tiny_cnn"), partial(MultiModalHead, modes=2, horizon=5, hidden=(8,)),
+                            MTPLoss(), optimizer=partial(torch.optim.Adam, lr=1e-3), raster_size=16,
+                            layer_dropout={"crosswalks": 1.5})

@@ -38,6 +38,15 @@ rotate_deg: 0.0                 # every training sample's world rotated about th
                                 # either way (uniform; raster, futures, history with it); real tracks' headings lie
                                 # 1.8-10 deg (rms) off their motion: docs/results/heading_offset.md; not the paper's
 actor_row: ${raster.actor_position[1]}      # the rotation's centre row (share of the height)
+layer_dropout:                  # layer: share of training samples drawn without it (model.layer_dropout.crosswalks=0.5;
+                                # from the drawn raster by its colours: mtp.data.augment); 0 everywhere: the paper
+  drivable: 0.0
+  crosswalks: 0.0
+  lanes: 0.0
+  lane_direction: 0.0
+  actors: 0.0
+  history: 0.0
+  target: 0.0
 mode_temperature: 1.0           # out of training the mode logits are divided by it (calibration; 1: the paper's)
 kinematic_prior: none           # cv: modes are offsets from the constant-velocity rollout (not the paper)
 compile: false                  # torch.compile the backbone for training (the first steps compile; on 2-core CPUs

@@ -30,12 +30,21 @@ headings stand a few degrees off their direction of motion (docs/results/heading
   bins are 10 degrees: within ±5 degrees none moves; the colour is off by at most half a bin, as drawn).
 - ``future``, ``history``: ``(x, y) -> R(a) (x, y)``; ``future_heading`` gains ``a``. The state (speed,
   acceleration, heading rate), the maneuver and the heading change stay.
+
+Layer dropout draws a sample's raster as if a map or actor layer were left out (``raster.drop_layers``, one
+layer at a time, per sample), from the drawn raster: every layer has colours of its own
+(:mod:`mtp.data.raster`), so its pixels are found by colour and take what the raster without it holds there —
+exactly for ``drivable`` (its pixels empty) and ``lane_direction`` (every lane in the colour of a lane along the
+heading); for the layers drawn over the road (``crosswalks``, ``lanes``, ``actors`` — the other actors —,
+``history`` — every box but the newest —, ``target``) the road's colour, which is what lies under them wherever
+they lie on the drivable area (off it the rendered raster is empty there). Only the raster changes. Antialiased
+rasters (``raster.antialias``) blend colours at edges: those pixels stay as drawn.
 """
 from __future__ import annotations
 
 import torch
 
-from mtp.data.raster import LANE_HUE_BINS, lane_palette
+from mtp.data.raster import ACTOR_RGB, CROSSWALK_RGB, DRIVABLE_RGB, LANE_HUE_BINS, lane_palette
 from mtp.data.scene import LEFT, RIGHT
 
 _SIGNED_Y = ("future", "history")
@@ -165,3 +174,60 @@ def rotate_samples(batch: dict, angle: torch.Tensor, u0: int, v0: int) -> dict:
         valid = batch.get("future_valid")
         out["future_heading"] = (turned if valid is None else torch.where(valid.bool(), turned, h)).to(h.dtype)
     return out
+
+
+# The layers layer dropout can leave out of a drawn raster (:func:`drop_raster_layers`).
+DROPPABLE = ("drivable", "crosswalks", "lanes", "lane_direction", "actors", "history", "target")
+
+
+def _code(rgb) -> int:
+    return int(rgb[0]) << 16 | int(rgb[1]) << 8 | int(rgb[2])
+
+
+def drop_raster_layers(raster: torch.Tensor, layer: str) -> torch.Tensor:
+    """(B, C, S, S) uint8 rasters as drawn without ``layer`` (one of :data:`DROPPABLE`; the module docstring
+    says where that is exact), a new tensor; channels past the RGB three are kept."""
+    if raster.dtype != torch.uint8:
+        raise TypeError(f"drop_raster_layers: expected uint8 rasters, got {raster.dtype}")
+    if layer not in DROPPABLE:
+        raise ValueError(f"layer dropout: unknown layer '{layer}'; expected one of {', '.join(DROPPABLE)}")
+    out = raster.clone()
+    pix = out[:, :3].permute(0, 2, 3, 1)                                           # (B, S, S, 3), a view
+    road = torch.tensor(DRIVABLE_RGB, dtype=torch.uint8, device=raster.device)
+    if layer in ("lanes", "lane_direction"):
+        lane, _ = _lane_bins(pix)
+        pix[lane] = road if layer == "lanes" else _PALETTE.to(raster.device)[LANE_HUE_BINS // 2]
+        return out
+    rgb = pix.to(torch.int32)
+    r, g, b = rgb.unbind(-1)
+    if layer == "drivable":
+        pix[(r << 16 | g << 8 | b) == _code(DRIVABLE_RGB)] = 0
+    elif layer == "crosswalks":
+        pix[(r << 16 | g << 8 | b) == _code(CROSSWALK_RGB)] = road
+    else:
+        # other actors: ACTOR_RGB faded by the box's age (blue 0, green in the actor colour's ratio to red);
+        # the target: grey levels, which only the road (DRIVABLE_RGB) and crosswalks (CROSSWALK_RGB) share
+        actor = (b == 0) & (r > 0) & ((g * ACTOR_RGB[0] - r * ACTOR_RGB[1]).abs() <= ACTOR_RGB[0])
+        grey = (r == g) & (g == b) & (r > 0) & (r != DRIVABLE_RGB[0]) & (r != CROSSWALK_RGB[0])
+        if layer == "actors":
+            hit = actor
+        elif layer == "target":
+            hit = grey
+        else:                                                            # history: all but the newest boxes
+            hit = (actor & (r < ACTOR_RGB[0])) | (grey & (r < 255))
+        pix[hit] = road
+    return out
+
+
+def layer_dropout_batch(batch: dict, shares: dict, generator: torch.Generator | None = None) -> dict:
+    """``batch`` with, for every ``layer: share`` of ``shares``, that share of its samples (drawn with
+    ``generator``, layer by layer in the order given) drawn without the layer (:func:`drop_raster_layers`)."""
+    n = len(batch["state"])
+    raster = batch["raster"]
+    for layer, p in shares.items():
+        pick = (torch.rand(n, generator=generator) < float(p)).nonzero(as_tuple=True)[0].to(raster.device)
+        if len(pick):
+            if raster is batch["raster"]:
+                raster = raster.clone()
+            raster[pick] = drop_raster_layers(raster[pick], layer)
+    return batch if raster is batch["raster"] else {**batch, "raster": raster}

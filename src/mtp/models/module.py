@@ -17,7 +17,7 @@ from torch import nn
 from torchmetrics import MetricCollection
 
 from mtp import metrics as M
-from mtp.data.augment import mirror_batch, rotate_batch
+from mtp.data.augment import DROPPABLE, layer_dropout_batch, mirror_batch, rotate_batch
 from mtp.geometry import constant_velocity
 from mtp.metrics.sources import PerSourceMetrics, rows
 from mtp.models.backbones import backbone_name, min_input_size, pooled_width
@@ -164,6 +164,10 @@ class TrajectoryPredictor(L.LightningModule):
         rotate_deg: every training sample's world rotated about its actor by an angle uniform in
             ±rotate_deg degrees (raster, futures and history with it: :func:`mtp.data.augment.rotate_batch`),
             as a heading estimate that far off the direction of motion gives; 0 (the paper) rotates nothing.
+        layer_dropout: {layer: share}: that share of the training samples drawn without the layer (one of
+            :data:`mtp.data.augment.DROPPABLE`, found in the drawn raster by its colours:
+            :func:`mtp.data.augment.layer_dropout_batch`), so the model cannot lean on one layer alone; {} or
+            every share 0 (the paper) drops nothing.
         actor_column, actor_row: the actor's place in the raster (shares of its width and height:
             ``raster.actor_position``), the mirror's axis and the rotation's centre.
         mode_temperature: T > 0; out of training (evaluation, prediction, export) the mode logits are
@@ -180,7 +184,8 @@ class TrajectoryPredictor(L.LightningModule):
                  compile: bool = False, kinematic_prior: str = "none", inputs=("raster", "state"),
                  freeze_backbone_steps: int = 0, history_steps: int = 10, history_dropout: float = 0.0,
                  mirror: float = 0.0, actor_column: float = 0.5, mode_temperature: float = 1.0,
-                 rotate_deg: float = 0.0, actor_row: float = 0.75, run_config: dict | None = None):
+                 rotate_deg: float = 0.0, actor_row: float = 0.75, layer_dropout: dict | None = None,
+                 run_config: dict | None = None):
         super().__init__()
         self.save_hyperparameters(ignore=["backbone", "head", "loss", "optimizer", "scheduler", "metrics",
                                           "run_config"])
@@ -209,6 +214,12 @@ class TrajectoryPredictor(L.LightningModule):
             raise ValueError(f"model.rotate_deg must be in [0, 45] (degrees either way), got {rotate_deg}")
         self.rotate = math.radians(float(rotate_deg))
         self.actor_row = int(round(float(actor_row) * raster_size))            # the actor's pixel row v0
+        shares = {str(k): float(v) for k, v in dict(layer_dropout or {}).items()}
+        bad = {k: v for k, v in shares.items() if k not in DROPPABLE or not 0.0 <= v <= 1.0}
+        if bad:
+            raise ValueError(f"model.layer_dropout: expected layer: share with a layer of {', '.join(DROPPABLE)} and a "
+                             f"share in [0, 1], got {bad}")
+        self.layer_dropout = {k: v for k, v in shares.items() if v > 0}
         if not float(mode_temperature) > 0:
             raise ValueError(f"model.mode_temperature must be > 0 (the mode logits are divided by it), "
                              f"got {mode_temperature}")
@@ -291,6 +302,9 @@ class TrajectoryPredictor(L.LightningModule):
             self._backbone_frozen = frozen
 
     def training_step(self, batch, batch_idx):
+        if self.layer_dropout:
+            g = torch.Generator().manual_seed((torch.initial_seed() + 7919 * self.global_step + 2) % 2**63)
+            batch = layer_dropout_batch(batch, self.layer_dropout, g)
         if self.mirror > 0:     # the same draw for a step whatever came before it: a resumed run mirrors alike
             g = torch.Generator().manual_seed((torch.initial_seed() + 7919 * self.global_step) % 2**63)
             batch = mirror_batch(batch, self.mirror, self.mirror_column, g)
