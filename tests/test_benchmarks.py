@@ -14,7 +14,7 @@ ROOT = Path(__file__).resolve().parents[1]
 
 
 RESEARCH = ("one_second", "domain_gap", "keyframe_noise", "transfer_diagnosis", "learning_curves", "raster_statistics",
-            "layer_ablation", "mode_temperature", "speed_bands", "heading_offset")
+            "layer_ablation", "mode_temperature", "speed_bands", "heading_offset", "layer_dropout_fidelity")
 TABLES = {"real_transfer": "transfer", "interaction_table": "interaction", "lolo_table": "lolo",
           "interpret_table": "interpret"}
 
@@ -383,6 +383,29 @@ def test_heading_offset_by_hand():
     off, jitter = h.heading_offsets([scene])
     assert np.abs(off[-(T - 1):]) == pytest.approx(np.ones(T - 1))
     assert jitter[-(T - 9):].std() == pytest.approx(8 / 9, rel=0.02)     # +-1 about a 9-step mean of -+1/9
+
+
+def test_layer_dropout_fidelity_by_hand():
+    """One vehicle on a 40 m wide road, a crosswalk of 10 x 20 m ahead of it with half its area off the road:
+    half the crosswalk's pixels come back right (the road's colour); the drivable area and the target's box all."""
+    from mtp.data.raster import RasterConfig
+    from mtp.data.scene import Scene, Tracks, VectorMap
+
+    f = _script("layer_dropout_fidelity")
+    T = 80                                                              # 1 s of history and 6 s of future, one sample
+    pos = np.zeros((1, T, 2))
+    pos[0, :, 0] = np.arange(T) * 0.5                                   # 5 m/s along +x
+    tracks = Tracks(ids=["a"], object_type=["vehicle"], position=pos, heading=np.zeros((1, T)),
+                    valid=np.ones((1, T), bool), size=np.array([[4.0, 2.0]]), category=np.zeros(1, int))
+    road = np.array([[-100.0, -20.0], [100.0, -20.0], [100.0, 20.0], [-100.0, 20.0]])
+    crossing = np.array([[25.0, 10.0], [35.0, 10.0], [35.0, 30.0], [25.0, 30.0]])     # y 10..30: half off the road
+    scene = Scene(id="s", source="test", dt=0.1, tracks=tracks, map=VectorMap({}, [road], [crossing]))
+    got = f.fidelity([scene], RasterConfig(size=128, resolution=0.46875), samples=2)
+    n, right = got["crosswalks"]
+    assert n > 500 and right / n == pytest.approx(0.5, abs=0.05)
+    assert got["drivable"][0] > 10_000 and got["drivable"][0] == got["drivable"][1]
+    assert got["target"][0] > 0 and got["target"][0] == got["target"][1]      # the actor's box lies on the road
+    assert got["lanes"] == (0, 0) and got["actors"] == (0, 0)
 
 
 def test_transfer_diagnosis_fit_by_hand():
