@@ -23,7 +23,7 @@ defaults:
 test_after_fit: true
 label: without ${data.source.unseen_locations}   # the row; the folder says which model (<arm>-seed<k>, or a baseline)
 arm: mtp        # a lever's A/B: arm=<name> and its overrides (arm=mirror model.mirror=0.5; arm=rotate5
-                # model.rotate_deg=5) run into <name>-seed<k>/;
+                # model.rotate_deg=5; arm=crosswalks50 model.layer_dropout.crosswalks=0.5) run into <name>-seed<k>/;
                 # python src/report.py lolo <sweep> --arm mirror --against mtp pairs them with the plain runs
 data:
   root: ${paths.datasets.interaction}
