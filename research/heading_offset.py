@@ -26,8 +26,7 @@ os.environ.setdefault("MTP_ROOT", str(ROOT))
 import numpy as np  # noqa: E402
 from hydra import compose, initialize_config_dir  # noqa: E402
 
-from mtp.data.store import atomic_write_text  # noqa: E402
-from mtp.hardware import describe_cpu  # noqa: E402
+from mtp.reporting.runs import publish_study  # noqa: E402
 
 
 def heading_offsets(scenes, min_speed: float = 3.0, window: int = 9) -> tuple[np.ndarray, np.ndarray]:
@@ -102,14 +101,8 @@ def main() -> None:
                 continue
             src = instantiate(compose("train", overrides=[f"data={config}", f"data.root={root}"]).data.source)
             lines.append(_row(label, *heading_offsets((src.load(s) for s in src.scene_ids()), a.min_speed)))
-    args = " ".join("<dir>" if a.interaction and arg == a.interaction else arg for arg in sys.argv[1:])
-    text = (f"`python research/heading_offset.py {args}` ({describe_cpu()}); vehicles' steps "
-            f"above {a.min_speed:g} m/s: the heading minus the direction of the next step's displacement.\n\n"
-            + "\n".join(lines) + "\n")
-    if a.out:
-        atomic_write_text(Path(a.out), text)
-    print(text)
-
+    publish_study("research/heading_offset.py", sys.argv[1:], f"vehicles' steps above {a.min_speed:g} m/s: the "
+                  "heading minus the direction of the next step's displacement.", lines, a.out, hide=a.interaction)
 
 if __name__ == "__main__":
     main()

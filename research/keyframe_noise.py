@@ -37,8 +37,7 @@ import numpy as np  # noqa: E402
 from hydra import compose, initialize_config_dir  # noqa: E402
 from omegaconf import OmegaConf  # noqa: E402
 
-from mtp.data.store import atomic_write_text  # noqa: E402
-from mtp.hardware import describe_cpu  # noqa: E402
+from mtp.reporting.runs import publish_study  # noqa: E402
 
 
 def keyframes(position: np.ndarray, every: int = 5) -> np.ndarray:
@@ -173,12 +172,8 @@ def main() -> None:
                  else f"{s['speed_ahead']:.0%} / {s['speed_behind']:.0%}")
         lines.append(f"| {label} | {s['tracks']} | " + (" | ".join(f.format(s[k]) for k, f in fmt.items())
                                                          if s["tracks"] else "– | – | – | –") + f" | {slope} |")
-    text = (f"`python research/keyframe_noise.py {' '.join(sys.argv[1:])}` ({describe_cpu()}); white keyframe "
-            f"noise alone gives lag-1 −0.67, lag-2 +0.17.\n\n" + "\n".join(lines) + "\n")
-    if a.out:
-        atomic_write_text(Path(a.out), text)
-    print(text)
-
+    publish_study("research/keyframe_noise.py", sys.argv[1:], "white keyframe noise alone gives lag-1 −0.67, "
+                  "lag-2 +0.17.", lines, a.out)
 
 if __name__ == "__main__":
     main()

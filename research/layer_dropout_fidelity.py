@@ -31,8 +31,7 @@ from hydra import compose, initialize_config_dir  # noqa: E402
 from mtp.data.augment import DROPPABLE, drop_raster_layers  # noqa: E402
 from mtp.data.raster import RasterConfig, SceneRasterizer  # noqa: E402
 from mtp.data.samples import SampleConfig, cut_samples  # noqa: E402
-from mtp.data.store import atomic_write_text  # noqa: E402
-from mtp.hardware import describe_cpu  # noqa: E402
+from mtp.reporting.runs import publish_study  # noqa: E402
 
 
 def fidelity(scenes, cfg: RasterConfig, samples: int = 4) -> dict[str, tuple[int, int]]:
@@ -88,14 +87,9 @@ def main() -> None:
             got = fidelity((src.load(s) for s in ids), cfg, a.samples)
             cells = [f"{b / n:.0%} of {n:,}" if n else "–" for n, b in got.values()]
             lines.append(f"| {label} | {len(ids)} | " + " | ".join(cells) + " |")
-    args = " ".join("<dir>" if a.interaction and arg == a.interaction else arg for arg in sys.argv[1:])
-    text = (f"`python research/layer_dropout_fidelity.py {args}` ({describe_cpu()}); per layer: the share of the "
-            f"pixels it changes that a layer dropped from the drawn raster gets exactly right, of that many pixels "
-            f"({a.samples} samples a scene, 128 px at 0.46875 m/px).\n\n" + "\n".join(lines) + "\n")
-    if a.out:
-        atomic_write_text(Path(a.out), text)
-    print(text)
-
+    publish_study("research/layer_dropout_fidelity.py", sys.argv[1:], "per layer: the share of the pixels it changes "
+                  "that a layer dropped from the drawn raster gets exactly right, of that many pixels "
+                  f"({a.samples} samples a scene, 128 px at 0.46875 m/px).", lines, a.out, hide=a.interaction)
 
 if __name__ == "__main__":
     main()

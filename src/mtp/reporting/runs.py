@@ -122,6 +122,21 @@ def portable_arg(arg: str) -> str:
     return f"{key}=<dir>" if sep and value.startswith("/") else arg
 
 
+def publish_study(script: str, argv: list[str], note: str, lines: list[str], out: str | None = None,
+                  hide: str | None = None) -> str:
+    """A study's markdown: the command that made it (``python <script> <argv>``, ``hide`` — a folder of the user's —
+    shown as ``<dir>``), the machine (:func:`mtp.hardware.describe_cpu`), ``note`` and the table's ``lines``;
+    written to ``out`` (atomically) when given, printed, and returned."""
+    from mtp.hardware import describe_cpu
+
+    args = " ".join("<dir>" if hide and arg == hide else arg for arg in argv)
+    text = f"`python {script} {args}` ({describe_cpu()}); {note}\n\n" + "\n".join(lines) + "\n"
+    if out:
+        atomic_write_text(Path(out), text)
+    print(text)
+    return text
+
+
 def run_groups(specs: list[str], *, need: str | None = None, trained: bool = False) -> list[tuple[str, list[Path]]]:
     """The tables' ``--group LABEL=GLOB`` arguments: ``[(label, run folders)]`` in the order given, each label's
     folders sorted; a label given twice is one group. LABEL may hold "=" (``MTP-angle M=3=outputs/x-seed*``: the
