@@ -1,5 +1,5 @@
 """Training augmentation that keeps the physics: a sample mirrored about its actor's heading, or its world
-rotated about the actor by a small angle.
+rotated about the actor by a small angle; and layer dropout, a raster drawn without one of its layers.
 
 Mirroring the actor frame (x forward, y left) as ``y -> -y`` turns a sample into the one of a world seen in a
 mirror along the actor's heading: a left turn becomes a right turn, right-hand traffic left-hand traffic. What a
