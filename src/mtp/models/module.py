@@ -301,16 +301,18 @@ class TrajectoryPredictor(L.LightningModule):
             self.backbone.requires_grad_(not frozen)
             self._backbone_frozen = frozen
 
+    def _step_draw(self, lever: int) -> torch.Generator:
+        """The generator of augmentation ``lever``'s draw at this step: seeded by the run's seed and the step alone,
+        so a resumed run draws alike whatever came before it."""
+        return torch.Generator().manual_seed((torch.initial_seed() + 7919 * self.global_step + lever) % 2**63)
+
     def training_step(self, batch, batch_idx):
         if self.layer_dropout:
-            g = torch.Generator().manual_seed((torch.initial_seed() + 7919 * self.global_step + 2) % 2**63)
-            batch = layer_dropout_batch(batch, self.layer_dropout, g)
-        if self.mirror > 0:     # the same draw for a step whatever came before it: a resumed run mirrors alike
-            g = torch.Generator().manual_seed((torch.initial_seed() + 7919 * self.global_step) % 2**63)
-            batch = mirror_batch(batch, self.mirror, self.mirror_column, g)
+            batch = layer_dropout_batch(batch, self.layer_dropout, self._step_draw(2))
+        if self.mirror > 0:
+            batch = mirror_batch(batch, self.mirror, self.mirror_column, self._step_draw(0))
         if self.rotate > 0:
-            g = torch.Generator().manual_seed((torch.initial_seed() + 7919 * self.global_step + 1) % 2**63)
-            batch = rotate_batch(batch, self.rotate, self.mirror_column, self.actor_row, g)
+            batch = rotate_batch(batch, self.rotate, self.mirror_column, self.actor_row, self._step_draw(1))
         if self.extra_inputs and self.history_dropout > 0:
             batch = cut_batch_history(batch, self.history_dropout)
         _, out = self._step(batch)
